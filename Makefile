@@ -1,0 +1,27 @@
+# Two entry points, both from a fresh clone with only Python 3.11: `make demo` and `make test`.
+PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
+VENV := .venv
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+.venv: $(STAMP)
+
+demo: .venv
+	$(VENV)/bin/bipedbc demo --out runs/demo
+
+test: .venv
+	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/python -m pytest -q
+
+bench: .venv
+	$(VENV)/bin/python benchmarks/bench_frc.py
+
+clean:
+	rm -rf $(VENV) runs

@@ -1,0 +1,227 @@
+"""The ``bipedbc`` command line. Every command's options carry their units in ``--help``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from bipedbc.control.registry import CONTROLLERS
+from bipedbc.errors import BipedbcError, CliError
+from bipedbc.sim.pushes import PushSpecError, parse_push
+from bipedbc.sim.sensing import SENSING_CONDITIONS
+
+PUSH_HELP = (
+    "push spec, repeatable (forces add up). Forms: square:amp=N,width=S,start=S[,count=K,interval=S] | "
+    "ramp:peak=N,rise=S,hold=S,start=S | irregular:impulse=NS,duration=S,start=S,seed=K; "
+    "optional point=X:Z (trunk frame, m; default: the whole-body CoM). Units: N, s, N*s."
+)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def push_arg(spec: str):
+    try:
+        return parse_push(spec)
+    except PushSpecError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not x > 0 or x != x or x == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
+    return x
+
+
+def _episode_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="frc", choices=CONTROLLERS,
+                   help="balance controller: frc (PD to the fixed upright reference) or frc_i (with integral "
+                        "action on CoM x). Default: frc")
+    p.add_argument("--push", action="append", type=push_arg, default=[], metavar="SPEC", help=PUSH_HELP)
+    p.add_argument("--duration", type=positive_float, default=4.0, help="episode length (s). Default: 4")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and biases. Default: 0")
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic",
+                   help="sensor condition: realistic (noise, bias, quantisation, 1-tick latency) or ideal. "
+                        "Default: realistic")
+    p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
+    p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4",
+                   help="also render the episode offscreen to this MP4 (needs MUJOCO_GL=egl or osmesa)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="bipedbc", description="Standing balance of a Little-HERMES-class biped in MuJoCo: "
+                    "conventional (FRC) and learned balance controllers, pushes, evaluation.")
+    from bipedbc import __version__
+
+    parser.add_argument("--version", action="version", version=f"bipedbc {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    p = sub.add_parser("simulate", help="run one episode and write summary, time series and figure",
+                       description="Run one episode at the 1.8 ms control period and write DIR/summary.json, "
+                                   "DIR/timeseries.csv (columns in docs/timeseries.md) and DIR/episode.png.")
+    _episode_options(p)
+    p.add_argument("--out", type=Path, required=True, help="output directory (created)")
+    p.add_argument("--no-figure", action="store_true", help="skip the PNG figure")
+    p.add_argument("--full", action="store_true",
+                   help="simulate the whole duration even after balance is lost (default: stop 0.5 s after)")
+
+    p = sub.add_parser("view", help="open MuJoCo's interactive viewer on an episode (needs a display)",
+                       description="Simulate an episode, then replay it in MuJoCo's passive viewer in real time.")
+    _episode_options(p)
+
+    p = sub.add_parser("limit", help="reference limit of a push for a robot with both point feet planted",
+                       description="Largest amplitude (N) of the push's shape that the idealised robot "
+                                   "(inverted pendulum, CoP anywhere between the feet, no stepping) survives, "
+                                   "and the static bounds without and with lean. Assumptions in the output.")
+    p.add_argument("--push", action="append", type=push_arg, required=True, metavar="SPEC", help=PUSH_HELP)
+    p.add_argument("--json", action="store_true", help="print JSON only")
+
+    p = sub.add_parser("demo", help="the main job for now: push-recovery demo with frc and frc_i",
+                       description="Runs frc and frc_i against a moderate square push, a ramp-and-hold force "
+                                   "and a huge push, writes every episode's files under OUT and prints a "
+                                   "table with each push's reference limit.")
+    p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory. Default: runs/demo")
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--seed", type=int, default=0, help="Default: 0")
+
+    p = sub.add_parser("build-model", help="regenerate (or --check) the MJCF files from params.py")
+    p.add_argument("--check", action="store_true", help="exit 1 if the committed XML differs from params.py")
+
+    p = sub.add_parser("tune-frc", help="tune the FRC / FRC-I gains (reproduces the gains in params.py)",
+                       description="Bayesian (TPE) search of the FRC gains: maximise the mean fraction of "
+                                   "the reference limit survived on a tuning push set (not the evaluation "
+                                   "set) under realistic sensing, subject to a calmness bound on joint-torque "
+                                   "jitter while standing. Resumable (Optuna storage).")
+    p.add_argument("--controller", choices=("frc", "frc_i"), default="frc", help="which controller to tune")
+    p.add_argument("--trials", type=int, default=120,
+                   help="total trials in the study (a rerun resumes up to this). Default: 120")
+    p.add_argument("--storage", default=None,
+                   help="Optuna storage URL. Default: sqlite:///OUT/<controller>.db (a local file)")
+    p.add_argument("--study", default=None, help="study name. Default: tune_<controller>")
+    p.add_argument("--seed", type=int, default=0, help="sampler and sensor seed. Default: 0")
+    p.add_argument("--workers", type=int, default=2, help="processes evaluating the tuning pushes. Default: 2")
+    p.add_argument("--out", type=Path, default=Path("runs/tune_frc"),
+                   help="output directory. Default: runs/tune_frc")
+    return parser
+
+
+def cmd_simulate(args) -> int:
+    from bipedbc.evaluation.episode import run_episode
+
+    ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
+                     stop_after_loss=None if args.full else 0.5, model_dir=args.model)
+    ep.write(args.out, figure=not args.no_figure)
+    s = ep.summary
+    verdict = (f"balance LOST: {s['loss_reason']} at {s['loss_time']:.3f} s" if s["balance_lost"]
+               else "balance kept")
+    slip = f", foot slip at {s['slip_time']:.3f} s" if s["foot_slip"] else ""
+    print(f"{s['controller']}: {verdict}{slip}; max trunk angle {s['max_trunk_angle_deg']:.2f} deg")
+    print(f"wrote {args.out}/summary.json, timeseries.csv" + ("" if args.no_figure else ", episode.png"))
+    if args.video:
+        from bipedbc.viz.render import render_video
+
+        render_video(ep, args.video)
+        print(f"wrote {args.video}")
+    return 0
+
+
+def cmd_view(args) -> int:
+    from bipedbc.evaluation.episode import run_episode
+    from bipedbc.viz.render import render_video, view_episode
+
+    ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
+                     stop_after_loss=0.5, model_dir=args.model)
+    if args.video:
+        render_video(ep, args.video)
+        print(f"wrote {args.video}")
+        return 0
+    view_episode(ep)
+    return 0
+
+
+def cmd_limit(args) -> int:
+    from bipedbc.evaluation.limit import reference_limit
+
+    results = [reference_limit(p) for p in args.push]
+    if args.json:
+        print(json.dumps(results if len(results) > 1 else results[0], indent=2))
+        return 0
+    for r in results:
+        print(f"{r['push']}")
+        print(f"  reference limit: {r['reference_limit_N']:.2f} N (impulse {r['reference_limit_impulse_Ns']:.3f} N*s)")
+        print(f"  static bound without lean: {r['static_no_lean_N']:.2f} N; with lean "
+              f"{r['lean_m'] * 1000:.0f} mm: {r['static_lean_N']:.2f} N")
+    print("assumptions: " + "; ".join(results[0]["assumptions"]))
+    return 0
+
+
+def cmd_build_model(args) -> int:
+    from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
+
+    if args.check:
+        stale = [n for n, text in expected_model_files().items()
+                 if not (MODEL_DIR / n).exists() or (MODEL_DIR / n).read_text() != text]
+        if stale:
+            raise CliError(f"MJCF out of date with params.py: {', '.join(stale)} (run: bipedbc build-model)")
+        print("MJCF files match params.py")
+        return 0
+    for path in write_model_files():
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from bipedbc.evaluation.demo import run_demo
+
+    run_demo(args.out, args.sensing, args.seed)
+    return 0
+
+
+def cmd_tune_frc(args) -> int:
+    from bipedbc.evaluation.tune_frc import run_tuning
+
+    run_tuning(args)
+    return 0
+
+
+COMMANDS = {
+    "simulate": cmd_simulate,
+    "view": cmd_view,
+    "limit": cmd_limit,
+    "build-model": cmd_build_model,
+    "demo": cmd_demo,
+    "tune-frc": cmd_tune_frc,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command; user-facing failures are one line on stderr and a non-zero exit
+    (set BIPEDBC_DEBUG=1 for the traceback)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except KeyboardInterrupt:
+        print(f"bipedbc {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (BipedbcError, OSError, ValueError, RuntimeError) as e:
+        if os.environ.get("BIPEDBC_DEBUG"):
+            raise
+        code = e.code if isinstance(e, CliError) else 1
+        message = " ".join(str(e).split()) or type(e).__name__
+        print(f"bipedbc {args.command}: error: {message}", file=sys.stderr)
+        return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""Amplitude thresholds: the first amplitude on a 1 N grid at which a push makes a foot lose contact
+(or slip).
+
+The paper raises the amplitude from 0 N in 1 N steps until loss of foot contact. Running every step
+is slow, so :func:`first_failing_amplitude` brackets the answer by doubling and then bisects on the
+integer grid. It returns the same answer as the linear scan whenever the outcome is monotone in the
+amplitude (survives below, fails above); :func:`linear_scan` is the reference, and a test checks
+that both agree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from bipedbc.evaluation.episode import run_episode
+from bipedbc.sim.pushes import Push
+
+RECOVERY_TIME = 1.5
+"""Time simulated after a push ends to see whether the robot recovers (s)."""
+
+
+def push_outcome(controller: str | Callable, push: Push, sensing: str = "realistic", seed: int = 0,
+                 model_dir=None) -> dict:
+    """Run the push once; stop at loss of foot contact. Returns the episode summary."""
+    ctl = controller() if callable(controller) else controller
+    ep = run_episode(ctl, [push], duration=push.end + RECOVERY_TIME, seed=seed, sensing=sensing, record=False,
+                     stop_after_loss=0.0, stop_on=("contact_loss",), model_dir=model_dir)
+    return ep.summary
+
+
+def linear_scan(fails: Callable[[int], bool], max_amp: int) -> int | None:
+    """First integer amplitude in 1..max_amp for which ``fails`` is true (None if none)."""
+    for a in range(1, max_amp + 1):
+        if fails(a):
+            return a
+    return None
+
+
+def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_amp: int = 2000) -> int | None:
+    """Same answer as :func:`linear_scan` for a monotone outcome, in O(log) evaluations.
+
+    ``fails(a)`` runs the episode at integer amplitude ``a``. Results are cached so each amplitude is
+    simulated at most once."""
+    cache: dict[int, bool] = {}
+
+    def f(a: int) -> bool:
+        if a not in cache:
+            cache[a] = fails(a)
+        return cache[a]
+
+    lo = 0  # largest amplitude known to survive (0 N always does)
+    hi = max(1, min(start, max_amp))
+    while not f(hi):
+        lo = hi
+        if hi >= max_amp:
+            return None
+        hi = min(2 * hi, max_amp)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if f(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
+                                seed: int = 0, start: int = 8, max_amp: int = 2000, model_dir=None) -> dict:
+    """First amplitudes (N, 1 N grid) with loss of foot contact and with foot slip for ``push``'s shape."""
+    outcomes: dict[int, dict] = {}
+
+    def run(a: int) -> dict:
+        if a not in outcomes:
+            outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir)
+        return outcomes[a]
+
+    contact = first_failing_amplitude(lambda a: run(a)["contact_loss_time"] is not None, start, max_amp)
+    slip_bound = contact if contact is not None else max_amp
+    slip = first_failing_amplitude(lambda a: run(a)["foot_slip"], max(1, min(start, slip_bound)), slip_bound)
+    return {"contact_loss_N": contact, "foot_slip_N": slip, "episodes": len(outcomes)}

@@ -1,0 +1,245 @@
+"""Every physical and control parameter of bipedbc, in one place.
+
+Each value carries its source: a public figure of MIT's Little HERMES (Ramos & Kim, IEEE T-RO 2019,
+"Dynamic locomotion synchronization of bipedal robot and human operator via bilateral feedback
+teleoperation"; the Little HERMES hardware description in Ramos, Kim & Kim, ICRA 2018/2019;
+actuator figures of the MIT mini-cheetah-class module) or the word "estimate" where nothing is
+published. Other modules import from here and never restate a number: the MJCF in
+``robot/little_hermes/`` is generated from :data:`ROBOT` (``bipedbc build-model``) and a test checks
+that the committed XML still matches it.
+
+Coordinates follow the paper: x lateral, y forward, z up; the frontal plane is x-z and trunk rotation
+is about y. The world origin lies on the ground midway between the two feet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+GRAVITY = 9.81
+"""Gravitational acceleration used by the simulator and every controller (m/s^2; the paper's g)."""
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """One joint actuator (all six are the same module)."""
+
+    peak_torque: float = 17.0
+    """Peak output torque (N·m). Public figure of the module; the simulator saturates here."""
+    continuous_torque: float = 6.9
+    """Continuous output torque (N·m). Public figure; reported, not enforced (episodes are seconds)."""
+    max_speed: float = 40.0
+    """Maximum output speed (rad/s). Public figure; torque falls linearly to zero at this speed."""
+    gear_ratio: float = 6.0
+    """Planetary reduction. Public figure; used for encoder resolution at the output."""
+    armature: float = 0.0023
+    """Reflected rotor inertia at the output (kg·m^2). Public figure ("output inertia")."""
+    damping: float = 0.02
+    """Viscous joint damping at the output (N·m·s/rad). Estimate (gearbox and belt losses)."""
+    module_mass: float = 0.48
+    """Mass of one module (kg). Public figure; all six sit in the trunk and are part of trunk_mass."""
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Mass, geometry and contact parameters of the Little-HERMES-class biped."""
+
+    trunk_mass: float = 5.10
+    """Trunk mass incl. the six 0.48 kg actuators, battery and electronics (kg). Estimate: 85 % of 6.0 kg."""
+    trunk_half_size: tuple[float, float, float] = (0.11, 0.075, 0.10)
+    """Half extents of the trunk box (x, y, z) in m, used for its inertia. Estimate from photographs."""
+    thigh_mass: float = 0.30
+    """Thigh link mass (kg). Estimate: carbon tube, belt and pulley; actuators are in the trunk."""
+    shank_mass: float = 0.12
+    """Shank link mass (kg). Estimate."""
+    foot_mass: float = 0.03
+    """Foot sphere mass (kg). Estimate (rubber ball)."""
+    thigh_length: float = 0.20
+    """Hip-to-knee distance (m). Estimate."""
+    shank_length: float = 0.20
+    """Knee-to-foot-centre distance (m). Estimate."""
+    link_radius: float = 0.012
+    """Radius of the capsules that draw the thigh and shank (m). Estimate; legs carry no collision."""
+    hip_lateral_offset: float = 0.07
+    """Lateral distance from the trunk centre line to each hip joint (m). Estimate."""
+    hip_vertical_offset: float = -0.06
+    """Height of the hip joints relative to the trunk centre of mass (m). Estimate."""
+    foot_radius: float = 0.015
+    """Radius of the spherical point foot (m). Estimate."""
+    stance_width: float = 0.18
+    """Lateral distance between the two foot centres in the nominal stance, the paper's d_R (m). Estimate."""
+    com_height: float = 0.40
+    """Nominal height of the whole-body CoM above the ground, the paper's h_R (m). Estimate."""
+    friction: float = 0.8
+    """Foot-ground Coulomb friction coefficient. Estimate (rubber on lab floor)."""
+    hip_abad_range: tuple[float, float] = (-0.6, 0.6)
+    """Hip abduction/adduction range (rad). Estimate."""
+    hip_flex_range: tuple[float, float] = (-1.6, 1.6)
+    """Hip flexion/extension range (rad). Estimate."""
+    knee_range: tuple[float, float] = (0.05, 2.6)
+    """Knee range (rad, positive = flexed). Estimate; the lower stop keeps the knee off singularity."""
+    actuator: ActuatorParams = field(default_factory=ActuatorParams)
+
+    @property
+    def leg_mass(self) -> float:
+        return self.thigh_mass + self.shank_mass + self.foot_mass
+
+    @property
+    def total_mass(self) -> float:
+        """Whole-robot mass, the paper's m_R (kg)."""
+        return self.trunk_mass + 2.0 * self.leg_mass
+
+    @property
+    def trunk_inertia(self) -> tuple[float, float, float]:
+        """Principal inertia of the trunk box (kg·m^2)."""
+        a, b, c = (2.0 * s for s in self.trunk_half_size)
+        m = self.trunk_mass
+        return (m * (b * b + c * c) / 12.0, m * (a * a + c * c) / 12.0, m * (a * a + b * b) / 12.0)
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Simulation timing and contact model."""
+
+    control_period: float = 0.0018
+    """Control period (s). The paper's 1.8 ms, robot and simulator alike."""
+    physics_substeps: int = 2
+    """Physics steps per control period (physics step 0.9 ms). Chosen by convergence: the FRC
+    contact-loss thresholds of 10 ms and 100 ms pulses and a 1 s ramp were identical (1 N grid) with
+    2, 4 and 8 substeps, so the cheapest was kept."""
+    contact_stiffness: float = 60000.0
+    """Normal stiffness of the foot-ground contact (N/m), a solid rubber ball on a hard floor
+    (~0.5 mm compression under half the body weight). Estimate. MuJoCo solref in direct form."""
+    contact_damping: float = 500.0
+    """Normal damping of the foot-ground contact (N·s/m). Estimate (about critical for one leg's share)."""
+    contact_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+    """MuJoCo solimp of the foot contact: impedance near 1 so the stiffness above is what acts."""
+    impratio: float = 10.0
+    """MuJoCo impratio: makes friction stiffer than the normal direction (elliptic cones)."""
+    noslip_iterations: int = 3
+    """MuJoCo noslip solver iterations: remove the creep of MuJoCo's soft friction, so a foot whose
+    force lies inside the friction cone does not slide (without it a foot creeps ~1 mm in 2 s at 60 %
+    of the friction limit, which would read as foot slip)."""
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_period / self.physics_substeps
+
+
+@dataclass(frozen=True)
+class JointTorqueParams:
+    """The joint torque controller shared by every balance controller (equation 5, figure 6d-e)."""
+
+    wrench_weights: tuple[float, float, float] = (1.0, 1.0, 10.0)
+    """Weights of the wrench error [F_x, F_z, M_y] in the GRF QP (1/N^2, 1/N^2, 1/(N·m)^2). M_y is
+    weighted up because it is ~10x smaller in magnitude than the forces."""
+    tangential_regularisation: float = 1e-6
+    """Weight of sum_i (f_xi - rho f_zi)^2, rho = W_x/W_z, in the QP (1/N^2): among exact solutions,
+    the one whose foot forces are parallel to the resultant (least friction on either foot). Small
+    against the wrench weights, so a feasible wrench is reproduced to ~1e-8."""
+    force_regularisation: float = 1e-9
+    """Weight of |f|^2 in the QP (1/N^2): keeps the Hessian positive definite."""
+    friction_margin: float = 0.75
+    """Friction coefficient the QP assumes, as a fraction of the true one (keeps a safety margin)."""
+    fz_min: float = 3.0
+    """Minimum normal force per foot (N): the shared preload that keeps an unloaded foot on the ground."""
+    fz_max: float = 150.0
+    """Maximum normal force per foot (N): about 2.5x body weight, within the knee torque limit."""
+    foot_y_stiffness: float = 200.0
+    """Weak posture term (N/m) that keeps each foot's sagittal (y) position, the direction the
+    frontal-plane wrench does not fix."""
+    foot_y_damping: float = 4.0
+    """Damping of the sagittal posture term (N·s/m)."""
+
+
+@dataclass(frozen=True)
+class FRCGains:
+    """Gains of the conventional fixed-reference-configuration controller (figure 8).
+
+    Produced by ``bipedbc tune-frc`` (see docs/frc_tuning.md for the command, the push set and the
+    calmness constraint); edit only by re-running it.
+    """
+
+    kp: tuple[float, float, float] = (900.0, 2500.0, 120.0)
+    """Stiffness on [CoM x (N/m), CoM z (N/m), trunk angle (N·m/rad)]."""
+    kd: tuple[float, float, float] = (90.0, 120.0, 8.0)
+    """Damping on [CoM x (N·s/m), CoM z (N·s/m), trunk angle (N·m·s/rad)]."""
+    ki_x: float = 0.0
+    """Integral gain on CoM x (N/(m·s)); 0 for ``frc``, set in FRC_I_GAINS for ``frc_i``."""
+    integral_limit: float = 20.0
+    """Anti-windup bound on the integral term's force (N)."""
+
+
+FRC_GAINS = FRCGains()
+"""Gains of ``frc`` (PD)."""
+
+FRC_I_GAINS = FRCGains(ki_x=4000.0)
+"""Gains of ``frc_i`` (PD + integral action on the CoM x position)."""
+
+
+@dataclass(frozen=True)
+class SensingParams:
+    """Simulated sensors of a small robot. ``realistic`` uses these values, ``ideal`` zeroes them."""
+
+    encoder_counts_per_rev: int = 16384
+    """Motor-side encoder resolution (counts/rev). 14-bit magnetic encoder of the module; at the
+    output the quantum is 2*pi/(16384*6) = 6.4e-5 rad."""
+    encoder_offset_std: float = 0.002
+    """Per-episode calibration offset of each joint (rad, 1 sigma). Estimate (zeroing error)."""
+    encoder_noise_std: float = 6.4e-5
+    """White noise on each joint reading (rad, 1 sigma): one output count. Estimate."""
+    velocity_filter_hz: float = 150.0
+    """Cut-off of the first-order filter on finite-differenced joint velocity (Hz). Estimate
+    (typical of motor drivers)."""
+    imu_angle_noise_std: float = 0.0009
+    """White noise of the IMU's tilt estimate (rad, 1 sigma = 0.05 deg). Estimate from MEMS AHRS
+    data sheets (e.g. VectorNav VN-100: 0.05 deg rms roll/pitch)."""
+    imu_angle_bias_std: float = 0.0017
+    """Per-episode bias of the tilt estimate (rad, 1 sigma = 0.1 deg). Estimate."""
+    gyro_noise_std: float = 0.004
+    """Gyro white noise per sample (rad/s, 1 sigma): 0.014 deg/s/sqrt(Hz) (BMI088 data sheet) at the
+    278 Hz Nyquist band of a 1.8 ms sample."""
+    gyro_bias_std: float = 0.0017
+    """Per-episode gyro bias (rad/s, 1 sigma = 0.1 deg/s). Estimate (residual after calibration)."""
+    gyro_quantum: float = 0.00107
+    """Gyro quantisation (rad/s): 16 bit over +-2000 deg/s (BMI088 data sheet)."""
+    latency_ticks: int = 1
+    """Sensing-to-actuation latency in control ticks: torques applied in tick k come from sensor
+    samples taken at the end of tick k-1. Estimate (one bus round trip)."""
+
+
+@dataclass(frozen=True)
+class BalanceThresholds:
+    """Criteria for balance loss (section 2.3.1 and 2.4.1)."""
+
+    contact_loss_height: float = 0.005
+    """A foot's vertical displacement that counts as loss of foot-ground contact (m). The paper's
+    criterion on the robot; 5 mm."""
+    slip_distance: float = 0.002
+    """A foot's lateral displacement that counts as foot slip (m). Estimate."""
+    trunk_tilt: float = 0.349
+    """Trunk angle that counts as balance loss (rad; 20 degrees, the paper's criterion)."""
+    unloaded_force: float = 0.5
+    """A foot whose normal force is below this is reported as unloaded (N); alone it is no loss."""
+
+
+@dataclass(frozen=True)
+class LimitParams:
+    """Idealisations of the reference limit (``bipedbc limit``)."""
+
+    lean_margin: float = 0.02
+    """How close to the support edge the CoM may lean into a push (m). Estimate: keeps a 2 cm margin
+    for the DCM, so the lean is d/2 - 0.02 = 0.07 m."""
+    horizon_after_push: float = 2.0
+    """Time simulated after the push ends to see that the pendulum comes back (s)."""
+
+
+ROBOT = RobotParams()
+SIM = SimParams()
+JOINT_TORQUE = JointTorqueParams()
+SENSING = SensingParams()
+THRESHOLDS = BalanceThresholds()
+LIMIT = LimitParams()
+
+DCM_TIME_CONSTANT = (ROBOT.com_height / GRAVITY) ** 0.5
+"""sqrt(h/g) of equation 3 with h the robot's nominal CoM height (s)."""

@@ -1,0 +1,97 @@
+"""Simulated sensors: trunk IMU (tilt estimate and gyro) and six joint encoders.
+
+Two named conditions:
+
+- ``realistic`` (default): the noise, bias, quantisation and latency of :class:`bipedbc.params.SensingParams`;
+- ``ideal``: exact readings, exact joint velocities, no latency.
+
+Joint velocity under ``realistic`` is what a motor driver reports: the finite difference of successive
+quantised encoder readings, low-pass filtered. All randomness comes from one seeded generator.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from bipedbc.params import SENSING, SIM, SensingParams
+
+SENSING_CONDITIONS = ("realistic", "ideal")
+
+
+@dataclass
+class Measurement:
+    """What the robot's computer receives each tick."""
+
+    imu_angle: float
+    """Trunk tilt about y from the IMU's orientation estimate (rad)."""
+    gyro: float
+    """Angular rate about y (rad/s)."""
+    q: np.ndarray
+    """Six joint angles (rad), JOINT_NAMES order."""
+    qd: np.ndarray
+    """Six joint velocities (rad/s)."""
+
+
+class SensorModel:
+    """Turns simulator ground truth into a :class:`Measurement`, with one tick of latency if realistic."""
+
+    def __init__(self, condition: str = "realistic", seed: int = 0, params: SensingParams = SENSING):
+        if condition not in SENSING_CONDITIONS:
+            raise ValueError(f"sensing must be one of {SENSING_CONDITIONS}, not {condition!r}")
+        self.condition = condition
+        self.p = params
+        self.rng = np.random.default_rng(seed)
+        realistic = condition == "realistic"
+        self.realistic = realistic
+        p = params
+        self.encoder_quantum = 2 * np.pi / (p.encoder_counts_per_rev * 6.0)
+        self.encoder_offset = self.rng.normal(0.0, p.encoder_offset_std, 6) if realistic else np.zeros(6)
+        self.angle_bias = float(self.rng.normal(0.0, p.imu_angle_bias_std)) if realistic else 0.0
+        self.gyro_bias = float(self.rng.normal(0.0, p.gyro_bias_std)) if realistic else 0.0
+        self.alpha = 1.0 - np.exp(-2 * np.pi * p.velocity_filter_hz * SIM.control_period)
+        self._q_prev: np.ndarray | None = None
+        self._qd_filt = np.zeros(6)
+        self._queue: deque[Measurement] = deque()
+        self.latency = p.latency_ticks if realistic else 0
+        self._i = self._CHUNK
+
+    _CHUNK = 4096
+
+    def _draw(self) -> None:
+        """Draw the white noise of the next _CHUNK samples at once (same stream for a given seed)."""
+        p, rng = self.p, self.rng
+        self._offset_noise = rng.normal(0.0, p.encoder_noise_std, (self._CHUNK, 6)) + self.encoder_offset
+        self._gyro_noise = rng.normal(0.0, p.gyro_noise_std, self._CHUNK).tolist()
+        self._angle_noise = (rng.normal(0.0, p.imu_angle_noise_std, self._CHUNK) + self.angle_bias).tolist()
+        self._i = 0
+
+    def _sample(self, angle: float, rate: float, q: np.ndarray, qd: np.ndarray) -> Measurement:
+        if not self.realistic:
+            return Measurement(float(angle), float(rate), q.copy(), qd.copy())
+        if self._i >= self._CHUNK:
+            self._draw()
+        i = self._i
+        self._i += 1
+        dq = self.encoder_quantum
+        q_meas = np.round((q + self._offset_noise[i]) * (1.0 / dq)) * dq
+        if self._q_prev is not None:
+            self._qd_filt += self.alpha * ((q_meas - self._q_prev) * (1.0 / SIM.control_period) - self._qd_filt)
+        self._q_prev = q_meas
+        gq = self.p.gyro_quantum
+        gyro = round((rate + self.gyro_bias + self._gyro_noise[i]) / gq) * gq
+        return Measurement(angle + self._angle_noise[i], gyro, q_meas, self._qd_filt.copy())
+
+    def measure(self, angle: float, rate: float, q: np.ndarray, qd: np.ndarray) -> Measurement:
+        """Sample the sensors now and return the measurement the controller gets this tick (the one
+        sampled ``latency`` ticks ago; at start-up the first sample is repeated)."""
+        m = self._sample(angle, rate, q, qd)
+        if self.latency == 0:
+            return m
+        if not self._queue:
+            for _ in range(self.latency):
+                self._queue.append(m)
+        self._queue.append(m)
+        return self._queue.popleft()

@@ -1,0 +1,56 @@
+"""Balance-loss criteria on hand-made readings."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bipedbc.evaluation.balance import BalanceMonitor
+
+FEET = np.array([[-0.09, 0.0, 0.015], [0.09, 0.0, 0.015]])
+
+
+def feet(lz=0.015, rz=0.015, lx=-0.09, rx=0.09):
+    return (lx, lz, rx, rz)
+
+
+def test_no_loss_when_still():
+    m = BalanceMonitor(FEET, (0.0, 0.0))
+    for k in range(10):
+        m.update(k * 0.01, feet(), (0.0, 0.0), 0.0, 0.0, (29.0, 29.0))
+    assert m.summary()["balance_lost"] is False
+
+
+def test_contact_loss_slip_tilt_and_dcm():
+    m = BalanceMonitor(FEET, (0.0, 0.0))
+    m.update(0.1, feet(lz=0.019), (0.0, 0.0), 0.0, 0.0, (0.0, 58.0))
+    m.update(0.2, feet(lz=0.021), (0.0, 0.0), 0.0, 0.0, (0.0, 58.0))
+    s = m.summary()
+    assert s["loss_reason"] == "contact_loss" and s["loss_time"] == 0.2
+    m2 = BalanceMonitor(FEET, (0.0, 0.0))
+    m2.update(0.1, feet(rx=0.093), (0.0, 0.0), 0.0, 0.0, (29.0, 29.0))
+    assert m2.summary()["foot_slip"] and not m2.summary()["balance_lost"]
+    m3 = BalanceMonitor(FEET, (0.0, 0.0))
+    m3.update(0.1, feet(), (0.0, 0.0), 0.095, 0.0, (29.0, 29.0))
+    assert m3.summary()["loss_reason"] == "dcm_outside_support"
+    m4 = BalanceMonitor(FEET, (0.0, 0.0))
+    m4.update(0.1, feet(), (0.0, 0.0), 0.0, np.radians(21), (29.0, 29.0))
+    assert m4.summary()["loss_reason"] == "trunk_tilt"
+
+
+def test_rolling_ball_is_not_slip():
+    m = BalanceMonitor(FEET, (0.0, 0.0))
+    # centre moved 3 mm by rolling 0.2 rad: r * roll = 0.015 * 0.2 = 3 mm
+    m.update(0.1, feet(rx=0.093), (0.0, 0.2), 0.0, 0.0, (29.0, 29.0))
+    assert not m.summary()["foot_slip"]
+
+
+def test_unloaded_foot_is_reported_not_lost():
+    m = BalanceMonitor(FEET, (0.0, 0.0))
+    for k in range(20):
+        load = 0.1 if 5 <= k < 12 else 20.0
+        m.update(k * 0.01, feet(), (0.0, 0.0), 0.0, 0.0, (load, 40.0))
+    s = m.summary()
+    assert not s["balance_lost"]
+    assert len(s["unloaded_intervals"]) == 1
+    iv = s["unloaded_intervals"][0]
+    assert iv["foot"] == "left" and abs(iv["duration_s"] - 0.07) < 1e-9

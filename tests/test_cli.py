@@ -1,0 +1,77 @@
+"""The command line as a user meets it: real subprocesses, real files."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+
+def bipedbc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "bipedbc.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_help_lists_commands_and_units():
+    r = bipedbc("--help")
+    assert r.returncode == 0
+    for cmd in ("simulate", "limit", "view", "demo", "tune-frc", "build-model"):
+        assert cmd in r.stdout
+    r = bipedbc("simulate", "--help")
+    assert r.returncode == 0 and "(s)" in r.stdout and "N" in r.stdout
+
+
+def test_simulate_writes_summary_timeseries_and_figure(tmp_path):
+    out = tmp_path / "ep"
+    r = bipedbc("simulate", "--controller", "frc", "--push", "square:amp=10,width=0.1,start=0.5",
+                "--duration", "1.5", "--seed", "0", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("balance_lost", "loss_reason", "loss_time", "foot_slip", "slip_time", "max_trunk_angle_deg",
+                "sensing"):
+        assert key in s
+    assert s["balance_lost"] is False and s["sensing"] == "realistic"
+    data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    assert len(data) == int(round(1.5 / 0.0018))
+    assert np.max(data["push_fx"]) == 10.0
+    assert (out / "episode.png").stat().st_size > 10_000
+
+
+def test_simulate_reports_a_huge_push_as_loss_and_still_exits_0(tmp_path):
+    r = bipedbc("simulate", "--push", "square:amp=300,width=0.18,start=0.5", "--duration", "2",
+                "--sensing", "ideal", "--out", str(tmp_path), "--no-figure")
+    assert r.returncode == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["balance_lost"] and s["loss_time"] > 0.5 and s["sensing"] == "ideal"
+
+
+def test_malformed_push_is_one_line_exit_2(tmp_path):
+    r = bipedbc("simulate", "--push", "square:amp=oops,width=0.1", "--out", str(tmp_path))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "'amp'" in lines[0]
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_limit_json():
+    r = bipedbc("limit", "--push", "square:amp=1,width=0.1", "--json")
+    assert r.returncode == 0
+    d = json.loads(r.stdout)
+    assert abs(d["reference_limit_N"] - d["closed_form_square_N"]) < 0.05
+    assert d["assumptions"]
+
+
+def test_build_model_check():
+    r = bipedbc("build-model", "--check")
+    assert r.returncode == 0, r.stderr
+
+
+def test_video_without_gl_or_encoder_is_a_clear_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "view", "--duration", "0.1", "--video",
+                        str(tmp_path / "a.mp4")], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "MUJOCO_GL": "nonexistent-backend", "DISPLAY": ""})
+    assert r.returncode != 0
+    assert len(r.stderr.strip().splitlines()) == 1 and "error" in r.stderr
