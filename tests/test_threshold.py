@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from bipedbc.evaluation.threshold import first_failing_amplitude, linear_scan, push_outcome
+from bipedbc.evaluation.threshold import failed, first_failing_amplitude, linear_scan, push_outcome
 from bipedbc.sim.pushes import parse_push
 
 
@@ -20,7 +20,7 @@ def test_bisection_equals_linear_scan_in_the_simulator():
 
     def fails(a: int) -> bool:
         calls.append(a)
-        return push_outcome("frc", push.scaled(float(a)), "ideal", 0)["contact_loss_time"] is not None
+        return failed(push_outcome("frc", push.scaled(float(a)), "ideal", 0))
 
     fast = first_failing_amplitude(fails, start=8, max_amp=60)
     n_fast = len(calls)

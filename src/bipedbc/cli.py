@@ -87,6 +87,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--push", action="append", type=push_arg, required=True, metavar="SPEC", help=PUSH_HELP)
     p.add_argument("--json", action="store_true", help="print JSON only")
 
+    p = sub.add_parser("threshold", help="first amplitudes (1 N grid) with foot slip and with loss of foot contact",
+                       description="For each push shape, raise the amplitude on a 1 N grid (bracketing and "
+                                   "bisection, same answer as the paper's linear scan) until a foot loses contact; "
+                                   "report that amplitude, the first with foot slip, and both as fractions of the "
+                                   "push's reference limit. The spec's own amplitude is ignored.")
+    p.add_argument("--controller", default="frc", choices=CONTROLLERS, help="Default: frc")
+    p.add_argument("--push", action="append", type=push_arg, required=True, metavar="SPEC", help=PUSH_HELP)
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--seed", type=int, default=0, help="sensor seed. Default: 0")
+    p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
+    p.add_argument("--json", action="store_true", help="print JSON only")
+
     p = sub.add_parser("demo", help="the main job for now: push-recovery demo with frc and frc_i",
                        description="Runs frc and frc_i against a moderate square push, a ramp-and-hold force "
                                    "and a huge push, writes every episode's files under OUT and prints a "
@@ -166,6 +178,35 @@ def cmd_limit(args) -> int:
     return 0
 
 
+def cmd_threshold(args) -> int:
+    from bipedbc.evaluation.limit import reference_limit
+    from bipedbc.evaluation.threshold import contact_and_slip_thresholds
+    from bipedbc.sim.pushes import format_push
+
+    results = []
+    for push in args.push:
+        limit = reference_limit(push)["reference_limit_N"]
+        r = contact_and_slip_thresholds(args.controller, push, args.sensing, args.seed,
+                                        start=max(2, int(0.75 * limit)), model_dir=args.model)
+        frac = {k.replace("_N", "_fraction_of_limit"): (v / limit if v is not None else None)
+                for k, v in r.items() if k.endswith("_N")}
+        results.append({"controller": args.controller, "push_shape": format_push(push.scaled(1.0)),
+                        "sensing": args.sensing, "seed": args.seed, "reference_limit_N": limit, **r, **frac})
+        if not args.json:
+            x = results[-1]
+
+            def show(v, f):
+                return "none" if v is None else f"{v} N ({f:.0%} of limit)"
+
+            print(f"{args.controller} {x['push_shape']} ({args.sensing}): contact loss at "
+                  f"{show(x['contact_loss_N'], x['contact_loss_fraction_of_limit'])}, foot slip at "
+                  f"{show(x['foot_slip_N'], x['foot_slip_fraction_of_limit'])}; limit {limit:.1f} N",
+                  flush=True)
+    if args.json:
+        print(json.dumps(results if len(results) > 1 else results[0], indent=2))
+    return 0
+
+
 def cmd_build_model(args) -> int:
     from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
 
@@ -199,6 +240,7 @@ COMMANDS = {
     "simulate": cmd_simulate,
     "view": cmd_view,
     "limit": cmd_limit,
+    "threshold": cmd_threshold,
     "build-model": cmd_build_model,
     "demo": cmd_demo,
     "tune-frc": cmd_tune_frc,

@@ -160,9 +160,9 @@ class FRCGains:
     calmness constraint); edit only by re-running it.
     """
 
-    kp: tuple[float, float, float] = (900.0, 2500.0, 120.0)
+    kp: tuple[float, float, float] = (1282.0, 4581.0, 24.35)
     """Stiffness on [CoM x (N/m), CoM z (N/m), trunk angle (N·m/rad)]."""
-    kd: tuple[float, float, float] = (90.0, 120.0, 8.0)
+    kd: tuple[float, float, float] = (104.6, 241.5, 1.718)
     """Damping on [CoM x (N·s/m), CoM z (N·s/m), trunk angle (N·m·s/rad)]."""
     ki_x: float = 0.0
     """Integral gain on CoM x (N/(m·s)); 0 for ``frc``, set in FRC_I_GAINS for ``frc_i``."""
@@ -171,7 +171,8 @@ class FRCGains:
 
 
 FRC_GAINS = FRCGains()
-"""Gains of ``frc`` (PD)."""
+"""Gains of ``frc`` (PD): ``bipedbc tune-frc --controller frc`` (120 trials, seed 0), best trial 90:
+mean 0.852 of the reference limit on the tuning pushes, standing torque jitter 0.245 N·m."""
 
 FRC_I_GAINS = FRCGains(ki_x=4000.0)
 """Gains of ``frc_i`` (PD + integral action on the CoM x position)."""

@@ -18,14 +18,24 @@ from bipedbc.sim.pushes import Push
 RECOVERY_TIME = 1.5
 """Time simulated after a push ends to see whether the robot recovers (s)."""
 
+FAILURE_EVENTS = ("contact_loss", "trunk_tilt")
+"""What ends a threshold episode as a failure: a foot lifts off (the paper's criterion), or the robot
+topples with its feet still down (trunk beyond 20 degrees, the legs folding under it). Without the
+second, a fall that keeps both feet on the ground would count as survived."""
+
 
 def push_outcome(controller: str | Callable, push: Push, sensing: str = "realistic", seed: int = 0,
                  model_dir=None) -> dict:
-    """Run the push once; stop at loss of foot contact. Returns the episode summary."""
+    """Run the push once; stop at the first failure event. Returns the episode summary."""
     ctl = controller() if callable(controller) else controller
     ep = run_episode(ctl, [push], duration=push.end + RECOVERY_TIME, seed=seed, sensing=sensing, record=False,
-                     stop_after_loss=0.0, stop_on=("contact_loss",), model_dir=model_dir)
+                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS, model_dir=model_dir)
     return ep.summary
+
+
+def failed(summary: dict) -> bool:
+    """A foot lost contact or the robot toppled (see FAILURE_EVENTS)."""
+    return any(summary[f"{e}_time"] is not None for e in FAILURE_EVENTS)
 
 
 def linear_scan(fails: Callable[[int], bool], max_amp: int) -> int | None:
@@ -66,7 +76,8 @@ def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_am
 
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
                                 seed: int = 0, start: int = 8, max_amp: int = 2000, model_dir=None) -> dict:
-    """First amplitudes (N, 1 N grid) with loss of foot contact and with foot slip for ``push``'s shape."""
+    """First amplitudes (N, 1 N grid) with loss of foot contact (or a fall) and with foot slip for
+    ``push``'s shape."""
     outcomes: dict[int, dict] = {}
 
     def run(a: int) -> dict:
@@ -74,7 +85,7 @@ def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing:
             outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir)
         return outcomes[a]
 
-    contact = first_failing_amplitude(lambda a: run(a)["contact_loss_time"] is not None, start, max_amp)
+    contact = first_failing_amplitude(lambda a: failed(run(a)), start, max_amp)
     slip_bound = contact if contact is not None else max_amp
     slip = first_failing_amplitude(lambda a: run(a)["foot_slip"], max(1, min(start, slip_bound)), slip_bound)
     return {"contact_loss_N": contact, "foot_slip_N": slip, "episodes": len(outcomes)}

@@ -26,7 +26,7 @@ import numpy as np
 from bipedbc.control.frc import FRCController
 from bipedbc.evaluation.episode import run_episode
 from bipedbc.evaluation.limit import reference_limit
-from bipedbc.evaluation.threshold import first_failing_amplitude, push_outcome
+from bipedbc.evaluation.threshold import failed, first_failing_amplitude, push_outcome
 from bipedbc.params import FRC_GAINS, FRC_I_GAINS, FRCGains
 from bipedbc.robot.mjcf import JOINT_NAMES
 from bipedbc.sim.pushes import parse_push
@@ -85,8 +85,8 @@ def _threshold_job(job: tuple) -> float:
     limit = reference_limit(push)["reference_limit_N"]
     start = max(2, int(0.75 * limit))
     first = first_failing_amplitude(
-        lambda a: push_outcome(lambda: FRCController(gains, name), push.scaled(float(a)), sensing, seed)[
-            "contact_loss_time"] is not None, start=start, max_amp=int(3 * limit) + 10)
+        lambda a: failed(push_outcome(lambda: FRCController(gains, name), push.scaled(float(a)), sensing, seed)),
+        start=start, max_amp=int(3 * limit) + 10)
     survived = (first - 1) if first is not None else int(3 * limit) + 10
     return survived / limit
 
