@@ -160,9 +160,9 @@ class FRCGains:
     calmness constraint); edit only by re-running it.
     """
 
-    kp: tuple[float, float, float] = (1282.0, 4581.0, 24.35)
+    kp: tuple[float, float, float] = (1141.0, 1830.0, 62.62)
     """Stiffness on [CoM x (N/m), CoM z (N/m), trunk angle (N·m/rad)]."""
-    kd: tuple[float, float, float] = (104.6, 241.5, 1.718)
+    kd: tuple[float, float, float] = (108.9, 40.35, 6.033)
     """Damping on [CoM x (N·s/m), CoM z (N·s/m), trunk angle (N·m·s/rad)]."""
     ki_x: float = 0.0
     """Integral gain on CoM x (N/(m·s)); 0 for ``frc``, set in FRC_I_GAINS for ``frc_i``."""
@@ -171,11 +171,13 @@ class FRCGains:
 
 
 FRC_GAINS = FRCGains()
-"""Gains of ``frc`` (PD): ``bipedbc tune-frc --controller frc`` (120 trials, seed 0), best trial 90:
-mean 0.852 of the reference limit on the tuning pushes, standing torque jitter 0.245 N·m."""
+"""Gains of ``frc`` (PD): ``bipedbc tune-frc --controller frc`` (120 trials, seed 0), best trial 78:
+mean 0.813 of the reference limit on the tuning pushes, standing torque jitter 0.249 N·m."""
 
-FRC_I_GAINS = FRCGains(ki_x=4000.0)
-"""Gains of ``frc_i`` (PD + integral action on the CoM x position)."""
+FRC_I_GAINS = FRCGains(kp=(564.9, 4955.0, 48.51), kd=(100.7, 83.49, 3.853), ki_x=4187.0)
+"""Gains of ``frc_i`` (PD + integral action on the CoM x position): ``bipedbc tune-frc --controller
+frc_i`` (120 trials, seed 0), best trial 31: mean 0.815 of the reference limit on the tuning pushes,
+standing torque jitter 0.216 N·m."""
 
 
 @dataclass(frozen=True)

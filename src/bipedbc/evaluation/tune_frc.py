@@ -7,9 +7,10 @@ The FRC baseline is only as fair as its gains, so they are searched, not guessed
   limit (``bipedbc limit``); ``realistic`` sensing;
 - constraint (calmness a real robot imposes): standing still for 3 s under sensor noise, the
   standard deviation of every joint torque stays below ``JITTER_BOUND`` (N·m);
-- search: Optuna's TPE sampler over log-uniform gain ranges, the gains currently in params.py
-  enqueued as the first trial (so tuning never reports worse than what it replaces); SQLite storage,
-  so an interrupted search resumes where it stopped and several workers can share one study.
+- search: Optuna's TPE sampler (seeded) over log-uniform gain ranges, a documented hand-chosen start
+  (``START_GAINS``) enqueued as the first trial, so the same command reproduces the same gains;
+  SQLite storage, so an interrupted search resumes where it stopped and several workers can share one
+  study.
 
 The best feasible gains are written to ``OUT/<controller>_best.json`` together with a snippet for
 ``params.py`` (the one place the gains live).
@@ -46,6 +47,10 @@ JITTER_BOUND = 0.25
 """Calmness constraint: max over joints of the torque standard deviation while standing still under
 ``realistic`` sensing (N·m): 1.5 % of peak and 3.6 % of continuous torque. Estimate of what a small
 robot tolerates without audible chatter and needless heating."""
+
+START_GAINS = FRCGains(kp=(900.0, 2500.0, 120.0), kd=(90.0, 120.0, 8.0), ki_x=4000.0)
+"""First trial of every search: hand-chosen gains (CoM x at about 2 Hz, critically damped; stiff height;
+trunk at about 9 Hz). Fixed here, not read from params.py, so a rerun reproduces the study."""
 
 SPACE = {
     "kp_x": (100.0, 5000.0), "kd_x": (5.0, 300.0),
@@ -113,7 +118,7 @@ def run_tuning(args) -> dict:
     )
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not done:
-        study.enqueue_trial(params_from(base, integral))
+        study.enqueue_trial(params_from(START_GAINS, integral))
     remaining = max(0, args.trials - len(done))
     print(f"study {study.study_name} in {storage}: {len(done)} trials done, {remaining} to go "
           f"({len(TUNING_PUSHES)} tuning pushes each, jitter bound {JITTER_BOUND} N·m)")
