@@ -15,8 +15,8 @@ from bipedbc.evaluation.limit import reference_limit
 from bipedbc.sim.pushes import parse_push
 
 DEMO_PUSHES = {
-    "moderate_square": "square:amp=10,width=0.1,start=1.0",
-    "ramp_and_hold": "ramp:peak=10,rise=1.0,hold=2.0,start=1.0",
+    "moderate_square": "square:amp=15,width=0.1,start=1.0",
+    "ramp_and_hold": "ramp:peak=11,rise=1.0,hold=2.0,start=1.0",
     "huge_square": "square:amp=300,width=0.18,start=1.0",
 }
 DEMO_CONTROLLERS = ("frc", "frc_i")
