@@ -75,3 +75,23 @@ def test_video_without_gl_or_encoder_is_a_clear_error(tmp_path):
                        env={**os.environ, "MUJOCO_GL": "nonexistent-backend", "DISPLAY": ""})
     assert r.returncode != 0
     assert len(r.stderr.strip().splitlines()) == 1 and "error" in r.stderr
+
+
+def test_simulate_teleop_writes_the_human_signals_and_replays_them(tmp_path):
+    out = tmp_path / "tele"
+    r = bipedbc("simulate", "--controller", "teleop", "--push", "square:amp=10,width=0.1,start=0.3",
+                "--duration", "1.0", "--out", str(out), "--no-figure")
+    assert r.returncode == 0, r.stderr
+    data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    for col in ("W_H_x", "W_H_z", "W_H_y", "xi_H_x", "human_com_x", "human_cop_x", "bfi_force_x"):
+        assert col in data.dtype.names
+    # the recorded operator signals are a valid replay file for the same pipeline
+    rec = tmp_path / "operator.csv"
+    cols = ["t", "W_H_x", "W_H_z", "W_H_y", "xi_H_x", "xi_H_z", "xi_H_y"]
+    np.savetxt(rec, np.column_stack([data[c] for c in cols]), delimiter=",", header=",".join(cols), comments="")
+    r = bipedbc("simulate", "--controller", "teleop", "--operator", str(rec), "--duration", "1.0",
+                "--out", str(tmp_path / "replay"), "--no-figure")
+    assert r.returncode == 0, r.stderr
+    r = bipedbc("simulate", "--controller", "teleop", "--operator", str(tmp_path / "missing.csv"),
+                "--duration", "0.5", "--out", str(tmp_path / "x"))
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1 and "does not exist" in r.stderr

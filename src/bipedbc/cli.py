@@ -46,8 +46,9 @@ def positive_float(text: str) -> float:
 
 def _episode_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="frc", choices=CONTROLLERS,
-                   help="balance controller: frc (PD to the fixed upright reference) or frc_i (with integral "
-                        "action on CoM x). Default: frc")
+                   help="balance controller: frc (PD to the fixed upright reference), frc_i (with integral "
+                        "action on CoM x) or teleop (an operator through the Balance Feedback Interface, "
+                        "equation 4). Default: frc")
     p.add_argument("--push", action="append", type=push_arg, default=[], metavar="SPEC", help=PUSH_HELP)
     p.add_argument("--duration", type=positive_float, default=4.0, help="episode length (s). Default: 4")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and biases. Default: 0")
@@ -55,6 +56,9 @@ def _episode_options(p: argparse.ArgumentParser) -> None:
                    help="sensor condition: realistic (noise, bias, quantisation, 1-tick latency) or ideal. "
                         "Default: realistic")
     p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
+    p.add_argument("--operator", default="human", metavar="human|FILE",
+                   help="operator of --controller teleop: 'human' (the synthetic human, seeded by --seed) or "
+                        "a recorded operator to replay (CSV/HDF5, schema in docs/teleop.md). Default: human")
     p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4",
                    help="also render the episode offscreen to this MP4 (needs MUJOCO_GL=egl or osmesa)")
 
@@ -132,7 +136,7 @@ def cmd_simulate(args) -> int:
     from bipedbc.evaluation.episode import run_episode
 
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
-                     stop_after_loss=None if args.full else 0.5, model_dir=args.model)
+                     stop_after_loss=None if args.full else 0.5, model_dir=args.model, operator=args.operator)
     ep.write(args.out, figure=not args.no_figure)
     s = ep.summary
     verdict = (f"balance LOST: {s['loss_reason']} at {s['loss_time']:.3f} s" if s["balance_lost"]
@@ -153,7 +157,7 @@ def cmd_view(args) -> int:
     from bipedbc.viz.render import render_video, view_episode
 
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
-                     stop_after_loss=0.5, model_dir=args.model)
+                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator)
     if args.video:
         render_video(ep, args.video)
         print(f"wrote {args.video}")

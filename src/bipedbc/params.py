@@ -237,12 +237,122 @@ class LimitParams:
     """Time simulated after the push ends to see that the pendulum comes back (s)."""
 
 
+@dataclass(frozen=True)
+class HumanParams:
+    """The synthetic operator standing on the BFI force plate (frontal plane).
+
+    Body figures: the paper's operator (88 kg, 1.85 m); segment-derived values from Winter,
+    *Biomechanics and Motor Control of Human Movement* (4th ed., 2009, table 4.1). Control figures:
+    Peterka, J Neurophysiol 88 (2002) (delayed PD balance control, 100-200 ms loop delay); Loram & Lakie,
+    J Physiol 545 (2002) (intrinsic ankle stiffness ~91 % of the gravitational load stiffness m g h);
+    Horak & Nashner, J Neurophysiol 55 (1986) and Maki & McIlroy (1997) (pre-programmed, context-
+    dependent postural reactions: an experienced person leans into an expected sustained force)."""
+
+    mass: float = 88.0
+    """Operator mass (kg). The paper."""
+    height: float = 1.85
+    """Operator stature (m). The paper."""
+    com_height_ratio: float = 0.553
+    """Whole-body CoM height as a fraction of stature. Winter (2009): ~0.55-0.57; gives h_H = 1.023 m."""
+    foot_distance: float = 0.30
+    """Distance between the centres of the two feet on the force plate, the paper's d_H (m). Estimate:
+    feet under the hips (Winter's hip width 0.191 H = 0.35 m, less a foot width)."""
+    radius_of_gyration_ratio: float = 0.20
+    """Whole-body radius of gyration about the frontal (antero-posterior) axis through the CoM, as a
+    fraction of stature. Estimate from Winter's segment table (sum of segment inertias and parallel-axis
+    terms): 0.37 m, I_H = 12.1 kg·m^2."""
+    friction: float = 0.8
+    """Shoe-plate friction coefficient. Estimate."""
+    delay: float = 0.15
+    """Neural feedback loop delay (s). Peterka (2002): 100-200 ms; the paper's 'human reaction'."""
+    delay_spread: float = 0.02
+    """Trial-to-trial spread (1 sigma) of the delay (s). Estimate."""
+    intrinsic_stiffness: float = 0.91
+    """Instant (muscle short-range) stiffness, in units of m g h per rad, acting on the change of the
+    CoM since the state the delayed neural loop last saw. Loram & Lakie (2002): ~91 % of m g h."""
+    intrinsic_damping: float = 0.05
+    """Instant damping in units of m g h * s per rad. Estimate (intrinsic damping is weak)."""
+    dcm_gain: float = 1.5
+    """Delayed neural law on the extrapolated CoM (the DCM; Hof, Gazendam & Sinke, J Biomech 38 (2005);
+    Hof, Hum Mov Sci 27 (2008)): the CoP is put k beyond the delayed DCM's error, p = xi_d + k (xi_d -
+    xi_ref), which makes the DCM converge at omega k. k = 1.5: ~4.6 rad/s, stable with a 150 ms delay.
+    Estimate."""
+    lean_gain: float = 0.9
+    """Pre-programmed reaction: the CoM reference moves against the perceived push by lean_gain *
+    F h / (m g), i.e. 90 % of the lean that keeps the feet evenly loaded. Estimate."""
+    lean_gain_spread: float = 0.1
+    """Trial-to-trial spread (1 sigma) of lean_gain. Estimate."""
+    lean_anticipation: float = 0.5
+    """The lean follows the perceived force extrapolated this far ahead (s), F + T dF/dt: a building
+    force is met by leaning early (anticipatory postural adjustment). Estimate."""
+    lean_time_constant: float = 0.30
+    """Low-pass time constant of the perceived force that drives the lean (s): sustained forces are
+    leaned into, brief impacts barely (context dependence). Estimate."""
+    resist_time_constant: float = 0.05
+    """Low-pass time constant of the perceived force that the operator's CoP answers directly (s): the
+    pre-programmed part of the reaction puts the CoP where it balances the felt force, p += F h/(m g).
+    Estimate."""
+    lean_margin: float = 0.08
+    """How close to the edge of its support the operator lets its CoM lean (m): enough margin to catch
+    the lean if the force suddenly disappears, within one reaction time (with 0.04 and 0.06 m the
+    robot fell when a held force was released). Estimate."""
+    reflex_delay: float = 0.06
+    """Latency of the automatic postural response to the felt force, the path that sets p_ff (s).
+    Nashner (1977) and Horak & Nashner (1986): automatic postural responses start 90-100 ms after a
+    perturbation; long-latency responses of the arms, which feel the BFI, from ~50 ms. Estimate 60 ms."""
+    height_stiffness: float = 20000.0
+    """Vertical leg stiffness while standing (N/m). Estimate."""
+    height_damping: float = 2000.0
+    """Vertical leg damping (N·s/m). Estimate."""
+    trunk_stiffness: float = 400.0
+    """Trunk-angle (hip strategy) stiffness about the CoM (N·m/rad). Estimate."""
+    trunk_damping: float = 80.0
+    """Trunk-angle damping (N·m·s/rad). Estimate."""
+    cop_noise: float = 0.002
+    """Motor noise: white noise on the commanded CoP (m, 1 sigma per 1.8 ms sample). Estimate."""
+    sway_noise: float = 0.003
+    """Motor noise: slow sway of the CoM reference (m, 1 sigma, 0.5 Hz low-pass). Estimate
+    (quiet-standing sway of a few mm)."""
+
+    @property
+    def com_height(self) -> float:
+        return self.com_height_ratio * self.height
+
+    @property
+    def inertia(self) -> float:
+        return self.mass * (self.radius_of_gyration_ratio * self.height) ** 2
+
+
+@dataclass(frozen=True)
+class TeleopParams:
+    """The Balance Feedback Interface loop (figure 4, equation 4)."""
+
+    K: tuple[float, float, float] = (200.0, 700.0, 300.0)
+    """DCM coupling gains [K_x, K_z, K_y] of equation 4 (N, N, N·m). The paper starts from
+    [40, 80, 30], tuned by trial and error for its robot and operator. Here they are raised so that the
+    robot's own DCM feedback, K * gamma, is about as stiff as the tuned FRC's (K_x gamma_x = 1111 N/m,
+    K_z gamma_z = 1750 N/m, K_y gamma_y = 62 N·m/rad): a human's 150 ms reaction cannot catch a 100 ms
+    pulse, so the robot-side term must. With the paper's K the robot lost a 20 N, 100 ms pulse (the
+    trunk toppled past 20 deg) that FRC survives."""
+    velocity_feedback: float = 0.0
+    """Gain of the BFI force on the relative velocity of the height-normalised CoMs (N·s; Ramos & Kim's
+    form). Set to 0: with the observer's external-force term already in the feedback, 150 N·s made the
+    coupled human-robot loop sway +-2 cm while standing (ideal sensing)."""
+    rate_feedback: float = 0.0
+    """Gain of the BFI moment on the relative trunk rates (N·m·s/rad); 0 for the same reason."""
+    external_force_filter_hz: float = 4.0
+    """Bandwidth of the momentum observer that estimates the robot's external force and moment (Hz).
+    Estimate (rejects sensor noise; time constant 40 ms)."""
+
+
 ROBOT = RobotParams()
 SIM = SimParams()
 JOINT_TORQUE = JointTorqueParams()
 SENSING = SensingParams()
 THRESHOLDS = BalanceThresholds()
 LIMIT = LimitParams()
+HUMAN = HumanParams()
+TELEOP = TeleopParams()
 
 DCM_TIME_CONSTANT = (ROBOT.com_height / GRAVITY) ** 0.5
 """sqrt(h/g) of equation 3 with h the robot's nominal CoM height (s)."""

@@ -49,6 +49,11 @@ class BalanceController:
         """Extra entries for the episode summary (e.g. fallback counts of a learned controller)."""
         return {}
 
+    def log_signals(self) -> dict[str, float]:
+        """Extra named signals of this tick for the time series (e.g. the operator's under teleop);
+        the same names every tick."""
+        return {}
+
     def step(self, meas: Measurement) -> np.ndarray:
         est = self.estimator.update(meas)
         w = self.wrench(est)

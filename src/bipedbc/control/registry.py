@@ -6,12 +6,29 @@ from pathlib import Path
 
 from bipedbc.control.frc import BalanceController, make_frc
 
-CONTROLLERS = ("frc", "frc_i")
+CONTROLLERS = ("frc", "frc_i", "teleop")
 """Names accepted by :func:`make_controller`."""
 
 
-def make_controller(name: str, model_dir: str | Path | None = None) -> BalanceController:
-    """A fresh controller instance. ``model_dir`` is for learned controllers (later issues)."""
+def make_operator(spec: str | None, seed: int = 0):
+    """``None`` or 'human': the synthetic human (seeded); anything else: a recording to replay."""
+    if spec in (None, "human"):
+        from bipedbc.teleop.human import SyntheticHuman
+
+        return SyntheticHuman(seed=seed)
+    from bipedbc.teleop.operator import ReplayOperator
+
+    return ReplayOperator(spec)
+
+
+def make_controller(name: str, model_dir: str | Path | None = None, seed: int = 0,
+                    operator: str | None = None) -> BalanceController:
+    """A fresh controller instance. ``seed`` seeds a synthetic operator's variation; ``operator``
+    selects it ('human' or the path of a recording); ``model_dir`` is for learned controllers."""
     if name in ("frc", "frc_i"):
         return make_frc(name)
+    if name == "teleop":
+        from bipedbc.teleop.bfi import TeleopController
+
+        return TeleopController(make_operator(operator, seed))
     raise ValueError(f"unknown controller {name!r} (choose from {', '.join(CONTROLLERS)})")

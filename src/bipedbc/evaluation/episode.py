@@ -47,8 +47,9 @@ class Episode:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
         if self.log:
-            data = np.column_stack([self.log[c] for c in COLUMNS])
-            np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(COLUMNS), comments="",
+            names = list(self.log)
+            data = np.column_stack([self.log[c] for c in names])
+            np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(names), comments="",
                        fmt="%.7g")
             if figure:
                 from bipedbc.viz.episode_plot import plot_episode
@@ -66,10 +67,12 @@ def run_episode(
     stop_after_loss: float | None = 0.5,
     stop_on: tuple[str, ...] = ("contact_loss", "dcm_outside_support", "trunk_tilt"),
     model_dir: str | Path | None = None,
+    operator: str | None = None,
 ) -> Episode:
     """Simulate ``duration`` seconds. The episode ends ``stop_after_loss`` s after the first event in
     ``stop_on`` (None: never early). ``record`` keeps the per-tick time series."""
-    ctl = make_controller(controller, model_dir=model_dir) if isinstance(controller, str) else controller
+    ctl = (make_controller(controller, model_dir=model_dir, seed=seed, operator=operator)
+           if isinstance(controller, str) else controller)
     ctl.reset()
     sim = Simulator(pushes, duration)
     sensors = SensorModel(sensing, seed=seed)
@@ -77,6 +80,8 @@ def run_episode(
     n = sim.n_ticks
     rows = np.zeros((n, len(COLUMNS))) if record else None
     qpos = np.zeros((n, sim.model.nq)) if record else None
+    extra_names: list[str] = []
+    extra = None
     stop_tick = n
     t0 = time.perf_counter()
     k = 0
@@ -96,6 +101,11 @@ def run_episode(
             rows[k, 23:27] = ctl.last_grf
             rows[k, 27:31] = grf[:, [0, 2]].ravel()
             rows[k, 37:41] = feet[:, [0, 2]].ravel()
+            signals = ctl.log_signals()
+            if extra is None:
+                extra_names = list(signals)
+                extra = np.zeros((n, len(extra_names)))
+            extra[k] = [signals[c] for c in extra_names]
         sim.step(tau)
         if record:
             rows[k, 1] = sim.push_force_now
@@ -124,4 +134,6 @@ def run_episode(
     }
     summary.update(ctl.episode_stats())
     log = {c: rows[:k, i] for i, c in enumerate(COLUMNS)} if record else {}
+    if record and extra_names:
+        log.update({c: extra[:k, i] for i, c in enumerate(extra_names)})
     return Episode(summary, log, qpos[:k] if record else None)

@@ -1,0 +1,135 @@
+"""The Balance Feedback Interface: equations 2 and 4, the synthetic human, the replay operator and
+the teleoperated robot in the simulator."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from bipedbc.evaluation.episode import run_episode
+from bipedbc.params import HUMAN, SIM
+from bipedbc.robot.model import load_model
+from bipedbc.sim.pushes import parse_push
+from bipedbc.teleop.bfi import TeleopController
+from bipedbc.teleop.human import SyntheticHuman
+from bipedbc.teleop.operator import REPLAY_COLUMNS, BFIFeedback, ReplayOperator
+from bipedbc.teleop.scaling import ScaleFactors, moment_at_com, robot_inertia
+
+
+def test_scale_factors_follow_equation_4():
+    sf = ScaleFactors.from_bodies(m_h=80.0, d_h=0.4, h_h=1.0, i_h=10.0, m_r=5.0, d_r=0.2, h_r=0.5, i_r=0.1)
+    np.testing.assert_allclose(sf.alpha, [5 * 0.2 * 1.0 / (80 * 0.4 * 0.5), 5 / 80, 5 * 0.2 / (80 * 0.4)])
+    np.testing.assert_allclose(sf.beta, [1 / 0.4, 1 / 1.0, 10.0 / (80 * 0.4 * 1.0)])
+    np.testing.assert_allclose(sf.gamma, [1 / 0.2, 1 / 0.5, 0.1 / (5 * 0.2 * 0.5)])
+
+
+def test_equation_2_hand_computed():
+    # F_z = 800 N at a CoP 0.05 m right of a CoM 1.0 m high, F_x = 20 N:
+    # M = -800 * (0.05 - 0) - 20 * 1.0 = -60 N·m
+    assert moment_at_com(20.0, 800.0, 0.05, 0.0, 1.0) == pytest.approx(-60.0)
+    # a GRF through the CoM has no moment about it
+    assert moment_at_com(800.0 * 0.1 / 1.0, 800.0, -0.1, 0.0, 1.0) == pytest.approx(0.0)
+
+
+def test_robot_inertia_matches_mujoco():
+    robot = load_model("planar", with_scene=False)
+    m = robot.model
+    d = mujoco.MjData(m)
+    robot.reset(d)
+    c = d.subtree_com[robot.trunk_body]
+    inertia = 0.0
+    for b in range(1, m.nbody):
+        R = d.ximat[b].reshape(3, 3)
+        r = d.xipos[b] - c
+        inertia += (R @ np.diag(m.body_inertia[b]) @ R.T)[1, 1] + m.body_mass[b] * (r[0] ** 2 + r[2] ** 2)
+    assert robot_inertia() == pytest.approx(inertia, rel=1e-6)
+
+
+def _run_human(force, seconds, seed=0):
+    h = SyntheticHuman(seed=seed)
+    h.reset()
+    xs, cops = [], []
+    for k in range(int(seconds / SIM.control_period)):
+        h.step(BFIFeedback(force_x=force(k * SIM.control_period)))
+        xs.append(h.x)
+        cops.append(h.cop)
+    return h, np.array(xs), np.array(cops)
+
+
+def test_human_stands_quietly_and_varies_by_seed():
+    a, xa, _ = _run_human(lambda t: 0.0, 5.0, seed=1)
+    b, xb, _ = _run_human(lambda t: 0.0, 5.0, seed=1)
+    c, xc, _ = _run_human(lambda t: 0.0, 5.0, seed=2)
+    np.testing.assert_array_equal(xa, xb)
+    assert not np.array_equal(xa, xc) and a.delay != c.delay
+    assert 0.0005 < np.std(xa) < 0.01  # quiet standing sways millimetres, not centimetres
+
+
+def test_human_leans_into_a_sustained_push_and_keeps_the_cop_on_its_feet():
+    def ramp(t):
+        return 100.0 * min(max(t - 0.5, 0.0), 1.0)
+
+    h, x, cop = _run_human(ramp, 4.0)
+    lean_max = HUMAN.foot_distance / 2 - HUMAN.lean_margin
+    assert x[-1] < -0.5 * lean_max  # leaned against the push, not back to upright
+    assert np.all(np.abs(cop) <= HUMAN.foot_distance / 2 + 1e-12)
+    assert abs(h.fx + 100.0) < 10.0  # its feet resist the felt force
+
+
+def test_replay_operator_round_trip(tmp_path):
+    h = SyntheticHuman(seed=3)
+    rows = []
+    out = h.reset()
+    for k in range(200):
+        rows.append([k * SIM.control_period, *out.wrench, *out.dcm])
+        out = h.step(BFIFeedback(force_x=30.0 if k > 50 else 0.0))
+    path = tmp_path / "op.csv"
+    np.savetxt(path, np.array(rows), delimiter=",", header=",".join(REPLAY_COLUMNS), comments="")
+    rep = ReplayOperator(path)
+    first = rep.reset()
+    np.testing.assert_allclose(first.wrench, rows[0][1:4])
+    for k in range(1, 200):
+        o = rep.step(BFIFeedback())
+        np.testing.assert_allclose(o.wrench, rows[k][1:4], rtol=1e-6)
+        np.testing.assert_allclose(o.dcm, rows[k][4:7], rtol=1e-6, atol=1e-12)
+
+
+def test_replay_operator_rejects_bad_recordings(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,W_H_x\n0,1\n0.0018,2\n")
+    with pytest.raises(ValueError, match="lacks column"):
+        ReplayOperator(bad)
+    rows = np.zeros((5, 7))
+    rows[:, 0] = np.arange(5) * 0.01
+    wrong = tmp_path / "wrong.csv"
+    np.savetxt(wrong, rows, delimiter=",", header=",".join(REPLAY_COLUMNS), comments="")
+    with pytest.raises(ValueError, match="ms apart"):
+        ReplayOperator(wrong)
+    with pytest.raises(ValueError, match="does not exist"):
+        ReplayOperator(tmp_path / "none.csv")
+
+
+def test_teleoperated_robot_stands_and_survives_a_moderate_push():
+    ep = run_episode("teleop", [parse_push("square:amp=15,width=0.1,start=1.0")], duration=3.0, seed=0)
+    s = ep.summary
+    assert not s["balance_lost"] and s["max_trunk_angle_deg"] < 10
+    assert "W_H_x" in ep.log and "human_com_x" in ep.log and "xi_ref_x" in ep.log
+    # equation 4: W_D = W_ref + K (xi_ref - gamma xi_R), checked on the logged signals
+    ctl = TeleopController(SyntheticHuman())
+    k = 1000
+    xi_r = np.array([ep.log["est_dcm_x"][k], ep.log["est_dcm_z"][k], ep.log["est_dcm_y"][k]])
+    w_ref = np.array([ep.log[f"W_ref_{a}"][k] for a in "xzy"])
+    xi_ref = np.array([ep.log[f"xi_ref_{a}"][k] for a in "xzy"])
+    w_d = np.array([ep.log["wrench_fx"][k], ep.log["wrench_fz"][k], ep.log["wrench_my"][k]])
+    np.testing.assert_allclose(w_d, w_ref + ctl.K * (xi_ref - ctl.gamma * xi_r), rtol=1e-5, atol=1e-6)
+
+
+def test_teleop_leans_into_a_ramp_where_frc_gives_way():
+    push = [parse_push("ramp:peak=10,rise=1.0,hold=1.5,start=0.5")]
+    tele = run_episode("teleop", push, duration=3.0, seed=0)
+    frc = run_episode("frc", push, duration=3.0, seed=0)
+    k = int(2.8 / SIM.control_period)
+    assert not tele.summary["balance_lost"]
+    assert tele.log["true_com_x"][k] < -0.02  # leaned against the push
+    assert frc.log["true_com_x"][k] > 0.0  # a fixed reference gives way to it
