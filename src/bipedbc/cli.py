@@ -111,6 +111,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
     p.add_argument("--seed", type=int, default=0, help="Default: 0")
 
+    p = sub.add_parser("collect", help="collect teleoperated demonstrations into an HDF5 dataset",
+                       description="Episodes of random pushes (random amplitude and direction, each after the "
+                                   "robot recovered from the last) balanced by the synthetic operator through "
+                                   "the BFI; acquisition halts at balance loss and only the part before the "
+                                   "losing push is kept. Written episode by episode (an interrupted file is "
+                                   "valid); --resume continues it. Layout in docs/dataset.md.")
+    p.add_argument("--episodes", type=int, required=True, help="number of episodes in the finished file")
+    p.add_argument("--out", type=Path, required=True, help="dataset file (.h5); refused if it exists without --resume")
+    p.add_argument("--seed", type=int, default=0, help="dataset seed (pushes, operator variation, noise). Default: 0")
+    p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
+    p.add_argument("--pushes", choices=("paper", "mixed"), default="mixed",
+                   help="paper: 180 ms square waves at the CoM; mixed: squares 50-600 ms, series, ramp-and-hold, "
+                        "irregular pushes at random trunk points. Default: mixed")
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted file")
+
+    p = sub.add_parser("teleop-report", help="thresholds of frc, frc_i and teleop vs the reference limit; jerk",
+                       description="Largest amplitude survived (1 N grid, no loss of foot contact, no topple) by "
+                                   "frc, frc_i and teleop for square pulses of 100, 180, 500 ms and ramp-and-hold "
+                                   "forces with 0.5, 1, 2 s rises, next to the reference limit; and the jerk "
+                                   "costs on a 100 ms pulse at 80 %% of frc's threshold. Writes OUT/teleop_report.json "
+                                   "and .md.")
+    p.add_argument("--out", type=Path, default=Path("runs/teleop_report"), help="Default: runs/teleop_report")
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--seed", type=int, default=0, help="Default: 0")
+    p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
+
+    p = sub.add_parser("dataset", help="inspect or validate a demonstration dataset")
+    dsub = p.add_subparsers(dest="dataset_command", required=True, parser_class=Parser)
+    q = dsub.add_parser("info", help="episodes, samples, duration, per-column statistics, splits")
+    q.add_argument("file", type=Path)
+    q.add_argument("--json", action="store_true", help="print JSON only")
+    q = dsub.add_parser("validate", help="check shapes, NaN/inf, sample period, units and splits; exit 1 if bad")
+    q.add_argument("file", type=Path)
+
     p = sub.add_parser("build-model", help="regenerate (or --check) the MJCF files from params.py")
     p.add_argument("--check", action="store_true", help="exit 1 if the committed XML differs from params.py")
 
@@ -211,6 +246,52 @@ def cmd_threshold(args) -> int:
     return 0
 
 
+def cmd_collect(args) -> int:
+    from bipedbc.data.collect import collect
+
+    if args.episodes < 1:
+        raise CliError("--episodes must be at least 1", code=2)
+    stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume)
+    if stats["interrupted"]:
+        print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
+              "rerun the same command with --resume to continue", file=sys.stderr)
+        return 130
+    print(f"wrote {args.out}: {stats['episodes']} episodes ({stats['samples']} new samples, "
+          f"{stats['losses']} new episodes ended in a loss)")
+    return 0
+
+
+def cmd_teleop_report(args) -> int:
+    from bipedbc.evaluation.teleop_report import run_report
+
+    run_report(args.out, args.sensing, args.seed, args.workers)
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    from bipedbc.data.dataset import info, validate
+
+    if args.dataset_command == "info":
+        d = info(args.file)
+        if args.json:
+            print(json.dumps(d, indent=2))
+            return 0
+        print(f"{d['file']}: {d['episodes']} episodes, {d['samples']} samples, {d['duration_s']:.1f} s at "
+              f"{d['sample_period_s'] * 1000:.1f} ms; pushes {d['pushes']}, seed {d['seed']}; "
+              f"{d['episodes_ending_in_loss']} episodes ended in a loss (truncated)")
+        print("splits: " + ", ".join(f"{k} {v}" for k, v in d["splits"].items()))
+        for key, st in d["columns"].items():
+            mean = ", ".join(f"{v:.4g}" for v in st["mean"])
+            std = ", ".join(f"{v:.4g}" for v in st["std"])
+            print(f"  {key:<15} mean [{mean}]  std [{std}]")
+        return 0
+    problems = validate(args.file)
+    if problems:
+        raise CliError(f"{args.file}: {len(problems)} problem(s): " + "; ".join(problems[:5]))
+    print(f"{args.file}: valid")
+    return 0
+
+
 def cmd_build_model(args) -> int:
     from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
 
@@ -246,6 +327,9 @@ COMMANDS = {
     "limit": cmd_limit,
     "threshold": cmd_threshold,
     "build-model": cmd_build_model,
+    "collect": cmd_collect,
+    "dataset": cmd_dataset,
+    "teleop-report": cmd_teleop_report,
     "demo": cmd_demo,
     "tune-frc": cmd_tune_frc,
 }

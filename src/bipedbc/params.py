@@ -292,10 +292,10 @@ class HumanParams:
     """Low-pass time constant of the perceived force that the operator's CoP answers directly (s): the
     pre-programmed part of the reaction puts the CoP where it balances the felt force, p += F h/(m g).
     Estimate."""
-    lean_margin: float = 0.08
+    lean_margin: float = 0.09
     """How close to the edge of its support the operator lets its CoM lean (m): enough margin to catch
-    the lean if the force suddenly disappears, within one reaction time (with 0.04 and 0.06 m the
-    robot fell when a held force was released). Estimate."""
+    the lean if the force suddenly disappears, within one reaction time (with 0.04-0.08 m the robot
+    fell when a held 15 N force was released). Estimate."""
     reflex_delay: float = 0.06
     """Latency of the automatic postural response to the felt force, the path that sets p_ff (s).
     Nashner (1977) and Horak & Nashner (1986): automatic postural responses start 90-100 ms after a

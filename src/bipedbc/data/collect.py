@@ -1,0 +1,126 @@
+"""``bipedbc collect``: teleoperated demonstrations with the synthetic operator, into the dataset.
+
+Episode i (seed s) is fully determined by ``s * 1000003 + i``: its push schedule, the operator's
+trial-to-trial variation and the sensor noise. Data acquisition halts at balance loss (the three
+conditions of section 2.3.1) and only the successful part is kept: the samples before the start of
+the push that led to the loss. Episodes run in a process pool and are written in index order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import signal
+from pathlib import Path
+
+import numpy as np
+
+from bipedbc.control.estimator import FEATURE_NAMES
+from bipedbc.data.dataset import DatasetWriter
+from bipedbc.data.schedule import episode_schedule
+from bipedbc.evaluation.episode import run_episode
+from bipedbc.params import HUMAN, ROBOT, SIM, TELEOP
+from bipedbc.sim.pushes import format_push
+from bipedbc.teleop.scaling import scale_factors
+
+
+def episode_seed(seed: int, index: int) -> int:
+    return seed * 1_000_003 + index
+
+
+def collect_episode(job: tuple[int, int, str, str]) -> tuple[int, dict, dict]:
+    """Run one demonstration episode; return (index, arrays, attrs)."""
+    index, seed, pushes_kind, sensing = job
+    s = episode_seed(seed, index)
+    pushes, duration = episode_schedule(s, pushes_kind)
+    ep = run_episode("teleop", pushes, duration, seed=s, sensing=sensing, record=True, stop_after_loss=0.0)
+    log = ep.log
+    t = log["t"]
+    kept_until = float(t[-1]) + SIM.control_period
+    if ep.summary["balance_lost"]:
+        t_loss = ep.summary["loss_time"]
+        kept_until = max([p.start for p in pushes if p.start <= t_loss] or [0.0])
+    n = int(np.searchsorted(t, kept_until - 1e-9))
+
+    def cols(names):
+        return np.column_stack([log[c][:n] for c in names])
+
+    arrays = {
+        "t": t[:n],
+        "robot_features": cols([f"est_{f}" for f in FEATURE_NAMES]),
+        "xi_R": cols(["est_dcm_x", "est_dcm_z", "est_dcm_y"]),
+        "xi_H": cols(["xi_H_x", "xi_H_z", "xi_H_y"]),
+        "W_H": cols(["W_H_x", "W_H_z", "W_H_y"]),
+        "xi_ref": cols(["xi_ref_x", "xi_ref_z", "xi_ref_y"]),
+        "W_ref": cols(["W_ref_x", "W_ref_z", "W_ref_y"]),
+        "W_D": cols(["wrench_fx", "wrench_fz", "wrench_my"]),
+        "F_ext": log["push_fx"][:n],
+    }
+    attrs = {
+        "seed": s, "pushes": [format_push(p) for p in pushes], "balance_lost": bool(ep.summary["balance_lost"]),
+        "loss_reason": ep.summary["loss_reason"], "loss_time_s": ep.summary["loss_time"],
+        "kept_until_s": kept_until, "num_samples": n,
+    }
+    return index, arrays, attrs
+
+
+def dataset_header(seed: int, pushes_kind: str, sensing: str) -> dict:
+    sf = scale_factors()
+    return {
+        "seed": seed, "pushes": pushes_kind, "sensing": sensing, "operator": "synthetic human",
+        "sample_period_s": SIM.control_period, "feature_names": list(FEATURE_NAMES),
+        "robot": dataclasses.asdict(ROBOT), "human": dataclasses.asdict(HUMAN), "teleop": dataclasses.asdict(TELEOP),
+        "alpha": sf.alpha.tolist(), "beta": sf.beta.tolist(), "gamma": sf.gamma.tolist(), "K": list(TELEOP.K),
+    }
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the main process, which stops the pool and closes the file."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
+            workers: int = 2, resume: bool = False, progress: bool = True) -> dict:
+    from tqdm import tqdm
+
+    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing), resume=resume)
+    done = writer.done()
+    todo = [i for i in range(episodes) if i not in done]
+    jobs = [(i, seed, pushes_kind, sensing) for i in todo]
+    stats = {"episodes": len(done), "samples": 0, "losses": 0}
+    bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
+    pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint) if workers > 1 and len(jobs) > 1 else None
+    interrupted = False
+    # Ctrl-C while an episode is being written waits for the write to finish, so the file stays valid
+    state = {"writing": False, "stop": False}
+
+    def on_sigint(signum, frame):
+        if state["writing"]:
+            state["stop"] = True
+        else:
+            raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        results = pool.imap(collect_episode, jobs) if pool else map(collect_episode, jobs)
+        for index, arrays, attrs in results:
+            state["writing"] = True
+            writer.write_episode(index, arrays, attrs)
+            state["writing"] = False
+            stats["episodes"] += 1
+            stats["samples"] += attrs["num_samples"]
+            stats["losses"] += int(attrs["balance_lost"])
+            bar.update(1)
+            bar.set_postfix(samples=stats["samples"], losses=stats["losses"])
+            if state["stop"]:
+                raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if pool is not None:
+            pool.terminate()
+        bar.close()
+        writer.close()
+    stats["interrupted"] = interrupted
+    return stats

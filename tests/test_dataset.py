@@ -1,0 +1,98 @@
+"""Demonstration collection and the dataset file: determinism, interruption and resume, validation."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from bipedbc.data.collect import collect
+from bipedbc.data.dataset import DatasetError, info, open_dataset, validate
+from bipedbc.data.schedule import episode_schedule
+
+
+def test_schedule_is_seeded_and_spaced():
+    a, da = episode_schedule(5, "mixed")
+    b, db = episode_schedule(5, "mixed")
+    assert a == b and da == db
+    for p, q in zip(a, a[1:], strict=False):
+        assert q.start >= p.end + 1.99  # each push after the robot recovered from the last
+    paper, _ = episode_schedule(5, "paper")
+    assert all(p.kind == "square" and p.width == 0.18 and p.point is None for p in paper)
+    assert len({np.sign(p.amplitude) for s in range(10) for p in episode_schedule(s, "paper")[0]}) == 2
+
+
+def test_collect_writes_a_valid_deterministic_file(tmp_path):
+    a = tmp_path / "a.h5"
+    b = tmp_path / "b.h5"
+    collect(a, 3, seed=1, workers=1, progress=False)
+    collect(b, 3, seed=1, workers=2, progress=False)
+    assert validate(a) == [] and validate(b) == []
+    d = info(a)
+    assert d["episodes"] == 3 and d["samples"] > 1000
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        for name in fa["data"]:
+            for key in ("robot_features", "W_ref", "xi_ref", "F_ext"):
+                np.testing.assert_array_equal(fa["data"][name][key][()], fb["data"][name][key][()])
+        g = fa["data"]["ep_000000"]
+        # the targets are the scaled operator signals (equation 4's alpha and beta)
+        alpha = np.array(json.loads(fa.attrs["alpha"]))
+        np.testing.assert_allclose(g["W_ref"][()], g["W_H"][()] * alpha, rtol=1e-9)
+    with pytest.raises(DatasetError, match="exists"):
+        collect(a, 3, seed=1, workers=1, progress=False)
+
+
+def test_interrupted_collection_keeps_finished_episodes_and_resumes(tmp_path):
+    out = tmp_path / "demo.h5"
+    cmd = [sys.executable, "-m", "bipedbc.cli", "collect", "--episodes", "40", "--out", str(out), "--seed", "2",
+           "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert validate(out) == []
+    kept = info(out)["episodes"]
+    assert 1 <= kept < 40
+    r = subprocess.run(cmd[:5] + [str(kept + 2)] + cmd[6:] + ["--resume"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert info(out)["episodes"] == kept + 2 and validate(out) == []
+    # the resumed episodes are the ones an uninterrupted collection would have written
+    ref = tmp_path / "ref.h5"
+    collect(ref, kept + 2, seed=2, workers=1, progress=False)
+    with h5py.File(out) as fo, h5py.File(ref) as fr:
+        last = f"ep_{kept + 1:06d}"
+        np.testing.assert_array_equal(fo["data"][last]["W_ref"][()], fr["data"][last]["W_ref"][()])
+
+
+def test_corrupt_truncated_and_foreign_files_are_rejected(tmp_path):
+    good = tmp_path / "good.h5"
+    collect(good, 1, seed=0, workers=1, progress=False)
+    truncated = tmp_path / "trunc.h5"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(DatasetError):
+        validate(truncated)
+    foreign = tmp_path / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f.create_dataset("x", data=[1, 2, 3])
+    with pytest.raises(DatasetError, match="not a bipedbc"):
+        open_dataset(foreign)
+    nan = tmp_path / "nan.h5"
+    nan.write_bytes(good.read_bytes())
+    with h5py.File(nan, "a") as f:
+        f["data"]["ep_000000"]["W_ref"][5, 0] = np.nan
+    assert any("NaN" in p for p in validate(nan))
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "dataset", "validate", str(nan)], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "dataset", "info", str(truncated)], capture_output=True,
+                       text=True, timeout=60, env={**os.environ})
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
