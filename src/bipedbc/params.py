@@ -334,6 +334,11 @@ class TeleopParams:
     K_z gamma_z = 1750 N/m, K_y gamma_y = 62 N·m/rad): a human's 150 ms reaction cannot catch a 100 ms
     pulse, so the robot-side term must. With the paper's K the robot lost a 20 N, 100 ms pulse (the
     trunk toppled past 20 deg) that FRC survives."""
+    dcm_filter_hz: float = 40.0
+    """Cut-off of a first-order low-pass on the robot DCM xi_R used in equation 4's K term (Hz; 0 =
+    off). With the stiff K above, the unfiltered DCM's sensor noise made the standing joint-torque
+    jitter 0.49 N·m, twice the calmness bound the FRC baselines are tuned under (0.25 N·m); at 40 Hz it
+    is 0.235 N·m and the 100 ms-pulse and 1 s-ramp thresholds are unchanged (20 Hz cost 1 N)."""
     velocity_feedback: float = 0.0
     """Gain of the BFI force on the relative velocity of the height-normalised CoMs (N·s; Ramos & Kim's
     form). Set to 0: with the observer's external-force term already in the feedback, 150 N·s made the

@@ -12,10 +12,12 @@ import json
 import multiprocessing as mp
 from pathlib import Path
 
+from bipedbc.evaluation.calmness import standing_torque_jitter
 from bipedbc.evaluation.episode import run_episode
 from bipedbc.evaluation.jerk import jerk_costs
 from bipedbc.evaluation.limit import reference_limit
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds
+from bipedbc.evaluation.tune_frc import JITTER_BOUND
 from bipedbc.sim.pushes import format_push, parse_push
 
 PUSHES = (
@@ -41,6 +43,10 @@ def _jerk(job):
                         "max_trunk_angle_deg": ep.summary["max_trunk_angle_deg"]}
 
 
+def _jitter(controller: str) -> tuple[str, float]:
+    return controller, standing_torque_jitter(controller)
+
+
 def run_report(out: Path, sensing: str = "realistic", seed: int = 0, workers: int = 2) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(c, p, sensing, seed) for p in PUSHES for c in CONTROLLERS]
@@ -58,8 +64,10 @@ def run_report(out: Path, sensing: str = "realistic", seed: int = 0, workers: in
         frc_100 = next(r for r in rows if r["controller"] == "frc" and "width=0.1," in r["push_shape"] + ",")
         amp = round(0.8 * frc_100["first_failing_N"])
         jerk = dict(pool.map(_jerk, [(c, amp, sensing, seed) for c in CONTROLLERS]))
+        jitter = dict(pool.map(_jitter, CONTROLLERS))
     result = {"sensing": sensing, "seed": seed, "thresholds": rows,
-              "jerk_100ms": {"amplitude_N": amp, "by_controller": jerk}}
+              "jerk_100ms": {"amplitude_N": amp, "by_controller": jerk},
+              "standing_torque_jitter_Nm": jitter, "jitter_bound_Nm": JITTER_BOUND}
     (out / "teleop_report.json").write_text(json.dumps(result, indent=2) + "\n")
     lines = ["| push | limit | frc | frc_i | teleop |", "|---|---|---|---|---|"]
     for spec in PUSHES:
@@ -74,6 +82,8 @@ def run_report(out: Path, sensing: str = "realistic", seed: int = 0, workers: in
     lines.append(f"Angular jerk cost J_A on a 100 ms pulse of {amp} N (80 % of frc's threshold): "
                  + ", ".join(f"{c} {jerk[c]['J_A']:.3g}" for c in CONTROLLERS)
                  + "; linear J_L: " + ", ".join(f"{c} {jerk[c]['J_L']:.3g}" for c in CONTROLLERS) + ".")
+    lines.append("Standing joint-torque jitter (N·m, bound for the tuned baselines "
+                 f"{JITTER_BOUND}): " + ", ".join(f"{c} {jitter[c]:.3f}" for c in CONTROLLERS) + ".")
     (out / "teleop_report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return result

@@ -25,11 +25,10 @@ import time
 import numpy as np
 
 from bipedbc.control.frc import FRCController
-from bipedbc.evaluation.episode import run_episode
+from bipedbc.evaluation.calmness import standing_torque_jitter
 from bipedbc.evaluation.limit import reference_limit
 from bipedbc.evaluation.threshold import failed, first_failing_amplitude, push_outcome
 from bipedbc.params import FRC_GAINS, FRC_I_GAINS, FRCGains
-from bipedbc.robot.mjcf import JOINT_NAMES
 from bipedbc.sim.pushes import parse_push
 
 TUNING_PUSHES = (
@@ -74,13 +73,8 @@ def params_from(g: FRCGains, integral: bool) -> dict:
 
 
 def torque_jitter(gains: FRCGains, name: str, seed: int = 1) -> float:
-    """Max over joints of the joint-torque standard deviation while standing 3 s (last 2 s), N·m."""
-    ep = run_episode(FRCController(gains, name), [], duration=3.0, seed=seed, sensing="realistic",
-                     stop_after_loss=0.0)
-    if ep.summary["balance_lost"]:
-        return float("inf")
-    k0 = int(round(1.0 / 0.0018))
-    return float(max(np.std(ep.log[f"tau_{n}"][k0:]) for n in JOINT_NAMES))
+    """Standing joint-torque jitter of FRC with ``gains`` (N·m), see :mod:`calmness`."""
+    return standing_torque_jitter(FRCController(gains, name), seed=seed)
 
 
 def _threshold_job(job: tuple) -> float:

@@ -76,9 +76,12 @@ class TeleopController(BalanceController):
         self.K = np.asarray(params.K, dtype=float)
         self.ext = ExternalWrenchEstimator(params)
         self.h_r, self.h_h = ROBOT.com_height, HUMAN.com_height
+        hz = params.dcm_filter_hz
+        self._dcm_a = 1.0 - math.exp(-2 * math.pi * hz * SIM.control_period) if hz > 0 else 1.0
         self.reset()
 
     def reset(self) -> None:
+        self._xi_f = None
         self.ext.reset()
         self.out: OperatorOutput = self.operator.reset()
         self.produced = np.zeros(3)
@@ -96,6 +99,11 @@ class TeleopController(BalanceController):
         out = self.operator.step(fb)
         self.out = out
         xi_r = f[6:9]
+        if self._dcm_a < 1.0:
+            if self._xi_f is None:
+                self._xi_f = xi_r.copy()
+            self._xi_f += self._dcm_a * (xi_r - self._xi_f)
+            xi_r = self._xi_f
         w_ref = self.alpha * out.wrench
         xi_ref = self.beta * out.dcm
         w = w_ref + self.K * (xi_ref - self.gamma * xi_r)
