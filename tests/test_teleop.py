@@ -118,7 +118,9 @@ def test_teleoperated_robot_stands_and_survives_a_moderate_push():
     # equation 4: W_D = W_ref + K (xi_ref - gamma xi_R), checked on the logged signals
     ctl = TeleopController(SyntheticHuman())
     k = 1000
-    xi_r = np.array([ep.log["est_dcm_x"][k], ep.log["est_dcm_z"][k], ep.log["est_dcm_y"][k]])
+    xi_r = np.array([ep.log[f"xi_R_used_{a}"][k] for a in "xzy"])  # the estimated DCM, low-passed at 40 Hz
+    xi_est = np.array([ep.log["est_dcm_x"][k], ep.log["est_dcm_z"][k], ep.log["est_dcm_y"][k]])
+    np.testing.assert_allclose(xi_r, xi_est, atol=0.01)
     w_ref = np.array([ep.log[f"W_ref_{a}"][k] for a in "xzy"])
     xi_ref = np.array([ep.log[f"xi_ref_{a}"][k] for a in "xzy"])
     w_d = np.array([ep.log["wrench_fx"][k], ep.log["wrench_fz"][k], ep.log["wrench_my"][k]])

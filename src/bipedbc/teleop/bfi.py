@@ -31,7 +31,8 @@ from bipedbc.teleop.operator import BFIFeedback, Operator, OperatorOutput
 from bipedbc.teleop.scaling import robot_inertia, scale_factors
 
 TELEOP_SIGNALS = ("W_H_x", "W_H_z", "W_H_y", "xi_H_x", "xi_H_z", "xi_H_y", "xi_ref_x", "xi_ref_z", "xi_ref_y",
-                  "W_ref_x", "W_ref_z", "W_ref_y", "F_ext_est", "M_ext_est")
+                  "W_ref_x", "W_ref_z", "W_ref_y", "xi_R_used_x", "xi_R_used_z", "xi_R_used_y", "F_ext_est",
+                  "M_ext_est")
 
 
 class ExternalWrenchEstimator:
@@ -113,6 +114,7 @@ class TeleopController(BalanceController):
             s[f"xi_H_{ax}"] = float(out.dcm[i])
             s[f"xi_ref_{ax}"] = float(xi_ref[i])
             s[f"W_ref_{ax}"] = float(w_ref[i])
+            s[f"xi_R_used_{ax}"] = float(xi_r[i])
         s["F_ext_est"], s["M_ext_est"] = f_ext, m_ext
         s.update(out.signals)
         return w
