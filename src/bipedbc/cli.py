@@ -146,6 +146,28 @@ def build_parser() -> argparse.ArgumentParser:
     q = dsub.add_parser("validate", help="check shapes, NaN/inf, sample period, units and splits; exit 1 if bad")
     q.add_argument("file", type=Path)
 
+    p = sub.add_parser("train", help="train DCM Net and/or W Net on a demonstration dataset",
+                       description="Supervised training on 9 x 100 windows of estimated robot features; targets "
+                                   "xi_ref (DCM Net) and W_ref (W Net). Defaults: the paper's simulator models for "
+                                   "mlp, its robot models for cnn_mlp. A checkpoint per epoch; --resume continues.")
+    p.add_argument("--data", type=Path, required=True, help="dataset file from bipedbc collect")
+    p.add_argument("--net", choices=("dcm", "w", "both"), required=True, help="which network(s); both: OUT/dcm, OUT/w")
+    p.add_argument("--arch", choices=("mlp", "cnn_mlp", "lstm_mlp"), default="mlp", help="Default: mlp")
+    p.add_argument("--config", default=None,
+                   help="JSON file or inline JSON {'arch': {...}, 'train': {...}} overriding the defaults")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (overrides the config)")
+    p.add_argument("--seed", type=int, default=None, help="training seed (overrides the config)")
+    p.add_argument("--out", type=Path, required=True, help="model directory")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
+    p.add_argument("--threads", type=int, default=2, help="PyTorch threads. Default: 2")
+
+    p = sub.add_parser("export", help="export trained nets to ONNX (DIR/model.onnx) and check parity",
+                       description="Writes model.onnx (raw 100 x 9 feature window in, physical target out; the "
+                                   "normaliser is inside the graph) for each model directory and checks it "
+                                   "against PyTorch on random windows of the training range.")
+    p.add_argument("models", type=Path, nargs="+",
+                   help="model directories (a directory holding dcm/ and w/ also works)")
+
     p = sub.add_parser("build-model", help="regenerate (or --check) the MJCF files from params.py")
     p.add_argument("--check", action="store_true", help="exit 1 if the committed XML differs from params.py")
 
@@ -292,6 +314,53 @@ def cmd_dataset(args) -> int:
     return 0
 
 
+def _model_dirs(paths) -> list[Path]:
+    out = []
+    for p in paths:
+        if (p / "model.json").exists():
+            out.append(p)
+        else:
+            subs = [p / n for n in ("dcm", "w") if (p / n / "model.json").exists()]
+            if not subs:
+                raise CliError(f"{p}: no saved model here (model.json) nor in {p}/dcm, {p}/w")
+            out.extend(subs)
+    return out
+
+
+def cmd_train(args) -> int:
+    import torch
+
+    from bipedbc.learning.config import ArchConfig, TrainConfig, default_for, load_config_arg, to_dict
+    from bipedbc.learning.train import train
+
+    torch.set_num_threads(max(1, args.threads))
+    override = load_config_arg(args.config)
+    nets = ("dcm", "w") if args.net == "both" else (args.net,)
+    for net in nets:
+        arch, cfg = default_for(net, args.arch)
+        arch = ArchConfig.from_dict({**to_dict(arch), **override.get("arch", {})})
+        t = {**to_dict(cfg), **override.get("train", {})}
+        if args.epochs is not None:
+            t["epochs"] = args.epochs
+        if args.seed is not None:
+            t["seed"] = args.seed
+        cfg = TrainConfig.from_dict(t)
+        out = args.out / net if args.net == "both" else args.out
+        r = train(args.data, net, arch, cfg, out, resume=args.resume)
+        print(f"{net}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}; "
+              f"saved in {out}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from bipedbc.learning.onnx_check import export_and_check
+
+    for d in _model_dirs(args.models):
+        r = export_and_check(d)
+        print(f"{d}: wrote {r['onnx']}, max |ONNX - PyTorch| = {r['max_abs_diff']:.2e} on {r['windows']} windows")
+    return 0
+
+
 def cmd_build_model(args) -> int:
     from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
 
@@ -327,6 +396,8 @@ COMMANDS = {
     "limit": cmd_limit,
     "threshold": cmd_threshold,
     "build-model": cmd_build_model,
+    "train": cmd_train,
+    "export": cmd_export,
     "collect": cmd_collect,
     "dataset": cmd_dataset,
     "teleop-report": cmd_teleop_report,

@@ -1,0 +1,113 @@
+"""Behaviour-cloning networks on a small real dataset: windows, the three architectures, training
+lowers the loss, save/load, mismatch refusal, resume, ONNX parity."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from bipedbc.data.collect import collect
+from bipedbc.learning.artifact import ModelMismatchError, load_net
+from bipedbc.learning.config import ArchConfig, ConvBlock, TrainConfig
+from bipedbc.learning.models import build
+from bipedbc.learning.onnx_check import export_and_check
+from bipedbc.learning.train import TrainingRun, train
+from bipedbc.learning.windows import Normalizer, WindowSet, load_split
+
+SMALL = {
+    "mlp": ArchConfig("mlp", [32, 16], "relu", "linear"),
+    "cnn_mlp": ArchConfig("cnn_mlp", [16], "relu", "tanh", [ConvBlock(2, 8, 5, "relu", 2, "max", True),
+                                                              ConvBlock(1, 8, 3, "tanh", 3, "average", False)]),
+    "lstm_mlp": ArchConfig("lstm_mlp", [16], "tanh", "linear", lstm_layers=2, lstm_units=8),
+}
+FAST = TrainConfig("mse", "adam", 3e-3, 1e-4, 256, epochs=2, patience=5, seed=0, max_train_windows=4000,
+                   max_val_windows=2000)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "demos.h5"
+    collect(path, 4, seed=3, workers=1, progress=False)
+    return path
+
+
+def test_windows_never_cross_episodes_and_pad_with_the_first_state(dataset):
+    split = load_split(dataset, "train", "w")
+    norm = Normalizer.fit(split)
+    ws = WindowSet(split, norm)
+    assert len(ws) == sum(len(x) for x in split.features)
+    first_len = len(split.features[0])
+    x, y = ws.batch(np.array([0, 5, first_len - 1, first_len]))
+    ep0 = norm.x(split.features[0])
+    np.testing.assert_allclose(x[0], np.repeat(ep0[:1], 100, axis=0), rtol=1e-6)  # start: all first state
+    np.testing.assert_allclose(x[1][-6:], ep0[:6], rtol=1e-6)
+    np.testing.assert_allclose(x[2], ep0[first_len - 100:first_len], rtol=1e-6)
+    if len(split.features) > 1:
+        ep1 = norm.x(split.features[1])
+        np.testing.assert_allclose(x[3], np.repeat(ep1[:1], 100, axis=0), rtol=1e-6)  # a new episode starts fresh
+    np.testing.assert_allclose(y[0], norm.y(split.targets[0][0]), rtol=1e-6)
+    assert ws.views.base is not None  # a strided view, not 100 copies
+
+
+@pytest.mark.parametrize("arch", list(SMALL))
+def test_each_architecture_trains_and_lowers_its_loss(dataset, arch, tmp_path):
+    run = TrainingRun(dataset, "w", SMALL[arch], FAST, tmp_path)
+    before, _ = run.evaluate(run.val_set, run.val_idx)
+    run.run(progress=False)
+    after = run.best
+    assert after < before
+    out = build(SMALL[arch])(torch.zeros(3, 100, 9))
+    assert out.shape == (3, 3)
+
+
+def test_save_load_round_trip_and_onnx_parity(dataset, tmp_path):
+    for arch in SMALL:
+        d = tmp_path / arch
+        train(dataset, "dcm", SMALL[arch], FAST, d, progress=False)
+        net = load_net(d)
+        split = load_split(dataset, "train", "dcm")
+        norm = net.norm
+        ws = WindowSet(split, norm)
+        xb, _ = ws.batch(np.arange(0, len(ws), max(1, len(ws) // 64)))
+        raw = xb * norm.x_std + norm.x_mean  # real windows in physical units
+        p1 = net.predict(raw)
+        p2 = load_net(d).predict(raw)
+        np.testing.assert_array_equal(p1, p2)
+        r = export_and_check(d, windows=raw.astype(np.float32))
+        assert r["max_abs_diff"] < 1e-5
+
+
+def test_mismatched_model_is_refused(dataset, tmp_path):
+    train(dataset, "w", SMALL["mlp"], FAST, tmp_path / "m", progress=False)
+    with pytest.raises(ModelMismatchError, match="window"):
+        load_net(tmp_path / "m", window=50)
+    with pytest.raises(ModelMismatchError, match="period"):
+        load_net(tmp_path / "m", control_period=0.002)
+    with pytest.raises(ModelMismatchError, match="features"):
+        load_net(tmp_path / "m", feature_names=("a",) * 9)
+    meta = json.loads((tmp_path / "m" / "model.json").read_text())
+    meta["arch"]["fc_layers"] = [8]
+    (tmp_path / "m" / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ModelMismatchError, match="weights"):
+        load_net(tmp_path / "m")
+    with pytest.raises(ValueError, match="not empty"):
+        train(dataset, "w", SMALL["mlp"], FAST, tmp_path / "m", progress=False)
+
+
+def test_resume_continues_the_same_run(dataset, tmp_path):
+    cfg3 = TrainConfig(**{**FAST.__dict__, "epochs": 3})
+    train(dataset, "w", SMALL["mlp"], cfg3, tmp_path / "straight", progress=False)
+    # an interrupted run: stopped after one epoch (its checkpoint), then resumed to the end
+    cfg1 = TrainConfig(**{**FAST.__dict__, "epochs": 1})
+    train(dataset, "w", SMALL["mlp"], cfg1, tmp_path / "resumed", progress=False)
+    ck = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
+    ck["train"]["epochs"] = 3  # the same run, asked for its full length
+    torch.save(ck, tmp_path / "resumed" / "checkpoint.pt")
+    train(dataset, "w", SMALL["mlp"], cfg3, tmp_path / "resumed", resume=True, progress=False)
+    a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)["model"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
