@@ -30,7 +30,7 @@ FAST = TrainConfig("mse", "adam", 3e-3, 1e-4, 256, epochs=2, patience=5, seed=0,
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     path = tmp_path_factory.mktemp("data") / "demos.h5"
-    collect(path, 4, seed=3, workers=1, progress=False)
+    collect(path, 4, seed=1, workers=1, progress=False)  # seed 1: splits train, valid, test, train
     return path
 
 
@@ -111,3 +111,20 @@ def test_resume_continues_the_same_run(dataset, tmp_path):
     b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)["model"]
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_nets_report_tables_and_figure(dataset, tmp_path):
+    from bipedbc.learning.nets_report import run_nets_report
+
+    dirs = []
+    for net, arch in (("dcm", "mlp"), ("w", "cnn_mlp")):
+        d = tmp_path / f"{net}_{arch}"
+        cfg = TrainConfig(**{**FAST.__dict__, "epochs": 1})
+        train(dataset, net, SMALL[arch], cfg, d, progress=False)
+        dirs.append(d)
+    r = run_nets_report(dataset, dirs, tmp_path / "report")
+    assert len(r["models"]) == 2
+    for row in r["models"]:
+        assert len(row["rmse"]) == 3 and row["onnx_ms"]["median"] > 0 and row["torch_ms"]["p99"] > 0
+    assert (tmp_path / "report" / "predictions.png").stat().st_size > 10_000
+    assert "| dcm | mlp |" in (tmp_path / "report" / "nets_report.md").read_text()

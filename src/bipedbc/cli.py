@@ -161,6 +161,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     p.add_argument("--threads", type=int, default=2, help="PyTorch threads. Default: 2")
 
+    p = sub.add_parser("tune", help="Bayesian hyperparameter search (Optuna TPE, two objectives)",
+                       description="Search table 1's space for one net and structure; objectives: validation "
+                                   "RMSE (normalised) and single-sample inference time (one thread). Pruning of "
+                                   "hopeless trials; the Pareto set and the picked model at the end "
+                                   "(OUT/pareto.json, OUT/best_config.json for bipedbc train --config). Several "
+                                   "workers may run the same command on one --storage; a rerun resumes.")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--net", choices=("dcm", "w"), required=True)
+    p.add_argument("--arch", choices=("mlp", "cnn_mlp", "lstm_mlp"), required=True)
+    p.add_argument("--trials", type=int, default=12, help="trials in the study (budget default: 12, ~10 min)")
+    p.add_argument("--storage", default=None, help="Optuna storage URL. Default: sqlite:///OUT/tune.db")
+    p.add_argument("--study", default=None, help="study name. Default: <net>_<arch>")
+    p.add_argument("--epochs", type=int, default=3, help="epochs per trial. Default: 3")
+    p.add_argument("--windows", type=int, default=40000, help="training windows per epoch. Default: 40000")
+    p.add_argument("--seed", type=int, default=0, help="Default: 0")
+    p.add_argument("--out", type=Path, default=None, help="Default: runs/tune/<net>_<arch>")
+    p.add_argument("--threads", type=int, default=1, help="PyTorch threads per worker. Default: 1")
+
+    p = sub.add_parser("nets-report", help="compare trained nets: test RMSE per axis and inference time",
+                       description="For each model directory: RMSE per axis on the test episodes (physical units "
+                                   "and normalised by the target's std) and single-sample inference time "
+                                   "(median, p99; one thread; PyTorch and ONNX Runtime). Writes "
+                                   "OUT/nets_report.md, .json and predictions.png (figure 9).")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--models", type=Path, nargs="+", required=True, help="model directories (or parents of dcm/, w/)")
+    p.add_argument("--out", type=Path, default=Path("runs/nets_report"), help="Default: runs/nets_report")
+
     p = sub.add_parser("export", help="export trained nets to ONNX (DIR/model.onnx) and check parity",
                        description="Writes model.onnx (raw 100 x 9 feature window in, physical target out; the "
                                    "normaliser is inside the graph) for each model directory and checks it "
@@ -352,6 +379,25 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    import torch
+
+    from bipedbc.learning.tune import run_tune
+
+    torch.set_num_threads(max(1, args.threads))
+    out = args.out or Path("runs/tune") / f"{args.net}_{args.arch}"
+    run_tune(args.data, args.net, args.arch, args.trials, args.storage, args.study, out, args.epochs, args.seed,
+             args.windows)
+    return 0
+
+
+def cmd_nets_report(args) -> int:
+    from bipedbc.learning.nets_report import run_nets_report
+
+    run_nets_report(args.data, _model_dirs(args.models), args.out)
+    return 0
+
+
 def cmd_export(args) -> int:
     from bipedbc.learning.onnx_check import export_and_check
 
@@ -398,6 +444,8 @@ COMMANDS = {
     "build-model": cmd_build_model,
     "train": cmd_train,
     "export": cmd_export,
+    "tune": cmd_tune,
+    "nets-report": cmd_nets_report,
     "collect": cmd_collect,
     "dataset": cmd_dataset,
     "teleop-report": cmd_teleop_report,
