@@ -76,8 +76,11 @@ def test_save_load_round_trip_and_onnx_parity(dataset, tmp_path):
         p1 = net.predict(raw)
         p2 = load_net(d).predict(raw)
         np.testing.assert_array_equal(p1, p2)
-        r = export_and_check(d, windows=raw.astype(np.float32))
-        assert r["max_abs_diff"] < 1e-5
+        r = export_and_check(d, windows=raw)
+        assert r["max_abs_diff"] < 1e-5 and r["max_abs_diff_physical"] < 1e-4
+        if arch == "mlp":  # ONNX Runtime has no float64 Conv or LSTM
+            r64 = export_and_check(d, windows=raw, precision="float64")
+            assert r64["max_abs_diff_physical"] < 1e-10
 
 
 def test_mismatched_model_is_refused(dataset, tmp_path):

@@ -194,6 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "against PyTorch on random windows of the training range.")
     p.add_argument("models", type=Path, nargs="+",
                    help="model directories (a directory holding dcm/ and w/ also works)")
+    p.add_argument("--precision", choices=("float32", "float64"), default="float32",
+                   help="graph precision: float32 (fast, for the robot) or float64 (exact). Default: float32")
 
     p = sub.add_parser("build-model", help="regenerate (or --check) the MJCF files from params.py")
     p.add_argument("--check", action="store_true", help="exit 1 if the committed XML differs from params.py")
@@ -402,8 +404,9 @@ def cmd_export(args) -> int:
     from bipedbc.learning.onnx_check import export_and_check
 
     for d in _model_dirs(args.models):
-        r = export_and_check(d)
-        print(f"{d}: wrote {r['onnx']}, max |ONNX - PyTorch| = {r['max_abs_diff']:.2e} on {r['windows']} windows")
+        r = export_and_check(d, precision=args.precision)
+        print(f"{d}: wrote {r['onnx']} ({r['precision']}), max |ONNX - PyTorch| = {r['max_abs_diff']:.2e} "
+              f"on normalised outputs ({r['max_abs_diff_physical']:.2e} in physical units), {r['windows']} windows")
     return 0
 
 

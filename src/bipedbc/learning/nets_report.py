@@ -49,7 +49,7 @@ def _timing(fn, calls: int = 500) -> tuple[float, float]:
 def evaluate_model(data: Path, model_dir: Path) -> tuple[dict, dict]:
     import torch
 
-    from bipedbc.learning.onnx_check import export_and_check, onnx_session
+    from bipedbc.learning.onnx_check import export_and_check, onnx_input_dtype, onnx_session
 
     net = load_net(model_dir, fingerprint=dataset_fingerprint(data))
     split = load_split(data, "test", net.net)
@@ -70,13 +70,14 @@ def evaluate_model(data: Path, model_dir: Path) -> tuple[dict, dict]:
         export_and_check(model_dir)
     sess = onnx_session(model_dir / "model.onnx")
     x1 = (ws.batch(np.array([len(ws) // 2]))[0] * net.norm.x_std + net.norm.x_mean).astype(np.float32)
+    x1_onnx = x1.astype(onnx_input_dtype(sess))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         xt = torch.from_numpy(net.norm.x(x1).astype(np.float32))
         with torch.no_grad():
             t_torch = _timing(lambda: net.module(xt))
-        t_onnx = _timing(lambda: sess.run(None, {"window": x1}))
+        t_onnx = _timing(lambda: sess.run(None, {"window": x1_onnx}))
     finally:
         torch.set_num_threads(threads)
     first = len(split.features[0])

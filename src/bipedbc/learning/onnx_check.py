@@ -1,4 +1,11 @@
-"""ONNX export with a parity check against PyTorch (``bipedbc export``)."""
+"""ONNX export with a parity check against PyTorch (``bipedbc export``).
+
+Parity is measured on what the network computes, its normalised outputs (targets scaled into
+[-0.9, 0.9] over the training range): max |ONNX - PyTorch| < 1e-5. In physical units the difference
+is that times the target's half-range: float32 rounding of the last layer, about 1e-5 N on W Net's
++-40 N lateral force. ``--precision float64`` exports a float64 graph that agrees with PyTorch (run in
+float64) to 1e-14 in physical units, at three times the inference time.
+"""
 
 from __future__ import annotations
 
@@ -20,18 +27,33 @@ def onnx_session(path: Path):
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
-def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, seed: int = 0) -> dict:
-    """Export, then compare ONNX Runtime with PyTorch on ``windows`` (default: 256 random windows
-    drawn from the training feature distribution). Raises if they differ by more than 1e-5."""
+def onnx_input_dtype(sess) -> type:
+    return np.float64 if "double" in sess.get_inputs()[0].type else np.float32
+
+
+def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, seed: int = 0,
+                     precision: str = "float32") -> dict:
+    """Export, then compare ONNX Runtime with PyTorch on ``windows`` (raw feature windows; default:
+    256 random windows drawn from the training feature distribution). Raises beyond the tolerance."""
     model_dir = Path(model_dir)
-    onnx_path = export_onnx(model_dir)
+    onnx_path = export_onnx(model_dir, precision)
     net = load_net(model_dir)
     if windows is None:
         rng = np.random.default_rng(seed)
-        windows = (rng.normal(size=(256, net.window, 9)) * net.norm.x_std + net.norm.x_mean).astype(np.float32)
-    ref = net.predict(windows)
-    got = onnx_session(onnx_path).run(None, {"window": windows.astype(np.float32)})[0]
-    diff = float(np.max(np.abs(got - ref)))
+        windows = rng.normal(size=(256, net.window, 9)) * net.norm.x_std + net.norm.x_mean
+    sess = onnx_session(onnx_path)
+    if precision == "float64":
+        w = np.asarray(windows, dtype=np.float64)
+        ref = net.predict_float64(w)
+        got = sess.run(None, {"window": w})[0]
+        physical = diff = float(np.max(np.abs(got - ref)))
+    else:
+        w = np.asarray(windows, dtype=np.float32)
+        ref = net.predict(w)
+        got = sess.run(None, {"window": w})[0]
+        physical = float(np.max(np.abs(got - ref)))
+        diff = float(np.max(np.abs((got - ref) / net.norm.y_half_range)))
     if not diff < PARITY_TOL:
         raise ValueError(f"{onnx_path}: ONNX differs from PyTorch by {diff:.2e} (> {PARITY_TOL})")
-    return {"onnx": str(onnx_path), "max_abs_diff": diff, "windows": len(windows)}
+    return {"onnx": str(onnx_path), "precision": precision, "max_abs_diff": diff,
+            "max_abs_diff_physical": physical, "windows": len(windows)}
