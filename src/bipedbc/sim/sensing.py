@@ -52,8 +52,8 @@ class SensorModel:
         self.angle_bias = float(self.rng.normal(0.0, p.imu_angle_bias_std)) if realistic else 0.0
         self.gyro_bias = float(self.rng.normal(0.0, p.gyro_bias_std)) if realistic else 0.0
         self.alpha = 1.0 - np.exp(-2 * np.pi * p.velocity_filter_hz * SIM.control_period)
-        self._q_prev: np.ndarray | None = None
-        self._qd_filt = np.zeros(6)
+        self._q_prev: list[float] | None = None
+        self._qd_filt = [0.0] * 6
         self._queue: deque[Measurement] = deque()
         self.latency = p.latency_ticks if realistic else 0
         self._i = self._CHUNK
@@ -63,7 +63,7 @@ class SensorModel:
     def _draw(self) -> None:
         """Draw the white noise of the next _CHUNK samples at once (same stream for a given seed)."""
         p, rng = self.p, self.rng
-        self._offset_noise = rng.normal(0.0, p.encoder_noise_std, (self._CHUNK, 6)) + self.encoder_offset
+        self._offset_noise = (rng.normal(0.0, p.encoder_noise_std, (self._CHUNK, 6)) + self.encoder_offset).tolist()
         self._gyro_noise = rng.normal(0.0, p.gyro_noise_std, self._CHUNK).tolist()
         self._angle_noise = (rng.normal(0.0, p.imu_angle_noise_std, self._CHUNK) + self.angle_bias).tolist()
         self._i = 0
@@ -75,14 +75,18 @@ class SensorModel:
             self._draw()
         i = self._i
         self._i += 1
+        # plain floats: for six numbers several times faster than NumPy (same operations, same results)
         dq = self.encoder_quantum
-        q_meas = np.round((q + self._offset_noise[i]) * (1.0 / dq)) * dq
-        if self._q_prev is not None:
-            self._qd_filt += self.alpha * ((q_meas - self._q_prev) * (1.0 / SIM.control_period) - self._qd_filt)
+        inv = 1.0 / dq
+        q_meas = [round((a + b) * inv) * dq for a, b in zip(q.tolist(), self._offset_noise[i], strict=True)]
+        prev = self._q_prev
+        if prev is not None:
+            k, al = 1.0 / SIM.control_period, self.alpha
+            self._qd_filt = [f + al * ((m - p) * k - f) for f, m, p in zip(self._qd_filt, q_meas, prev, strict=True)]
         self._q_prev = q_meas
         gq = self.p.gyro_quantum
         gyro = round((rate + self.gyro_bias + self._gyro_noise[i]) / gq) * gq
-        return Measurement(angle + self._angle_noise[i], gyro, q_meas, self._qd_filt.copy())
+        return Measurement(angle + self._angle_noise[i], gyro, np.array(q_meas), np.array(self._qd_filt))
 
     def measure(self, angle: float, rate: float, q: np.ndarray, qd: np.ndarray) -> Measurement:
         """Sample the sensors now and return the measurement the controller gets this tick (the one

@@ -86,6 +86,10 @@ class Simulator:
         self.applied_torque = [0.0] * 6
         self._jd = self.robot.joint_dofs
         self._foot_bodies = list(self.robot.foot_bodies)
+        jq, jd = self.robot.joint_qpos, self.robot.joint_dofs
+        contiguous = bool(np.all(np.diff(jq) == 1) and np.all(np.diff(jd) == 1))
+        self._jq = slice(int(jq[0]), int(jq[0]) + 6) if contiguous else jq
+        self._jds = slice(int(jd[0]), int(jd[0]) + 6) if contiguous else jd
         self._act = self.robot.actuators
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._dcm_T = DCM_TIME_CONSTANT
@@ -253,7 +257,7 @@ class Simulator:
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint angles and velocities (for the sensor model)."""
-        return self.data.qpos[self.robot.joint_qpos].copy(), self.data.qvel[self.robot.joint_dofs].copy()
+        return self.data.qpos[self._jq].copy(), self.data.qvel[self._jds].copy()
 
     def imu_truth(self) -> tuple[float, float]:
         """True trunk tilt and angular rate about y (for the sensor model), from the current qpos/qvel
