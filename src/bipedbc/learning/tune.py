@@ -2,8 +2,8 @@
 
 - Search space: table 1 for the chosen structure (layers, widths, activations; conv-pooling blocks;
   LSTM layers and cells; output activation; loss; optimiser; learning rate and decay; batch size).
-- Two objectives, both minimised: the validation RMSE (mean over the three axes of RMSE / target
-  standard deviation) and the single-sample inference time (PyTorch, one thread, median of 200 calls).
+- Two objectives, both minimised: the validation RMSE (mean over the axes whose target varies of
+  RMSE / target standard deviation) and the single-sample inference time (PyTorch, one thread, median of 200 calls).
 - Sampler: Optuna's TPE (multi-objective), seeded.
 - Pruning: Optuna cannot prune multi-objective trials through ``trial.report``, so a documented rule
   does it: a trial whose validation loss after its first epoch is more than twice the median
@@ -141,9 +141,11 @@ def run_tune(data: Path, net: str, arch: str, trials: int, storage: str | None, 
                     raise optuna.TrialPruned(f"first-epoch loss {val_loss:.3g} > {bar:.3g}")
 
         run.run(progress=False, on_epoch=on_epoch)
-        std = np.concatenate([run.norm.y_inverse(run.val_set.targets)]).std(axis=0)
+        targets = run.norm.y_inverse(run.val_set.targets)
+        std, mean = targets.std(axis=0), np.abs(targets.mean(axis=0))
         rmse = np.array(run.history[run.best_epoch - 1]["val_rmse"])
-        score = float(np.mean(rmse / np.maximum(std, 1e-9)))
+        varies = std > 1e-6 * np.maximum(1.0, mean)  # a constant target (e.g. F_z = m g) says nothing
+        score = float(np.mean(rmse[varies] / std[varies])) if varies.any() else float(np.mean(rmse))
         t_inf = inference_time(cfg)
         trial.set_user_attr("config", {"arch": to_dict(cfg), "train": to_dict(train_cfg)})
         trial.set_user_attr("model_dir", str(run_dir))
