@@ -7,7 +7,6 @@ sensor model. Ground truth read here is for logging, balance-loss detection and 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -29,18 +28,6 @@ def _record_warning(message: str) -> None:
 
 
 mujoco.set_mju_user_warning(_record_warning)
-
-
-@dataclass
-class TrueState:
-    """Ground truth in the world frame (origin on the ground midway between the nominal feet)."""
-
-    com: np.ndarray  # (x, z) m
-    com_vel: np.ndarray  # (vx, vz) m/s
-    angle: float  # trunk rotation about y, rad
-    ang_vel: float  # rad/s
-    foot_pos: np.ndarray  # (2, 3) foot sphere centres, m
-    grf: np.ndarray  # (2, 3) ground reaction force on each foot (world frame), N
 
 
 def trunk_angle_from_xmat(xmat: np.ndarray) -> float:
@@ -238,22 +225,6 @@ class Simulator:
         T = self._dcm_T
         return np.array([com[0], com[2], vel[0], vel[2], angle, rate,
                          com[0] + T * vel[0], com[2] + T * vel[2], angle + T * rate])
-
-    def true_state(self) -> TrueState:
-        d = self.data
-        trunk = self.robot.trunk_body
-        mujoco.mj_subtreeVel(self.model, d)
-        com = d.subtree_com[trunk]
-        vel = d.subtree_linvel[trunk]
-        angle, ang_vel = self.imu_truth()
-        return TrueState(
-            com=np.array([com[0], com[2]]),
-            com_vel=np.array([vel[0], vel[2]]),
-            angle=angle,
-            ang_vel=ang_vel,
-            foot_pos=np.array([d.xpos[b] for b in self.robot.foot_bodies]),
-            grf=self.foot_contact_forces(),
-        )
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint angles and velocities (for the sensor model)."""
