@@ -135,3 +135,23 @@ def test_teleop_leans_into_a_ramp_where_frc_gives_way():
     assert not tele.summary["balance_lost"]
     assert tele.log["true_com_x"][k] < -0.02  # leaned against the push
     assert frc.log["true_com_x"][k] > 0.0  # a fixed reference gives way to it
+
+
+def test_replay_operator_reads_hdf5(tmp_path):
+    import h5py
+
+    h = SyntheticHuman(seed=4)
+    out = h.reset()
+    rows = []
+    for k in range(50):
+        rows.append([k * SIM.control_period, *out.wrench, *out.dcm])
+        out = h.step(BFIFeedback(force_x=10.0))
+    rows = np.array(rows)
+    path = tmp_path / "op.h5"
+    with h5py.File(path, "w") as f:
+        for i, c in enumerate(REPLAY_COLUMNS):
+            f[c] = rows[:, i]
+    rep = ReplayOperator(path)
+    rep.reset()
+    for k in range(1, 50):
+        np.testing.assert_allclose(rep.step(BFIFeedback()).wrench, rows[k, 1:4])
