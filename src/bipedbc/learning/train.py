@@ -163,6 +163,9 @@ class TrainingRun:
 
 def train(data: str | Path, net: str, arch: ArchConfig, cfg: TrainConfig, out: str | Path, resume: bool = False,
           progress: bool = True, on_epoch=None) -> dict:
+    from bipedbc.data.dataset import open_dataset
+
+    open_dataset(data).close()  # a missing, corrupt or foreign file fails here, before anything is written
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not resume:
         raise ValueError(f"{out} is not empty; use --resume to continue its run or choose another --out")

@@ -100,9 +100,11 @@ def run_tune(data: Path, net: str, arch: str, trials: int, storage: str | None, 
              out: Path, epochs: int = 3, seed: int = 0, max_train_windows: int = 40_000) -> dict:
     import optuna
 
+    from bipedbc.data.dataset import open_dataset
     from bipedbc.learning.train import TrainingRun
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    open_dataset(data).close()  # fail on a bad file before a study is created
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or f"sqlite:///{out / 'tune.db'}"
     name = study_name or f"{net}_{arch}"
