@@ -62,8 +62,9 @@ def evaluate_model(data: Path, model_dir: Path) -> tuple[dict, dict]:
         for i in range(0, len(idx), 4096):
             xb, _ = ws.batch(idx[i:i + 4096])
             preds.append(net.module(torch.from_numpy(xb)).numpy())
-    pred = _physical(net.net, net.norm.y_inverse(np.concatenate(preds)))
-    target = _physical(net.net, net.norm.y_inverse(ws.targets))
+    # float64 from here: a float32 std of a constant 58.86 N column is rounding noise, not variation
+    pred = _physical(net.net, net.norm.y_inverse(np.concatenate(preds)).astype(np.float64))
+    target = _physical(net.net, net.norm.y_inverse(ws.targets).astype(np.float64))
     rmse = np.sqrt(np.mean((pred - target) ** 2, axis=0))
     std = target.std(axis=0)
     if not (model_dir / "model.onnx").exists():
@@ -83,7 +84,7 @@ def evaluate_model(data: Path, model_dir: Path) -> tuple[dict, dict]:
     first = len(split.features[0])
     row = {"model": str(model_dir), "net": net.net, "arch": net.arch.kind, "test_windows": len(ws),
            "rmse": rmse.tolist(), "units": list(UNITS[net.net]),
-           "normalised_rmse": [None if s < 1e-6 * max(1.0, abs(m)) else float(r / s)  # a constant target
+           "normalised_rmse": [None if s < 1e-4 * max(1.0, abs(m)) else float(r / s)  # a constant target
                                for r, s, m in zip(rmse, std, target.mean(axis=0), strict=True)],
            "torch_ms": {"median": t_torch[0] * 1e3, "p99": t_torch[1] * 1e3},
            "onnx_ms": {"median": t_onnx[0] * 1e3, "p99": t_onnx[1] * 1e3}}

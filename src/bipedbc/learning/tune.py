@@ -143,10 +143,10 @@ def run_tune(data: Path, net: str, arch: str, trials: int, storage: str | None, 
                     raise optuna.TrialPruned(f"first-epoch loss {val_loss:.3g} > {bar:.3g}")
 
         run.run(progress=False, on_epoch=on_epoch)
-        targets = run.norm.y_inverse(run.val_set.targets)
+        targets = run.norm.y_inverse(run.val_set.targets).astype(np.float64)
         std, mean = targets.std(axis=0), np.abs(targets.mean(axis=0))
         rmse = np.array(run.history[run.best_epoch - 1]["val_rmse"])
-        varies = std > 1e-6 * np.maximum(1.0, mean)  # a constant target (e.g. F_z = m g) says nothing
+        varies = std > 1e-4 * np.maximum(1.0, mean)  # a constant target (e.g. F_z = m g) says nothing
         score = float(np.mean(rmse[varies] / std[varies])) if varies.any() else float(np.mean(rmse))
         t_inf = inference_time(cfg)
         trial.set_user_attr("config", {"arch": to_dict(cfg), "train": to_dict(train_cfg)})
