@@ -28,11 +28,6 @@ FEATURE_NAMES = ("com_x", "com_z", "com_vx", "com_vz", "trunk_angle", "trunk_rat
 FEATURE_UNITS = ("m", "m", "m/s", "m/s", "rad", "rad/s", "m", "m", "rad")
 
 
-def dcm(position, velocity):
-    """Equation 3: xi = S + dS/dt * sqrt(h/g)."""
-    return position + velocity * DCM_TIME_CONSTANT
-
-
 @dataclass
 class StateEstimate:
     """One tick's estimate. ``features`` holds FEATURE_NAMES in order."""

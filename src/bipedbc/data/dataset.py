@@ -33,6 +33,7 @@ import h5py
 import numpy as np
 
 from bipedbc import __version__
+from bipedbc.control.estimator import FEATURE_UNITS
 
 FORMAT = "bipedbc-demonstrations-1"
 ARRAYS = {
@@ -40,7 +41,7 @@ ARRAYS = {
 }
 UNITS = {
     "t": "s",
-    "robot_features": ["m", "m", "m/s", "m/s", "rad", "rad/s", "m", "m", "rad"],
+    "robot_features": list(FEATURE_UNITS),
     "xi_R": ["m", "m", "rad"], "xi_H": ["m", "m", "rad"], "xi_ref": ["1", "1", "1"],
     "W_H": ["N", "N", "N*m"], "W_ref": ["N", "N", "N*m"], "W_D": ["N", "N", "N*m"], "F_ext": "N",
 }

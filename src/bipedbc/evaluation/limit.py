@@ -117,8 +117,3 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
         w = model.omega
         out["closed_form_square_N"] = model.static_no_lean / (1.0 - math.exp(-w * push.width))
     return out
-
-
-def fraction_of_limit(amplitude: float, push: Push) -> float:
-    """``amplitude`` (N) as a fraction of the reference limit of ``push``'s shape."""
-    return float(amplitude) / reference_limit(push)["reference_limit_N"]

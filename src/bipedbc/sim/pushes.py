@@ -206,7 +206,3 @@ def format_push(p: Push) -> str:
     if p.kind == "ramp":
         return f"ramp:peak={p.amplitude:g},rise={p.width:g},hold={p.hold:g},start={p.start:g}{pt}"
     return f"irregular:impulse={p.impulse:.6g},duration={p.width:g},start={p.start:g},seed={p.seed}{pt}"
-
-
-def total_force(pushes: list[Push] | tuple[Push, ...], t: float) -> float:
-    return float(sum(float(p.force(t)) for p in pushes))
