@@ -47,15 +47,16 @@ def positive_float(text: str) -> float:
 def _episode_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="frc", choices=CONTROLLERS,
                    help="balance controller: frc (PD to the fixed upright reference), frc_i (with integral "
-                        "action on CoM x) or teleop (an operator through the Balance Feedback Interface, "
-                        "equation 4). Default: frc")
+                        "action on CoM x), teleop (an operator through the Balance Feedback Interface, "
+                        "equation 4) or bc (the behaviour-cloned controller; needs --model). Default: frc")
     p.add_argument("--push", action="append", type=push_arg, default=[], metavar="SPEC", help=PUSH_HELP)
     p.add_argument("--duration", type=positive_float, default=4.0, help="episode length (s). Default: 4")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and biases. Default: 0")
     p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic",
                    help="sensor condition: realistic (noise, bias, quantisation, 1-tick latency) or ideal. "
                         "Default: realistic")
-    p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
+    p.add_argument("--model", type=Path, default=None,
+                   help="model directory of --controller bc: holds dcm/ and w/ (bipedbc train --net both)")
     p.add_argument("--operator", default="human", metavar="human|FILE",
                    help="operator of --controller teleop: 'human' (the synthetic human, seeded by --seed) or "
                         "a recorded operator to replay (CSV/HDF5, schema in docs/teleop.md). Default: human")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from bipedbc.control.frc import BalanceController, make_frc
 
-CONTROLLERS = ("frc", "frc_i", "teleop")
+CONTROLLERS = ("frc", "frc_i", "teleop", "bc")
 """Names accepted by :func:`make_controller`."""
 
 
@@ -27,6 +27,14 @@ def make_controller(name: str, model_dir: str | Path | None = None, seed: int = 
     selects it ('human' or the path of a recording); ``model_dir`` is for learned controllers."""
     if name in ("frc", "frc_i"):
         return make_frc(name)
+    if name == "bc":
+        if model_dir is None:
+            from bipedbc.errors import CliError
+
+            raise CliError("--controller bc needs --model DIR (a directory with dcm/ and w/ from bipedbc train)", 2)
+        from bipedbc.control.bc import BCController
+
+        return BCController(model_dir)
     if name == "teleop":
         from bipedbc.teleop.bfi import TeleopController
 

@@ -1,0 +1,70 @@
+"""The behaviour-cloning controller: ring buffer, networks in the loop, the FRC fallback guard."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from bipedbc.control.bc import BCController
+from bipedbc.data.collect import collect
+from bipedbc.evaluation.episode import run_episode
+from bipedbc.learning.config import ArchConfig, TrainConfig
+from bipedbc.learning.train import train
+
+TINY = ArchConfig("mlp", [16], "relu", "linear")
+CFG = TrainConfig("mse", "adam", 3e-3, 0.0, 256, epochs=1, patience=2, seed=0, max_train_windows=3000,
+                  max_val_windows=1000)
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bc")
+    data = root / "demos.h5"
+    collect(data, 4, seed=1, workers=1, progress=False)
+    for net in ("dcm", "w"):
+        train(data, net, TINY, CFG, root / "model" / net, progress=False)
+    return root / "model"
+
+
+def test_ring_buffer_keeps_the_last_100_states_in_order(model_dir):
+    ctl = BCController(model_dir)
+    for k in range(250):
+        window = ctl._push(np.full(9, float(k), dtype=np.float32))
+    np.testing.assert_array_equal(window[:, 0], np.arange(150, 250, dtype=np.float32))
+    ctl.reset()
+    window = ctl._push(np.full(9, 7.0, dtype=np.float32))
+    assert np.all(window == 7.0)  # filled with the first state at start-up
+
+
+def test_bc_runs_in_the_loop_and_reports_its_fallbacks(model_dir):
+    ep = run_episode("bc", [], duration=0.5, seed=0, model_dir=model_dir)
+    assert isinstance(ep.summary["bc_fallbacks"], int)
+    assert "W_ref_x" in ep.log and np.isfinite(ep.log["W_ref_x"]).all()
+
+
+def test_a_broken_model_falls_back_to_frc_every_tick(model_dir, tmp_path):
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(model_dir, broken)
+    for net in ("dcm", "w"):
+        weights = torch.load(broken / net / "weights.pt", weights_only=True)
+        weights = {k: torch.full_like(v, float("nan")) for k, v in weights.items()}
+        torch.save(weights, broken / net / "weights.pt")
+        (broken / net / "model.onnx").unlink(missing_ok=True)
+    ep = run_episode("bc", [], duration=1.0, seed=0, sensing="ideal", model_dir=broken)
+    assert ep.summary["bc_fallbacks"] == int(round(1.0 / 0.0018))
+    assert not ep.summary["balance_lost"]  # the FRC fallback holds the robot
+
+
+def test_bc_without_a_model_is_a_one_line_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "simulate", "--controller", "bc", "--out",
+                        str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--model" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "simulate", "--controller", "bc", "--model",
+                        str(tmp_path), "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "dcm/ and w/" in r.stderr
