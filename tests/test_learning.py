@@ -131,3 +131,14 @@ def test_nets_report_tables_and_figure(dataset, tmp_path):
         assert len(row["rmse"]) == 3 and row["onnx_ms"]["median"] > 0 and row["torch_ms"]["p99"] > 0
     assert (tmp_path / "report" / "predictions.png").stat().st_size > 10_000
     assert "| dcm | mlp |" in (tmp_path / "report" / "nets_report.md").read_text()
+
+
+def test_bias_augmentation_offsets_are_constant_per_window_and_consistent(dataset, tmp_path):
+    cfg = TrainConfig(**{**FAST.__dict__, "epochs": 1, "bias_augmentation": 1.0})
+    run = TrainingRun(dataset, "w", SMALL["mlp"], cfg, tmp_path)
+    off = run._bias_offsets(1000) * run.norm.x_std  # back to physical units
+    np.testing.assert_array_equal(off[:, 2:4], 0.0)  # no velocity bias
+    np.testing.assert_allclose(off[:, 6], off[:, 0], rtol=1e-5, atol=1e-9)  # the DCM moves with the CoM
+    assert 0.001 < off[:, 0].std() < 0.002
+    run.run(progress=False)
+    assert np.isfinite(run.best)

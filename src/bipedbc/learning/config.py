@@ -97,6 +97,11 @@ class TrainConfig:
     max_train_windows: int = 200_000
     """Windows drawn (without replacement, reshuffled each epoch) per training epoch; caps epoch time."""
     max_val_windows: int = 50_000
+    bias_augmentation: float = 0.0
+    """Scale of the sensor-bias augmentation (0 = off): each training window gets one constant offset,
+    drawn like the estimate's error under ``realistic`` sensing (CoM 1.5 mm in x, 0.5 mm in z, trunk
+    angle 0.15 deg, rate 0.1 deg/s, times this factor; the DCM features consistently), while its target
+    stays. It teaches the nets that a robot whose sensors are biased is still standing upright."""
 
     def validate(self) -> None:
         if self.loss not in LOSSES:

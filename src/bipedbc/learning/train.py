@@ -105,6 +105,8 @@ class TrainingRun:
         total = 0.0
         for i in range(0, n, cfg.batch_size):
             xb, yb = self.train_set.batch(idx[i:i + cfg.batch_size])
+            if cfg.bias_augmentation > 0:
+                xb = xb + self._bias_offsets(len(xb))[:, None, :]
             x, y = torch.from_numpy(xb), torch.from_numpy(yb)
             self.opt.zero_grad()
             loss = self.loss(self.model(x), y)
@@ -113,6 +115,18 @@ class TrainingRun:
             self.sched.step()
             total += float(loss.detach()) * len(xb)
         return total / n
+
+    def _bias_offsets(self, n: int) -> np.ndarray:
+        """Constant per-window offsets of the nine features (normalised units), see TrainConfig."""
+        from bipedbc.params import DCM_TIME_CONSTANT
+
+        k = self.cfg.bias_augmentation
+        r = self.rng.normal(size=(n, 4))
+        dx, dz = 0.0015 * k * r[:, 0], 0.0005 * k * r[:, 1]
+        dth, dom = 0.0026 * k * r[:, 2], 0.0017 * k * r[:, 3]
+        zero = np.zeros(n)
+        raw = np.stack([dx, dz, zero, zero, dth, dom, dx, dz, dth + DCM_TIME_CONSTANT * dom], axis=1)
+        return (raw / self.norm.x_std).astype(np.float32)
 
     def evaluate(self, windows: WindowSet, idx: np.ndarray) -> tuple[float, np.ndarray]:
         """Validation loss (normalised) and RMSE per axis in physical units."""
