@@ -17,7 +17,6 @@ model directory (``bipedbc export``), else PyTorch.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -65,12 +64,9 @@ class BCController(BalanceController):
                            f"missing {', '.join(missing)}")
         self.dcm_net = _Net(model_dir / "dcm")
         self.w_net = _Net(model_dir / "w")
-        from bipedbc.teleop.scaling import scale_factors
+        from bipedbc.teleop.bfi import DCMCoupling
 
-        self.gamma = scale_factors().gamma
-        self.K = np.asarray(TELEOP.K, dtype=float)
-        hz = TELEOP.dcm_filter_hz
-        self._dcm_a = 1.0 - math.exp(-2 * math.pi * hz * SIM.control_period) if hz > 0 else 1.0
+        self.coupling = DCMCoupling(TELEOP)
         self.fallback = make_frc("frc")
         self.ring = np.zeros((2 * WINDOW, len(FEATURE_NAMES)), dtype=np.float32)
         self.reset()
@@ -80,7 +76,7 @@ class BCController(BalanceController):
         self.filled = False
         self.head = 0
         self.fallbacks = 0
-        self._xi_f = None
+        self.coupling.reset()
         self.last_xi_ref = np.zeros(3)
         self.last_w_ref = np.zeros(3)
 
@@ -99,13 +95,9 @@ class BCController(BalanceController):
         f = est.features
         window = self._push(f)
         frc_w = self.fallback.wrench(est)  # keeps the fallback's state (integrator) current every tick
-        xi_r = f[6:9]
-        if self._dcm_a < 1.0:
-            self._xi_f = xi_r.copy() if self._xi_f is None else self._xi_f + self._dcm_a * (xi_r - self._xi_f)
-            xi_r = self._xi_f
         xi_ref = self.dcm_net(window)
         w_ref = self.w_net(window)
-        w = w_ref + self.K * (xi_ref - self.gamma * xi_r)
+        w = self.coupling(w_ref, xi_ref, f[6:9])
         bx, bz, bm = WRENCH_BOUNDS
         if not (np.all(np.isfinite(w)) and abs(w[0]) <= bx and 0.0 <= w[1] <= bz and abs(w[2]) <= bm):
             self.fallbacks += 1

@@ -63,6 +63,29 @@ class ExternalWrenchEstimator:
         return self.f, self.mom
 
 
+class DCMCoupling:
+    """The robot-side term of equation 4, W_D = W_ref + K (.) (xi_ref - gamma (.) xi_R), with xi_R
+    low-passed at ``dcm_filter_hz``. Shared by the teleoperated and the behaviour-cloned controller, so
+    the robot tracks the cloned operator exactly as it tracked the operator."""
+
+    def __init__(self, params: TeleopParams = TELEOP):
+        self.K = np.asarray(params.K, dtype=float)
+        self.gamma = scale_factors(HUMAN, ROBOT).gamma
+        hz = params.dcm_filter_hz
+        self.a = 1.0 - math.exp(-2 * math.pi * hz * SIM.control_period) if hz > 0 else 1.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.xi_used: np.ndarray | None = None
+
+    def __call__(self, w_ref: np.ndarray, xi_ref: np.ndarray, xi_r: np.ndarray) -> np.ndarray:
+        if self.xi_used is None or self.a >= 1.0:
+            self.xi_used = np.array(xi_r, dtype=float)
+        else:
+            self.xi_used = self.xi_used + self.a * (xi_r - self.xi_used)
+        return w_ref + self.K * (xi_ref - self.gamma * self.xi_used)
+
+
 class TeleopController(BalanceController):
     """The robot under teleoperation: equation 4 with an operator in the loop."""
 
@@ -73,16 +96,15 @@ class TeleopController(BalanceController):
         self.operator = operator
         self.params = params
         sf = scale_factors(HUMAN, ROBOT)
-        self.alpha, self.beta, self.gamma = sf.alpha, sf.beta, sf.gamma
-        self.K = np.asarray(params.K, dtype=float)
+        self.alpha, self.beta = sf.alpha, sf.beta
+        self.coupling = DCMCoupling(params)
+        self.K, self.gamma = self.coupling.K, self.coupling.gamma
         self.ext = ExternalWrenchEstimator(params)
         self.h_r, self.h_h = ROBOT.com_height, HUMAN.com_height
-        hz = params.dcm_filter_hz
-        self._dcm_a = 1.0 - math.exp(-2 * math.pi * hz * SIM.control_period) if hz > 0 else 1.0
         self.reset()
 
     def reset(self) -> None:
-        self._xi_f = None
+        self.coupling.reset()
         self.ext.reset()
         self.out: OperatorOutput = self.operator.reset()
         self.produced = np.zeros(3)
@@ -99,15 +121,10 @@ class TeleopController(BalanceController):
         )
         out = self.operator.step(fb)
         self.out = out
-        xi_r = f[6:9]
-        if self._dcm_a < 1.0:
-            if self._xi_f is None:
-                self._xi_f = xi_r.copy()
-            self._xi_f += self._dcm_a * (xi_r - self._xi_f)
-            xi_r = self._xi_f
         w_ref = self.alpha * out.wrench
         xi_ref = self.beta * out.dcm
-        w = w_ref + self.K * (xi_ref - self.gamma * xi_r)
+        w = self.coupling(w_ref, xi_ref, f[6:9])
+        xi_r = self.coupling.xi_used
         s = self.signals
         for i, ax in enumerate("xzy"):
             s[f"W_H_{ax}"] = float(out.wrench[i])
