@@ -44,22 +44,6 @@ class StateEstimate:
     foot_vel_y: tuple[float, float]
     """Sagittal (y) velocity of each contact point (m/s), for the posture term."""
 
-    @property
-    def com(self) -> np.ndarray:
-        return self.features[0:2]
-
-    @property
-    def com_vel(self) -> np.ndarray:
-        return self.features[2:4]
-
-    @property
-    def angle(self) -> float:
-        return float(self.features[4])
-
-    @property
-    def rate(self) -> float:
-        return float(self.features[5])
-
 
 class StateEstimator:
     """Leg-kinematics state estimator of the planar (frontal-plane) robot. No MuJoCo inside."""

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bipedbc.control.kinematics import PlanarKinematics
-from bipedbc.params import GRAVITY, HUMAN, ROBOT, HumanParams, RobotParams
+from bipedbc.params import HUMAN, ROBOT, HumanParams, RobotParams
 from bipedbc.robot.mjcf import nominal_stance
 
 
@@ -68,8 +68,3 @@ class ScaleFactors:
 def scale_factors(human: HumanParams = HUMAN, robot: RobotParams = ROBOT) -> ScaleFactors:
     return ScaleFactors.from_bodies(human.mass, human.foot_distance, human.com_height, human.inertia,
                                     robot.total_mass, robot.stance_width, robot.com_height, robot_inertia(robot))
-
-
-def human_dcm_time_constant(human: HumanParams = HUMAN) -> float:
-    """sqrt(h_H / g) of equation 3 for the operator (s)."""
-    return math.sqrt(human.com_height / GRAVITY)
