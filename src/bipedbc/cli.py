@@ -126,7 +126,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="paper: 180 ms square waves at the CoM; mixed: squares 50-600 ms, series, ramp-and-hold, "
                         "irregular pushes at random trunk points. Default: mixed")
     p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted file")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted file (or add episodes to it)")
+    p.add_argument("--dagger-model", type=Path, default=None, metavar="DIR",
+                   help="DAgger: run the bc model DIR in the loop with the synthetic operator as shadow labeller "
+                        "(new episodes only; use with --resume and a larger --episodes to add a round to a file)")
+    p.add_argument("--beta", type=float, default=0.5,
+                   help="DAgger blend: W_D = beta W_D(operator) + (1 - beta) W_D(bc). Default: 0.5")
+
+    p = sub.add_parser("evaluate", help="the evaluation suite (pulses, jerk, ramps, FRC front, impulses) -> report",
+                       description="Section 3 of the paper and beyond, for the given controllers: square-pulse "
+                                   "thresholds (figure 13), jerk costs (table 4), ramp-and-hold forces, the FRC "
+                                   "family's resistance-smoothness front, impulse thresholds against irregular "
+                                   "pushes (figures 14-15). Writes OUT/results.json (schema in docs/evaluation.md), "
+                                   "OUT/report.md and PNG figures. Finished episodes are cached in OUT/episodes: "
+                                   "rerun the same command to resume.")
+    p.add_argument("--controllers", default="frc,frc_i,bc,teleop",
+                   help="comma-separated, from " + ", ".join(CONTROLLERS) + ". Default: frc,frc_i,bc,teleop")
+    p.add_argument("--model", default=None, help="bc model directory, or 'pretrained' (shipped with the package)")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--seed", type=int, default=0, help="seed of sensors, operator and irregular pushes. Default: 0")
+    p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
+    p.add_argument("--quick", action="store_true", help="reduced suite (fewer widths and cases, same code paths)")
+    p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
+                   help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
 
     p = sub.add_parser("teleop-report", help="thresholds of frc, frc_i and teleop vs the reference limit; jerk",
                        description="Largest amplitude survived (1 N grid, no loss of foot contact, no topple) by "
@@ -303,7 +326,14 @@ def cmd_collect(args) -> int:
 
     if args.episodes < 1:
         raise CliError("--episodes must be at least 1", code=2)
-    stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume)
+    if not 0.0 <= args.beta <= 1.0:
+        raise CliError("--beta must lie in [0, 1]", code=2)
+    if args.dagger_model is not None:
+        from bipedbc.control.bc import BCController
+
+        BCController(args.dagger_model)  # a missing or mismatched model fails here, before any episode runs
+    stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
+                    dagger_model=args.dagger_model, beta=args.beta)
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)
@@ -426,6 +456,33 @@ def cmd_build_model(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    from bipedbc.evaluation.suite import SuiteConfig, evaluate, resolve_model
+
+    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        raise CliError(f"--controllers: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(CONTROLLERS)}", 2)
+    parts = tuple(p.strip() for p in args.parts.split(",") if p.strip())
+    known = ("pulses", "jerk", "ramps", "front", "impulse")
+    if not parts or any(p not in known for p in parts):
+        raise CliError(f"--parts: choose from {', '.join(known)}", 2)
+    if "bc" in controllers and args.model is None:
+        raise CliError("--controllers includes bc: give --model DIR (or --model pretrained)", 2)
+    if args.workers < 1:
+        raise CliError("--workers must be at least 1", 2)
+    kw = {"controllers": controllers, "model": resolve_model(args.model), "sensing": args.sensing,
+          "seed": args.seed, "parts": parts}
+    cfg = SuiteConfig.quick(**kw) if args.quick else SuiteConfig(**kw)
+    command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
+        f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
+    res = evaluate(cfg, args.out, args.workers, command)
+    for g in res["goals"]:
+        print(f"[{'met' if g['met'] else ('MISSED' if g['met'] is False else 'n/a')}] {g['goal']}: {g['detail']}")
+    print(f"wrote {args.out / 'results.json'} and {args.out / 'report.md'} ({res['timings']['total_s']:.0f} s)")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from bipedbc.evaluation.demo import run_demo
 
@@ -455,6 +512,7 @@ COMMANDS = {
     "teleop-report": cmd_teleop_report,
     "demo": cmd_demo,
     "tune-frc": cmd_tune_frc,
+    "evaluate": cmd_evaluate,
 }
 
 

@@ -31,20 +31,30 @@ WRENCH_BOUNDS = (2.0 * ROBOT.total_mass * GRAVITY, 3.0 * ROBOT.total_mass * GRAV
 """|F_x| (N), F_z upper bound (N; lower bound 0) and |M_y| (N·m) beyond which a wrench is not trusted."""
 
 
+_LOADED: dict[str, tuple] = {}
+"""Per-process cache of loaded networks (path -> (LoadedNet, ONNX session, dtype)): an evaluation
+builds a fresh controller for every episode, but loads each model once."""
+
+
 class _Net:
     """One network behind a single call: raw window (1, 100, 9) -> physical target (3,)."""
 
     def __init__(self, path: Path):
-        from bipedbc.learning.artifact import load_net
+        files = [path / n for n in ("model.json", "weights.pt", "model.onnx")]
+        key = str(Path(path).resolve()) + "".join(f":{f.stat().st_mtime_ns}" for f in files if f.exists())
+        if key not in _LOADED:
+            from bipedbc.learning.artifact import load_net
 
-        self.loaded = load_net(path, feature_names=FEATURE_NAMES, window=WINDOW, control_period=SIM.control_period)
-        onnx = path / "model.onnx"
-        self.session = None
-        if onnx.exists():
-            from bipedbc.learning.onnx_check import onnx_input_dtype, onnx_session
+            loaded = load_net(path, feature_names=FEATURE_NAMES, window=WINDOW, control_period=SIM.control_period)
+            onnx = path / "model.onnx"
+            session, dtype = None, np.float32
+            if onnx.exists():
+                from bipedbc.learning.onnx_check import onnx_input_dtype, onnx_session
 
-            self.session = onnx_session(onnx)
-            self.dtype = onnx_input_dtype(self.session)
+                session = onnx_session(onnx)
+                dtype = onnx_input_dtype(session)
+            _LOADED[key] = (loaded, session, dtype)
+        self.loaded, self.session, self.dtype = _LOADED[key]
 
     def __call__(self, window: np.ndarray) -> np.ndarray:
         if self.session is not None:

@@ -28,18 +28,31 @@ def episode_seed(seed: int, index: int) -> int:
     return seed * 1_000_003 + index
 
 
-def collect_episode(job: tuple[int, int, str, str]) -> tuple[int, dict, dict]:
-    """Run one demonstration episode; return (index, arrays, attrs)."""
-    index, seed, pushes_kind, sensing = job
+def collect_episode(job: tuple) -> tuple[int, dict, dict]:
+    """Run one demonstration episode; return (index, arrays, attrs).
+
+    ``job`` = (index, seed, pushes_kind, sensing[, dagger_model, beta]). A teleoperated episode keeps
+    the samples before the push that led to a loss; a DAgger episode (BC in the loop, the operator
+    as shadow labeller, :mod:`bipedbc.learning.dagger`) keeps every sample up to the loss, since the
+    states on the way to a loss are the ones the networks must learn to answer."""
+    index, seed, pushes_kind, sensing = job[:4]
+    dagger_model, beta = (job[4], job[5]) if len(job) > 4 and job[4] is not None else (None, 1.0)
     s = episode_seed(seed, index)
     pushes, duration = episode_schedule(s, pushes_kind)
-    ep = run_episode("teleop", pushes, duration, seed=s, sensing=sensing, record=True, stop_after_loss=0.0)
+    if dagger_model is None:
+        controller = "teleop"
+    else:
+        from bipedbc.learning.dagger import DAggerController
+
+        controller = DAggerController(dagger_model, beta, seed=s)
+    ep = run_episode(controller, pushes, duration, seed=s, sensing=sensing, record=True, stop_after_loss=0.0)
     log = ep.log
     t = log["t"]
     kept_until = float(t[-1]) + SIM.control_period
     if ep.summary["balance_lost"]:
         t_loss = ep.summary["loss_time"]
-        kept_until = max([p.start for p in pushes if p.start <= t_loss] or [0.0])
+        kept_until = (t_loss if dagger_model is not None
+                      else max([p.start for p in pushes if p.start <= t_loss] or [0.0]))
     n = int(np.searchsorted(t, kept_until - 1e-9))
 
     def cols(names):
@@ -60,6 +73,7 @@ def collect_episode(job: tuple[int, int, str, str]) -> tuple[int, dict, dict]:
         "seed": s, "pushes": [format_push(p) for p in pushes], "balance_lost": bool(ep.summary["balance_lost"]),
         "loss_reason": ep.summary["loss_reason"], "loss_time_s": ep.summary["loss_time"],
         "kept_until_s": kept_until, "num_samples": n,
+        "executor": "teleop" if dagger_model is None else f"dagger beta={beta} model={dagger_model}",
     }
     return index, arrays, attrs
 
@@ -80,13 +94,14 @@ def _ignore_sigint() -> None:
 
 
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
-            workers: int = 2, resume: bool = False, progress: bool = True) -> dict:
+            workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
+            beta: float = 0.5) -> dict:
     from tqdm import tqdm
 
     writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing), resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
-    jobs = [(i, seed, pushes_kind, sensing) for i in todo]
+    jobs = [(i, seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta) for i in todo]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
     bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
     pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint) if workers > 1 and len(jobs) > 1 else None

@@ -34,7 +34,10 @@ def push_outcome(controller: str | Callable, push: Push, sensing: str = "realist
 
 
 def failed(summary: dict) -> bool:
-    """A foot lost contact or the robot toppled (see FAILURE_EVENTS)."""
+    """A foot lost contact or the robot toppled (see FAILURE_EVENTS). Also accepts an outcome that
+    already says so (``{"failed": bool}``, the evaluation suite's cached form)."""
+    if "failed" in summary:
+        return bool(summary["failed"])
     return any(summary[f"{e}_time"] is not None for e in FAILURE_EVENTS)
 
 
@@ -74,6 +77,18 @@ def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_am
     return hi
 
 
+def search_thresholds(run: Callable[[int], dict], start: int = 8, max_amp: int = 2000, slip: bool = True) -> dict:
+    """First failing grid amplitude (contact loss or fall) and, if ``slip``, first with foot slip, from
+    ``run(a)`` -> episode summary (``run`` should cache: both searches share episodes)."""
+    contact = first_failing_amplitude(lambda a: failed(run(a)), start, max_amp)
+    out = {"contact_loss": contact, "foot_slip": None}
+    if slip:
+        slip_bound = contact if contact is not None else max_amp
+        out["foot_slip"] = first_failing_amplitude(lambda a: run(a)["foot_slip"], max(1, min(start, slip_bound)),
+                                                   slip_bound)
+    return out
+
+
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
                                 seed: int = 0, start: int = 8, max_amp: int = 2000, model_dir=None) -> dict:
     """First amplitudes (N, 1 N grid) with loss of foot contact (or a fall) and with foot slip for
@@ -85,7 +100,5 @@ def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing:
             outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir)
         return outcomes[a]
 
-    contact = first_failing_amplitude(lambda a: failed(run(a)), start, max_amp)
-    slip_bound = contact if contact is not None else max_amp
-    slip = first_failing_amplitude(lambda a: run(a)["foot_slip"], max(1, min(start, slip_bound)), slip_bound)
-    return {"contact_loss_N": contact, "foot_slip_N": slip, "episodes": len(outcomes)}
+    r = search_thresholds(run, start, max_amp)
+    return {"contact_loss_N": r["contact_loss"], "foot_slip_N": r["foot_slip"], "episodes": len(outcomes)}

@@ -96,6 +96,21 @@ def score(gains: FRCGains, name: str, pool=None, sensing: str = "realistic", see
     return {"objective": float(np.mean(fractions)), "fractions": dict(zip(TUNING_PUSHES, fractions, strict=False))}
 
 
+FAMILY_SIZE = 30
+
+
+def family_from_study(feasible: list, base: FRCGains, size: int = FAMILY_SIZE) -> dict:
+    """The best ``size`` feasible gain vectors of a tuning study: the FRC family whose
+    resistance-smoothness front the evaluation suite draws (``bipedbc evaluate``, part 4)."""
+    best = sorted(feasible, key=lambda t: -t.value)[:size]
+    return {"description": f"best {len(best)} trials (by mean fraction of the limit on TUNING_PUSHES) that met "
+                           f"the {JITTER_BOUND} N·m jitter bound, from bipedbc tune-frc",
+            "tuning_pushes": list(TUNING_PUSHES),
+            "members": [{"trial": t.number, "objective": t.value, "jitter_Nm": t.user_attrs["jitter"],
+                         "kp": list(gains_from(t.params, base).kp), "kd": list(gains_from(t.params, base).kd),
+                         "ki_x": gains_from(t.params, base).ki_x} for t in best]}
+
+
 def run_tuning(args) -> dict:
     import optuna
 
@@ -160,6 +175,8 @@ def run_tuning(args) -> dict:
         "tuning_pushes": list(TUNING_PUSHES), "trials_complete": len(study.trials), "storage": storage,
     }
     (args.out / f"{name}_best.json").write_text(json.dumps(result, indent=2) + "\n")
+    family = family_from_study(feasible, base)
+    (args.out / f"{name}_family.json").write_text(json.dumps(family, indent=2) + "\n")
     var = "FRC_I_GAINS" if integral else "FRC_GAINS"
     kp = ", ".join(f"{v:.4g}" for v in gains.kp)
     kd = ", ".join(f"{v:.4g}" for v in gains.kd)

@@ -1,0 +1,375 @@
+"""``bipedbc evaluate``: the paper's evaluation (section 3) and ours, for any set of controllers.
+
+Five parts (docs/evaluation.md has the schema of ``results.json``):
+
+1. ``pulses`` (figure 13): square pulses at the CoM of widths 180, 150, 100, 50, 10, 300 and 500 ms,
+   single, and as a series of ``SERIES_COUNT`` pulses 400 ms apart (end of one to start of the next);
+   the first amplitude (1 N grid) with foot slip and with loss of foot contact (or a fall), each as a
+   fraction of the push's reference limit (``bipedbc limit``).
+2. ``jerk`` (table 4, eq. 6-7): one 100 ms pulse at the paper's amplitudes (21-27 N) and at fractions of
+   our 100 ms reference limit (a range set by physics, not by any controller); J_L and J_A.
+3. ``ramps``: ramp-and-hold forces (rise 0.5, 1, 2 s, hold 2 s), peak on a 1 N grid, as a fraction of
+   the reference limit and of the static bound with lean.
+4. ``front``: the FRC family (the best gain vectors of its tuning search, ``frc_family.json``), each a
+   point (100 ms contact-loss threshold, J_A at a common amplitude); their Pareto front, with the
+   other controllers on the same axes.
+5. ``impulse`` (figures 14-15): irregular hand-like pushes at random trunk points; impulse raised on a
+   0.1 N·s grid until loss of foot contact; sets of cases, the minimum per set is the set's threshold;
+   mean, standard deviation and Welch's t-test between controllers; jerk costs of the survived pushes
+   averaged per impulse range.
+
+Every episode starts its push at ``PUSH_START`` and runs until ``RECOVERY_TIME`` after the push ends
+(at least until the jerk window is over). Episode outcomes are cached on disk (``OUT/episodes``), so an
+interrupted evaluation resumes from the episodes it finished, and a rerun with the same arguments is
+instant; the searches are deterministic, so the cache never changes an answer.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import signal
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bipedbc.evaluation.jerk import WINDOW as JERK_WINDOW
+from bipedbc.evaluation.jerk import jerk_costs
+from bipedbc.evaluation.limit import reference_limit
+from bipedbc.evaluation.threshold import FAILURE_EVENTS, RECOVERY_TIME, failed, search_thresholds
+from bipedbc.params import ROBOT
+from bipedbc.sim.pushes import Push, format_push, irregular_push, parse_push
+
+PUSH_START = 1.0
+"""When every evaluation push begins (s): the robot has stood still and BC's window is full."""
+SERIES_COUNT = 3
+"""Pulses in a series (the paper does not give its count)."""
+SERIES_GAP = 0.4
+"""Time from the end of one pulse of a series to the start of the next (s), the paper's 400 ms."""
+IMPULSE_GRID = 0.1
+"""Grid of the impulse search (N·s)."""
+PAPER_JERK_AMPLITUDES = (21, 22, 23, 24, 25, 26, 27)
+JERK_FRACTIONS = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+"""Jerk amplitudes beyond the paper's: these fractions of the 100 ms pulse's reference limit."""
+FRONT_FRACTION = 0.7
+"""Common amplitude of the resistance-smoothness front: this fraction of the 100 ms reference limit."""
+IMPULSE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
+"""Impulse ranges (N·s) over which figure 15's jerk costs are averaged."""
+
+
+@dataclass
+class SuiteConfig:
+    controllers: tuple[str, ...] = ("frc", "frc_i", "bc", "teleop")
+    model: str | None = None
+    sensing: str = "realistic"
+    seed: int = 0
+    widths_ms: tuple[int, ...] = (180, 150, 100, 50, 10, 300, 500)
+    series_widths_ms: tuple[int, ...] = (180, 150, 100, 50, 10, 300, 500)
+    jerk_amplitudes: tuple[int, ...] = PAPER_JERK_AMPLITUDES
+    jerk_fractions: tuple[float, ...] = JERK_FRACTIONS
+    ramp_rises_s: tuple[float, ...] = (0.5, 1.0, 2.0)
+    ramp_hold_s: float = 2.0
+    family_size: int = 30
+    impulse_sets: int = 10
+    impulse_cases: int = 5
+    parts: tuple[str, ...] = ("pulses", "jerk", "ramps", "front", "impulse")
+
+    @staticmethod
+    def quick(**kw) -> SuiteConfig:
+        """The reduced suite: fewer widths, amplitudes, family members and impulse cases; same code."""
+        return SuiteConfig(widths_ms=(100, 500), series_widths_ms=(100,), jerk_amplitudes=(21, 24, 27),
+                           jerk_fractions=(0.6, 0.8), ramp_rises_s=(1.0,), family_size=4, impulse_sets=2,
+                           impulse_cases=3, **kw)
+
+
+# ---------------------------------------------------------------- controllers in worker processes
+
+def controller_spec(name: str, model: str | None = None) -> dict:
+    spec = {"name": name, "label": name}
+    if name == "bc":
+        spec["model"] = str(model)
+        spec["model_id"] = model_id(model)
+    return spec
+
+
+def model_id(model: str | Path) -> str:
+    """Content hash of a bc model directory (so a cached episode never outlives its model)."""
+    h = hashlib.sha256()
+    for net in ("dcm", "w"):
+        for name in ("model.json", "weights.pt", "model.onnx"):
+            f = Path(model) / net / name
+            if f.exists():
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def build_controller(spec: dict, seed: int):
+    from bipedbc.control.registry import make_controller
+
+    if spec["name"] == "frc_gains":
+        from bipedbc.control.frc import FRCController
+        from bipedbc.params import FRCGains
+
+        g = spec["gains"]
+        return FRCController(FRCGains(kp=tuple(g["kp"]), kd=tuple(g["kd"]), ki_x=g.get("ki_x", 0.0)), spec["label"])
+    return make_controller(spec["name"], model_dir=spec.get("model"), seed=seed)
+
+
+def _spec_key(spec: dict) -> dict:
+    return {k: v for k, v in spec.items() if k != "model"}
+
+
+# ---------------------------------------------------------------- one episode, cached
+
+def episode_duration(push: Push) -> float:
+    return max(push.end + RECOVERY_TIME, push.start + JERK_WINDOW + 0.05)
+
+
+def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk: bool = False) -> dict:
+    """Outcome of one push episode (and its jerk costs if ``jerk`` and survived), cached in ``cache``."""
+    from bipedbc.evaluation.episode import run_episode
+
+    key_src = json.dumps([_spec_key(spec), format_push(push), sensing, seed, jerk], sort_keys=True)
+    path = cache / (hashlib.sha256(key_src.encode()).hexdigest()[:24] + ".json")
+    if path.exists():
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError:
+            pass  # a file cut by an interruption: run the episode again
+    ctl = build_controller(spec, seed)
+    ep = run_episode(ctl, [push], duration=episode_duration(push), seed=seed, sensing=sensing, record=jerk,
+                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+    s = ep.summary
+    out = {"push": format_push(push), "failed": failed(s), "foot_slip": bool(s["foot_slip"]),
+           "contact_loss": s["contact_loss_time"] is not None, "max_trunk_angle_deg": s["max_trunk_angle_deg"],
+           "bc_fallbacks": s.get("bc_fallbacks", 0)}
+    if jerk and not out["failed"]:
+        out.update({k: v for k, v in jerk_costs(ep.log, push.start).items() if k in ("J_L", "J_A")})
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out))
+    tmp.replace(path)
+    return out
+
+
+# ---------------------------------------------------------------- cases (one per pool task)
+
+@dataclass
+class Case:
+    part: str
+    kind: str  # "threshold" (1 N grid), "impulse" (0.1 N·s grid) or "jerk" (one episode)
+    spec: dict
+    push: str  # spec string (unit amplitude for searches, the amplitude itself for jerk)
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        src = json.dumps([self.part, self.kind, _spec_key(self.spec), self.push, self.meta], sort_keys=True)
+        return hashlib.sha256(src.encode()).hexdigest()[:24]
+
+
+def _run_case(job: tuple[Case, str, int, str]) -> tuple[str, dict]:
+    case, sensing, seed, out_dir = job
+    out = Path(out_dir)
+    done = out / "cases" / f"{case.key}.json"
+    if done.exists():
+        try:
+            return case.key, json.loads(done.read_text())
+        except json.JSONDecodeError:
+            pass
+    cache = out / "episodes"
+    t0 = time.perf_counter()
+    push = parse_push(case.push)
+    if case.kind == "jerk":
+        r = run_push(cache, case.spec, push, sensing, seed, jerk=True)
+        result = {"amplitude_N": push.amplitude, "lost": r["failed"], "J_L": r.get("J_L"), "J_A": r.get("J_A"),
+                  "max_trunk_angle_deg": r["max_trunk_angle_deg"]}
+    elif case.kind == "threshold":
+        lim = reference_limit(push)
+        limit = lim["reference_limit_N"]
+        runs: dict[int, dict] = {}
+
+        def run(a: int) -> dict:
+            if a not in runs:
+                runs[a] = run_push(cache, case.spec, push.scaled(float(a)), sensing, seed)
+            return runs[a]
+
+        r = search_thresholds(run, start=max(2, int(0.6 * limit)), max_amp=int(4 * limit) + 20)
+        result = {"reference_limit_N": limit, "static_lean_N": lim["static_lean_N"],
+                  "contact_loss_N": r["contact_loss"], "foot_slip_N": r["foot_slip"],
+                  "contact_loss_fraction": None if r["contact_loss"] is None else r["contact_loss"] / limit,
+                  "foot_slip_fraction": None if r["foot_slip"] is None else r["foot_slip"] / limit,
+                  "contact_loss_static_lean_fraction":
+                      None if r["contact_loss"] is None else r["contact_loss"] / lim["static_lean_N"],
+                  "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values()))}
+    elif case.kind == "impulse":
+        unit = parse_push(case.push)
+        sign = case.meta["sign"]
+        limit_ns = reference_limit(unit)["reference_limit_impulse_Ns"]
+        runs = {}
+
+        def push_at(a: int) -> Push:
+            return irregular_push(sign * a * IMPULSE_GRID, unit.width, unit.start, unit.seed, unit.point)
+
+        def run(a: int) -> dict:
+            if a not in runs:
+                runs[a] = run_push(cache, case.spec, push_at(a), sensing, seed, jerk=True)
+            return runs[a]
+
+        g = int(round(limit_ns / IMPULSE_GRID))
+        r = search_thresholds(run, start=max(2, int(0.6 * g)), max_amp=4 * g + 20, slip=False)
+        first = r["contact_loss"]
+        result = {"reference_limit_Ns": limit_ns,
+                  "contact_loss_Ns": None if first is None else first * IMPULSE_GRID,
+                  "contact_loss_fraction": None if first is None else first * IMPULSE_GRID / limit_ns,
+                  "jerk_samples": [{"impulse_Ns": a * IMPULSE_GRID, "J_L": x["J_L"], "J_A": x["J_A"]}
+                                   for a, x in sorted(runs.items()) if not x["failed"] and "J_A" in x],
+                  "episodes": len(runs)}
+    else:
+        raise ValueError(case.kind)
+    result["wall_s"] = time.perf_counter() - t0
+    done.parent.mkdir(parents=True, exist_ok=True)
+    tmp = done.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.replace(done)
+    return case.key, result
+
+
+# ---------------------------------------------------------------- building the cases
+
+def square(width_ms: int, series: bool) -> str:
+    w = width_ms / 1000
+    s = f"square:amp=1,width={w:g},start={PUSH_START:g}"
+    return s + (f",count={SERIES_COUNT},interval={w + SERIES_GAP:g}" if series else "")
+
+
+def impulse_push(seed: int, set_index: int, case_index: int) -> tuple[str, int]:
+    """The unit irregular push of one impulse case (random duration, trunk point, shape, direction)."""
+    rng = np.random.default_rng([seed, 14, set_index, case_index])
+    hx, _, hz = ROBOT.trunk_half_size
+    point = (round(float(rng.uniform(-hx, hx)), 3), round(float(rng.uniform(-hz, hz)), 3))
+    duration = round(float(rng.uniform(0.1, 0.5)), 3)
+    p = irregular_push(1.0, duration, PUSH_START, int(rng.integers(0, 2**31 - 1)), point=point)
+    return format_push(p), 1 if rng.random() < 0.5 else -1
+
+
+def family_members(size: int) -> list[dict]:
+    path = Path(__file__).with_name("frc_family.json")
+    members = json.loads(path.read_text())["members"][:size]
+    return [{"name": "frc_gains", "label": f"frc#{m['trial']}", "gains": {"kp": m["kp"], "kd": m["kd"]},
+             "trial": m["trial"]} for m in members]
+
+
+def build_cases(cfg: SuiteConfig) -> list[Case]:
+    specs = [controller_spec(c, cfg.model) for c in cfg.controllers]
+    cases: list[Case] = []
+    if "pulses" in cfg.parts:
+        for series, widths in ((False, cfg.widths_ms), (True, cfg.series_widths_ms)):
+            for w in widths:
+                cases += [Case("pulses", "threshold", s, square(w, series), {"width_ms": w, "series": series})
+                          for s in specs]
+    lim100 = reference_limit(parse_push(square(100, False)))["reference_limit_N"]
+    if "jerk" in cfg.parts:
+        amps = sorted(set(cfg.jerk_amplitudes) | {int(round(f * lim100)) for f in cfg.jerk_fractions})
+        for a in amps:
+            cases += [Case("jerk", "jerk", s, f"square:amp={a},width=0.1,start={PUSH_START:g}") for s in specs]
+    if "ramps" in cfg.parts:
+        for rise in cfg.ramp_rises_s:
+            push = f"ramp:peak=1,rise={rise:g},hold={cfg.ramp_hold_s:g},start={PUSH_START:g}"
+            cases += [Case("ramps", "threshold", s, push, {"rise_s": rise}) for s in specs]
+    if "front" in cfg.parts:
+        amp = int(round(FRONT_FRACTION * lim100))
+        for s in family_members(cfg.family_size) + [s for s in specs]:
+            cases.append(Case("front", "threshold", s, square(100, False)))
+            cases.append(Case("front", "jerk", s, f"square:amp={amp},width=0.1,start={PUSH_START:g}"))
+    if "impulse" in cfg.parts:
+        for i in range(cfg.impulse_sets):
+            for j in range(cfg.impulse_cases):
+                push, sign = impulse_push(cfg.seed, i, j)
+                cases += [Case("impulse", "impulse", s, push, {"set": i, "case": j, "sign": sign}) for s in specs]
+    return cases
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True) -> dict:
+    """Run every case (pool over cases, cached episodes); returns key -> result. Ctrl-C stops cleanly:
+    finished episodes and cases stay on disk for the rerun."""
+    from tqdm import tqdm
+
+    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    (out / "cases").mkdir(parents=True, exist_ok=True)
+    # expensive cases first, so the pool's tail is short
+    cost = {"impulse": 3, "threshold": 2, "jerk": 1}
+    order = sorted(cases, key=lambda c: (-cost[c.kind], -("teleop" in c.spec["name"]), c.key))
+    jobs = [(c, cfg.sensing, cfg.seed, str(out)) for c in order]
+    results: dict[str, dict] = {}
+    bar = tqdm(total=len(jobs), unit="case", desc="evaluate", disable=not progress)
+    pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint) if workers > 1 else None
+    try:
+        it = pool.imap_unordered(_run_case, jobs) if pool else map(_run_case, jobs)
+        for key, r in it:
+            results[key] = r
+            bar.update(1)
+    finally:
+        if pool is not None:
+            pool.terminate()
+        bar.close()
+    return results
+
+
+def config_dict(cfg: SuiteConfig) -> dict:
+    return asdict(cfg)
+
+
+def resolve_model(model: str | Path | None) -> str | None:
+    """``pretrained`` is the small model shipped inside the package (``bipedbc/pretrained``)."""
+    if model is None:
+        return None
+    if str(model) == "pretrained":
+        path = Path(__file__).resolve().parent.parent / "pretrained"
+        if not (path / "dcm" / "model.json").exists():
+            from bipedbc.errors import CliError
+
+            raise CliError(f"the pretrained model is missing from this installation ({path})")
+        return str(path)
+    return str(model)
+
+
+def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True) -> dict:
+    """Run the suite and write OUT/results.json, OUT/report.md and the figures."""
+    from bipedbc import __version__
+    from bipedbc.evaluation.suite_report import assemble, write_report
+
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    if "bc" in cfg.controllers:
+        from bipedbc.control.bc import BCController
+
+        BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
+    cases = build_cases(cfg)
+    results = run_cases(cases, cfg, out, workers, progress)
+    meta = {"command": command, "seed": cfg.seed, "sensing": cfg.sensing, "controllers": list(cfg.controllers),
+            "model": cfg.model, "model_id": model_id(cfg.model) if cfg.model else None, "workers": workers,
+            "bipedbc_version": __version__,
+            "config": {**config_dict(cfg), "series_count": SERIES_COUNT, "series_gap_s": SERIES_GAP,
+                       "push_start_s": PUSH_START, "recovery_time_s": RECOVERY_TIME,
+                       "impulse_grid_Ns": IMPULSE_GRID, "front_fraction_of_100ms_limit": FRONT_FRACTION},
+            "timings": {"total_s": time.perf_counter() - t0, "cases": len(cases),
+                        "episodes_on_disk": len(list((out / "episodes").glob("*.json"))),
+                        "case_wall_s_by_part": _time_by_part(cases, results)}}
+    res = assemble(cases, results, cfg, meta)
+    write_report(res, out)
+    return res
+
+
+def _time_by_part(cases: list[Case], results: dict) -> dict:
+    t: dict[str, float] = {}
+    for c in cases:
+        if c.key in results:
+            t[c.part] = t.get(c.part, 0.0) + results[c.key].get("wall_s", 0.0)
+    return t
