@@ -151,6 +151,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
 
+    p = sub.add_parser("bench", help="controller tick times, real-time factors and evaluation throughput",
+                       description="A benchmark, not a test: FRC and BC tick times (median, p99) in the closed loop "
+                                   "over a 4 s episode with pushes on one thread, the real-time factor of one "
+                                   "episode each, and evaluation episodes per second for batch sizes 1, 8, 64 and "
+                                   "1 and 2 workers. Prints a table and the JSON (--json: the JSON only).")
+    p.add_argument("--model", default="pretrained", help="bc model directory or 'pretrained'. Default: pretrained")
+    p.add_argument("--json", action="store_true", help="print only the JSON")
+    p.add_argument("--no-throughput", action="store_true", help="only the tick times and real-time factors")
+    p.add_argument("--episodes", type=int, default=64, help="episodes per throughput point. Default: 64")
+
+    p = sub.add_parser("reproduce", help="the whole study: collect, train, DAgger, evaluate, report (main job)",
+                       description="Collect teleoperated demonstrations with the synthetic operator, train DCM Net "
+                                   "and W Net (paper MLPs), run DAgger rounds (BC in the loop, operator as shadow "
+                                   "labeller), export, evaluate frc, frc_i, teleop and bc, write OUT/report.md. "
+                                   "Default size: under 20 minutes on 2 cores; --full: paper scale. Resumable: rerun "
+                                   "the same command after an interruption.")
+    p.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="Default: runs/reproduce")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--full", action="store_true", help="paper scale (hours)")
+    size.add_argument("--tiny", action="store_true", help="a minutes-long smoke run of every step")
+    p.add_argument("--seed", type=int, default=0, help="Default: 0")
+    p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
+    p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--install-pretrained", action="store_true",
+                   help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
+                        "the fused bc.onnx), the model behind --model pretrained")
+
     p = sub.add_parser("teleop-report", help="thresholds of frc, frc_i and teleop vs the reference limit; jerk",
                        description="Largest amplitude survived (1 N grid, no loss of foot contact, no topple) by "
                                    "frc, frc_i and teleop for square pulses of 100, 180, 500 ms and ramp-and-hold "
@@ -438,6 +465,13 @@ def cmd_export(args) -> int:
         r = export_and_check(d, precision=args.precision)
         print(f"{d}: wrote {r['onnx']} ({r['precision']}), max |ONNX - PyTorch| = {r['max_abs_diff']:.2e} "
               f"on normalised outputs ({r['max_abs_diff_physical']:.2e} in physical units), {r['windows']} windows")
+    for p in args.models:
+        if args.precision == "float32" and all((p / n / "model.json").exists() for n in ("dcm", "w")):
+            from bipedbc.learning.onnx_check import export_fused_and_check
+
+            r = export_fused_and_check(p)
+            print(f"{p}: wrote {r['onnx']} (both nets in one graph), max |ONNX - PyTorch| = {r['max_abs_diff']:.2e} "
+                  f"on normalised outputs, {r['windows']} windows")
     return 0
 
 
@@ -483,6 +517,35 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from bipedbc.evaluation.bench import format_table, run_bench
+    from bipedbc.evaluation.suite import resolve_model
+
+    model = resolve_model(args.model)
+    from bipedbc.control.bc import BCController
+
+    BCController(model)
+    r = run_bench(model, episodes=max(2, args.episodes), throughput_runs=not args.no_throughput)
+    if not args.json:
+        print(format_table(r))
+    print(json.dumps(r, indent=2))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from bipedbc.reproduce import install_pretrained, reproduce
+
+    if args.workers < 1:
+        raise CliError("--workers must be at least 1", 2)
+    size = "full" if args.full else ("tiny" if args.tiny else "default")
+    r = reproduce(args.out, size, args.seed, args.workers, args.sensing)
+    for g in r["goals"]:
+        print(f"[{'met' if g['met'] else ('MISSED' if g['met'] is False else 'n/a')}] {g['goal']}")
+    if args.install_pretrained:
+        print(f"installed the final model as {install_pretrained(Path(r['final_model']))}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from bipedbc.evaluation.demo import run_demo
 
@@ -513,6 +576,8 @@ COMMANDS = {
     "demo": cmd_demo,
     "tune-frc": cmd_tune_frc,
     "evaluate": cmd_evaluate,
+    "bench": cmd_bench,
+    "reproduce": cmd_reproduce,
 }
 
 

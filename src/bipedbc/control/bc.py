@@ -11,8 +11,8 @@ the operator. Guard: a non-finite or physically absurd wrench falls back to the 
 tick; fallbacks are counted in the episode summary (a healthy model has none).
 
 The ring buffer stores every state twice (at i and i + 100), so the window is always one contiguous
-slice: no copy of 900 numbers per tick. Inference uses ONNX Runtime when ``model.onnx`` exists in the
-model directory (``bipedbc export``), else PyTorch.
+slice: no copy of 900 numbers per tick. Inference: :class:`BCNets` (one fused ONNX graph when
+``bipedbc export`` wrote ``bc.onnx``).
 """
 
 from __future__ import annotations
@@ -31,35 +31,65 @@ WRENCH_BOUNDS = (2.0 * ROBOT.total_mass * GRAVITY, 3.0 * ROBOT.total_mass * GRAV
 """|F_x| (N), F_z upper bound (N; lower bound 0) and |M_y| (N·m) beyond which a wrench is not trusted."""
 
 
-_LOADED: dict[str, tuple] = {}
-"""Per-process cache of loaded networks (path -> (LoadedNet, ONNX session, dtype)): an evaluation
-builds a fresh controller for every episode, but loads each model once."""
+_LOADED: dict[str, object] = {}
+"""Per-process cache of loaded networks (directory and file times -> networks): an evaluation builds a
+fresh controller for every episode, but loads each model once."""
 
 
-class _Net:
-    """One network behind a single call: raw window (1, 100, 9) -> physical target (3,)."""
+class BCNets:
+    """DCM Net and W Net behind one call: raw window (100, 9) -> (xi_ref (3,), W_ref (3,)).
 
-    def __init__(self, path: Path):
-        files = [path / n for n in ("model.json", "weights.pt", "model.onnx")]
-        key = str(Path(path).resolve()) + "".join(f":{f.stat().st_mtime_ns}" for f in files if f.exists())
-        if key not in _LOADED:
+    Preferred: ``MODEL/bc.onnx`` (both networks in one graph, written by ``bipedbc export``): one ONNX
+    Runtime call per tick, one thread, and no PyTorch import at all (so a robot's computer needs only
+    numpy, onnxruntime and this package's control code). Else the two nets' ``model.onnx``, else PyTorch.
+    ``model.json`` of both nets is checked (features, window, period) in every case."""
+
+    def __init__(self, model_dir: Path):
+        from bipedbc.learning.schema import ModelMismatchError, read_meta
+
+        self.meta = {n: read_meta(model_dir / n, FEATURE_NAMES, WINDOW, SIM.control_period) for n in ("dcm", "w")}
+        fused = model_dir / "bc.onnx"
+        weights = [model_dir / n / "weights.pt" for n in ("dcm", "w")]
+        newest = max((w.stat().st_mtime_ns for w in weights if w.exists()), default=0)
+        self.kind = "pytorch"
+        if fused.exists():
+            if fused.stat().st_mtime_ns < newest:
+                raise ModelMismatchError(f"{fused} is older than the weights (retrained?): rerun bipedbc export")
+            from bipedbc.learning.onnx_runtime import onnx_session
+
+            self.session = onnx_session(fused)
+            self.kind = "onnx_fused"
+        elif all((model_dir / n / "model.onnx").exists() for n in ("dcm", "w")):
+            from bipedbc.learning.onnx_runtime import onnx_session
+
+            self.sessions = [onnx_session(model_dir / n / "model.onnx") for n in ("dcm", "w")]
+            self.kind = "onnx"
+        else:
             from bipedbc.learning.artifact import load_net
 
-            loaded = load_net(path, feature_names=FEATURE_NAMES, window=WINDOW, control_period=SIM.control_period)
-            onnx = path / "model.onnx"
-            session, dtype = None, np.float32
-            if onnx.exists():
-                from bipedbc.learning.onnx_check import onnx_input_dtype, onnx_session
+            self.nets = [load_net(model_dir / n, FEATURE_NAMES, WINDOW, SIM.control_period) for n in ("dcm", "w")]
 
-                session = onnx_session(onnx)
-                dtype = onnx_input_dtype(session)
-            _LOADED[key] = (loaded, session, dtype)
-        self.loaded, self.session, self.dtype = _LOADED[key]
+    @staticmethod
+    def load(model_dir: Path) -> BCNets:
+        files = [model_dir / "bc.onnx"] + [model_dir / n / f for n in ("dcm", "w")
+                                            for f in ("model.json", "weights.pt", "model.onnx")]
+        key = str(model_dir.resolve()) + "".join(f":{f.stat().st_mtime_ns}" for f in files if f.exists())
+        if key not in _LOADED:
+            _LOADED[key] = BCNets(model_dir)
+        return _LOADED[key]
 
-    def __call__(self, window: np.ndarray) -> np.ndarray:
-        if self.session is not None:
-            return self.session.run(None, {"window": window[None].astype(self.dtype)})[0][0]
-        return self.loaded.predict(window[None])[0]
+    def __call__(self, window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xi, w = self.batch(window[None])  # a view of the ring buffer, no copy
+        return xi[0], w[0]
+
+    def batch(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, 100, 9) float32 windows -> xi_ref (B, 3), W_ref (B, 3)."""
+        if self.kind == "onnx_fused":
+            xi, w = self.session.run(None, {"window": windows})
+            return xi, w
+        if self.kind == "onnx":
+            return tuple(s.run(None, {"window": windows})[0] for s in self.sessions)
+        return tuple(n.predict(windows) for n in self.nets)
 
 
 class BCController(BalanceController):
@@ -72,8 +102,7 @@ class BCController(BalanceController):
         if missing:
             raise CliError(f"{model_dir}: a bc model directory holds dcm/ and w/ (from bipedbc train --net both); "
                            f"missing {', '.join(missing)}")
-        self.dcm_net = _Net(model_dir / "dcm")
-        self.w_net = _Net(model_dir / "w")
+        self.nets = BCNets.load(model_dir)
         from bipedbc.teleop.bfi import DCMCoupling
 
         self.coupling = DCMCoupling(TELEOP)
@@ -102,18 +131,40 @@ class BCController(BalanceController):
         return self.ring[self.head:self.head + WINDOW]
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
-        f = est.features
-        window = self._push(f)
+        xi_ref, w_ref = self.nets(self._push(est.features))
+        return self._combine(est, xi_ref, w_ref)
+
+    def _combine(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
+        """Equation 4 with the networks' outputs, and the guard."""
         frc_w = self.fallback.wrench(est)  # keeps the fallback's state (integrator) current every tick
-        xi_ref = self.dcm_net(window)
-        w_ref = self.w_net(window)
-        w = self.coupling(w_ref, xi_ref, f[6:9])
+        w = self.coupling(w_ref, xi_ref, est.features[6:9])
         bx, bz, bm = WRENCH_BOUNDS
         if not (np.all(np.isfinite(w)) and abs(w[0]) <= bx and 0.0 <= w[1] <= bz and abs(w[2]) <= bm):
             self.fallbacks += 1
             w = frc_w
         self.last_xi_ref, self.last_w_ref = xi_ref, w_ref
         return w
+
+    # The batched evaluation (evaluation/batch.py) splits a tick in two around one network call for
+    # many robots: observe() every robot, run the nets on the stacked windows, act() every robot.
+    # step() is exactly observe -> nets -> act, so both paths compute the same torques.
+
+    def observe(self, meas) -> np.ndarray:
+        """Estimate the state and push it into the window; returns the window (a view)."""
+        self._est = self.estimator.update(meas)
+        return self._push(self._est.features)
+
+    def act(self, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
+        """Equation 4, guard, GRF QP and torques for the state of the last observe()."""
+        est = self._est
+        w = self._combine(est, xi_ref, w_ref)
+        tau = self.jtc.torques(w, est)
+        self.last_estimate, self.last_wrench, self.last_grf = est, w, self.jtc.last_grf
+        return tau
+
+    def step(self, meas) -> np.ndarray:
+        xi_ref, w_ref = self.nets(self.observe(meas))
+        return self.act(xi_ref, w_ref)
 
     def episode_stats(self) -> dict:
         return {"bc_fallbacks": self.fallbacks}

@@ -119,6 +119,16 @@ def run_episode(
             if first:
                 stop_tick = k + int(round(stop_after_loss / sim.dt))
     wall = time.perf_counter() - t0
+    summary = episode_summary(ctl, sim, monitor, pushes, duration, seed, sensing, wall)
+    log = {c: rows[:k, i] for i, c in enumerate(COLUMNS)} if record else {}
+    if record and extra_names:
+        log.update({c: extra[:k, i] for i, c in enumerate(extra_names)})
+    return Episode(summary, log, qpos[:k] if record else None)
+
+
+def episode_summary(ctl: BalanceController, sim: Simulator, monitor: BalanceMonitor, pushes, duration: float,
+                    seed: int, sensing: str, wall: float) -> dict:
+    """``summary.json`` of a finished episode (closes the monitor)."""
     monitor.close(sim.time)
     summary = {
         "controller": ctl.name,
@@ -133,7 +143,4 @@ def run_episode(
         "bipedbc_version": __version__,
     }
     summary.update(ctl.episode_stats())
-    log = {c: rows[:k, i] for i, c in enumerate(COLUMNS)} if record else {}
-    if record and extra_names:
-        log.update({c: extra[:k, i] for i, c in enumerate(extra_names)})
-    return Episode(summary, log, qpos[:k] if record else None)
+    return summary

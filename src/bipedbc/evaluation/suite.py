@@ -85,6 +85,13 @@ class SuiteConfig:
                            impulse_cases=3, **kw)
 
 
+    @staticmethod
+    def tiny(**kw) -> SuiteConfig:
+        """Every part with one or two cases each: the end-to-end test of ``bipedbc reproduce --tiny``."""
+        return SuiteConfig(widths_ms=(100,), series_widths_ms=(100,), jerk_amplitudes=(24,), jerk_fractions=(),
+                           ramp_rises_s=(1.0,), family_size=2, impulse_sets=2, impulse_cases=1, **kw)
+
+
 # ---------------------------------------------------------------- controllers in worker processes
 
 def controller_spec(name: str, model: str | None = None) -> dict:

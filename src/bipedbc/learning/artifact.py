@@ -27,12 +27,11 @@ from bipedbc import __version__
 from bipedbc.control.estimator import FEATURE_NAMES
 from bipedbc.learning.config import ArchConfig, TrainConfig, to_dict
 from bipedbc.learning.models import build
+from bipedbc.learning.schema import ModelMismatchError, read_meta
 from bipedbc.learning.windows import Normalizer
 from bipedbc.params import SIM
 
-
-class ModelMismatchError(ValueError):
-    """A saved model that does not fit what the caller provides."""
+__all__ = ["LoadedNet", "ModelMismatchError", "export_fused_onnx", "export_onnx", "load_net", "write_meta"]
 
 
 @dataclass
@@ -49,12 +48,22 @@ class LoadedNet:
     def window(self) -> int:
         return int(self.meta["window"])
 
+    @property
+    def residual_gamma(self) -> np.ndarray | None:
+        """DCM Net learnt xi_ref - gamma xi_R (TrainConfig.dcm_residual): gamma, or None."""
+        g = self.meta.get("residual_gamma")
+        return None if g is None else np.asarray(g, dtype=np.float32)
+
+    def _add_residual(self, y: np.ndarray, windows: np.ndarray) -> np.ndarray:
+        g = self.residual_gamma
+        return y if g is None else y + g.astype(y.dtype) * np.asarray(windows)[:, -1, 6:9].astype(y.dtype)
+
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """Physical targets (B, 3) for raw feature windows (B, window, 9), in float32 as trained."""
         x = torch.from_numpy(self.norm.x(np.asarray(windows, dtype=np.float32)).astype(np.float32))
         with torch.no_grad():
             y = self.module(x).numpy()
-        return self.norm.y_inverse(y)
+        return self._add_residual(self.norm.y_inverse(y), windows)
 
     def predict_float64(self, windows: np.ndarray) -> np.ndarray:
         """The same network evaluated in float64 (the reference of a float64 ONNX export)."""
@@ -65,7 +74,9 @@ class LoadedNet:
         x = (np.asarray(windows, dtype=np.float64) - n.x_mean.astype(np.float64)) / n.x_std.astype(np.float64)
         with torch.no_grad():
             y = m(torch.from_numpy(x)).numpy()
-        return y * n.y_half_range.astype(np.float64) + n.y_center.astype(np.float64)
+        y = y * n.y_half_range.astype(np.float64) + n.y_center.astype(np.float64)
+        g = self.residual_gamma
+        return y if g is None else y + g.astype(np.float64) * np.asarray(windows, dtype=np.float64)[:, -1, 6:9]
 
 
 def write_meta(out: Path, net: str, arch: ArchConfig, train: TrainConfig, norm: Normalizer, schema: dict,
@@ -84,26 +95,16 @@ def write_meta(out: Path, net: str, arch: ArchConfig, train: TrainConfig, norm: 
 def load_net(path: str | Path, feature_names=FEATURE_NAMES, window: int | None = None,
              control_period: float = SIM.control_period, fingerprint: str | None = None) -> LoadedNet:
     path = Path(path)
+    meta = read_meta(path, feature_names, window, control_period, fingerprint)
     meta_path = path / "model.json"
-    if not meta_path.exists() or not (path / "weights.pt").exists():
+    if not (path / "weights.pt").exists():
         raise ModelMismatchError(f"{path}: not a saved model (model.json and weights.pt expected)")
     try:
-        meta = json.loads(meta_path.read_text())
         arch = ArchConfig.from_dict(meta["arch"])
         train = TrainConfig.from_dict(meta["train"])
         norm = Normalizer.from_dict(meta["normalizer"])
     except (KeyError, ValueError, TypeError) as e:
         raise ModelMismatchError(f"{meta_path}: unreadable model description ({e})") from None
-    if list(meta["feature_names"]) != list(feature_names):
-        raise ModelMismatchError(f"{path}: trained on features {meta['feature_names']}, "
-                                 f"but the caller provides {list(feature_names)}")
-    if window is not None and int(meta["window"]) != int(window):
-        raise ModelMismatchError(f"{path}: trained on windows of {meta['window']} steps, not {window}")
-    if abs(float(meta["control_period_s"]) - float(control_period)) > 1e-9:
-        raise ModelMismatchError(f"{path}: trained at a {float(meta['control_period_s']) * 1000:.2f} ms period, "
-                                 f"not {control_period * 1000:.2f} ms")
-    if fingerprint is not None and meta["dataset_fingerprint"] != fingerprint:
-        raise ModelMismatchError(f"{path}: trained on dataset {meta['dataset_fingerprint']}, not {fingerprint}")
     module = build(arch, int(meta["window"]))
     try:
         module.load_state_dict(torch.load(path / "weights.pt", map_location="cpu", weights_only=True))
@@ -111,6 +112,55 @@ def load_net(path: str | Path, feature_names=FEATURE_NAMES, window: int | None =
         raise ModelMismatchError(f"{path}: weights do not match the architecture ({str(e).splitlines()[0]})") from None
     module.eval()
     return LoadedNet(meta["net"], arch, train, norm, module, meta, path)
+
+
+class _WithNorm(torch.nn.Module):
+    """A network with its normaliser folded in: raw window in, physical target out."""
+
+    def __init__(self, loaded: LoadedNet, dt=torch.float32):
+        super().__init__()
+        self.inner = loaded.module
+        n = loaded.norm
+        self.register_buffer("xm", torch.tensor(n.x_mean, dtype=dt))
+        self.register_buffer("xs", torch.tensor(n.x_std, dtype=dt))
+        self.register_buffer("yc", torch.tensor(n.y_center, dtype=dt))
+        self.register_buffer("yh", torch.tensor(n.y_half_range, dtype=dt))
+        g = loaded.residual_gamma
+        self.residual = g is not None
+        self.register_buffer("g", torch.tensor(g if g is not None else np.zeros(3), dtype=dt))
+
+    def forward(self, x):
+        y = self.inner((x - self.xm) / self.xs) * self.yh + self.yc
+        return y + self.g * x[:, -1, 6:9] if self.residual else y
+
+
+class _Fused(torch.nn.Module):
+    """DCM Net and W Net behind one call (one ONNX graph: one inference per control tick)."""
+
+    def __init__(self, dcm: LoadedNet, w: LoadedNet):
+        super().__init__()
+        self.dcm, self.w = _WithNorm(dcm), _WithNorm(w)
+
+    def forward(self, x):
+        return self.dcm(x), self.w(x)
+
+
+def export_fused_onnx(model_dir: str | Path) -> Path:
+    """Write MODEL/bc.onnx: window (B, window, 9) in; xi_ref (B, 3) and W_ref (B, 3) out, both networks
+    and their normalisers in one float32 graph. The BC controller uses it when present."""
+    model_dir = Path(model_dir)
+    dcm, w = load_net(model_dir / "dcm"), load_net(model_dir / "w")
+    if dcm.window != w.window:
+        raise ModelMismatchError(f"{model_dir}: dcm and w nets use different windows ({dcm.window}, {w.window})")
+    model = _Fused(dcm, w).eval()
+    out = model_dir / "bc.onnx"
+    dummy = torch.zeros(1, dcm.window, 9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
+                          dynamic_axes={"window": {0: "batch"}, "xi_ref": {0: "batch"}, "W_ref": {0: "batch"}},
+                          opset_version=17, dynamo=False)
+    return out
 
 
 def export_onnx(path: str | Path, precision: str = "float32") -> Path:
@@ -124,21 +174,7 @@ def export_onnx(path: str | Path, precision: str = "float32") -> Path:
     if precision == "float64" and loaded.arch.kind != "mlp":
         raise ValueError("float64 export is available for mlp only (ONNX Runtime has no float64 Conv or LSTM)")
     dt = torch.float64 if precision == "float64" else torch.float32
-
-    class WithNorm(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.inner = loaded.module
-            n = loaded.norm
-            self.register_buffer("xm", torch.tensor(n.x_mean, dtype=dt))
-            self.register_buffer("xs", torch.tensor(n.x_std, dtype=dt))
-            self.register_buffer("yc", torch.tensor(n.y_center, dtype=dt))
-            self.register_buffer("yh", torch.tensor(n.y_half_range, dtype=dt))
-
-        def forward(self, x):
-            return self.inner((x - self.xm) / self.xs) * self.yh + self.yc
-
-    model = WithNorm().to(dt).eval()
+    model = _WithNorm(loaded, dt).to(dt).eval()
     out = Path(path) / "model.onnx"
     dummy = torch.zeros(1, loaded.window, 9, dtype=dt)
     with warnings.catch_warnings():

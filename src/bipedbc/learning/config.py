@@ -102,6 +102,14 @@ class TrainConfig:
     drawn like the estimate's error under ``realistic`` sensing (CoM 1.5 mm in x, 0.5 mm in z, trunk
     angle 0.15 deg, rate 0.1 deg/s, times this factor; the DCM features consistently), while its target
     stays. It teaches the nets that a robot whose sensors are biased is still standing upright."""
+    dcm_residual: bool = False
+    """DCM Net learns xi_ref - gamma (.) xi_R (the robot's own DCM, last sample of the window, scaled
+    as in equation 4) and adds gamma (.) xi_R back, inside the saved model and its ONNX graph: its
+    output is still xi_ref. Motivation: under teleoperation the robot tracks the operator, so xi_ref
+    is almost gamma xi_R, and a net that copies the robot's DCM scores well offline but in closed loop
+    follows a push instead of resisting it (measured: xi_ref 0.24 m into a 4 N ramp where the operator
+    said 0.02 m). Off by default: tried on the 400-episode DAgger set it made standing unstable (the
+    learnt residual's error feeds K directly; the robot fell within 0.7 s), see README."""
 
     def validate(self) -> None:
         if self.loss not in LOSSES:

@@ -63,8 +63,11 @@ def evaluate_model(data: Path, model_dir: Path) -> tuple[dict, dict]:
             xb, _ = ws.batch(idx[i:i + 4096])
             preds.append(net.module(torch.from_numpy(xb)).numpy())
     # float64 from here: a float32 std of a constant 58.86 N column is rounding noise, not variation
-    pred = _physical(net.net, net.norm.y_inverse(np.concatenate(preds)).astype(np.float64))
-    target = _physical(net.net, net.norm.y_inverse(ws.targets).astype(np.float64))
+    pred = net.norm.y_inverse(np.concatenate(preds)).astype(np.float64)
+    target = np.concatenate(split.targets).astype(np.float64)  # the raw xi_ref / W_ref
+    if net.residual_gamma is not None:  # the net predicts xi_ref - gamma xi_R of the window's last state
+        pred = pred + net.residual_gamma.astype(np.float64) * np.concatenate(split.features)[:, 6:9]
+    pred, target = _physical(net.net, pred), _physical(net.net, target)
     rmse = np.sqrt(np.mean((pred - target) ** 2, axis=0))
     std = target.std(axis=0)
     if not (model_dir / "model.onnx").exists():

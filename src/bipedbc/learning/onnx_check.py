@@ -13,22 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bipedbc.learning.artifact import export_onnx, load_net
+from bipedbc.learning.artifact import export_fused_onnx, export_onnx, load_net
+from bipedbc.learning.onnx_runtime import onnx_input_dtype, onnx_session  # noqa: F401 (re-exported)
 
 PARITY_TOL = 1e-5
-
-
-def onnx_session(path: Path):
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    opts.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-
-
-def onnx_input_dtype(sess) -> type:
-    return np.float64 if "double" in sess.get_inputs()[0].type else np.float32
 
 
 def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, seed: int = 0,
@@ -57,3 +45,19 @@ def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, s
         raise ValueError(f"{onnx_path}: ONNX differs from PyTorch by {diff:.2e} (> {PARITY_TOL})")
     return {"onnx": str(onnx_path), "precision": precision, "max_abs_diff": diff,
             "max_abs_diff_physical": physical, "windows": len(windows)}
+
+
+def export_fused_and_check(model_dir: str | Path, seed: int = 0) -> dict:
+    """Export MODEL/bc.onnx (both nets in one graph) and compare it with both PyTorch nets."""
+    model_dir = Path(model_dir)
+    path = export_fused_onnx(model_dir)
+    nets = [load_net(model_dir / n) for n in ("dcm", "w")]
+    rng = np.random.default_rng(seed)
+    n0 = nets[0].norm
+    windows = (rng.normal(size=(256, nets[0].window, 9)) * n0.x_std + n0.x_mean).astype(np.float32)
+    got = onnx_session(path).run(None, {"window": windows})
+    diff = max(float(np.max(np.abs((g - n.predict(windows)) / n.norm.y_half_range))) for g, n in zip(got, nets,
+                                                                                                     strict=True))
+    if not diff < PARITY_TOL:
+        raise ValueError(f"{path}: ONNX differs from PyTorch by {diff:.2e} (> {PARITY_TOL})")
+    return {"onnx": str(path), "max_abs_diff": diff, "windows": len(windows)}

@@ -48,10 +48,15 @@ class TrainingRun:
     def __init__(self, data: str | Path, net: str, arch: ArchConfig, cfg: TrainConfig, out: str | Path):
         self.data, self.net, self.arch, self.cfg, self.out = Path(data), net, arch, cfg, Path(out)
         torch.manual_seed(cfg.seed)
-        train_split = load_split(self.data, "train", net)
+        self.residual_gamma = None
+        if net == "dcm" and cfg.dcm_residual:
+            from bipedbc.teleop.scaling import scale_factors
+
+            self.residual_gamma = [float(g) for g in scale_factors().gamma]
+        train_split = load_split(self.data, "train", net, self.residual_gamma)
         self.norm = Normalizer.fit(train_split)
         self.train_set = WindowSet(train_split, self.norm)
-        self.val_set = WindowSet(load_split(self.data, "valid", net), self.norm)
+        self.val_set = WindowSet(load_split(self.data, "valid", net, self.residual_gamma), self.norm)
         if len(self.train_set) == 0 or len(self.val_set) == 0:
             raise ValueError(f"{self.data}: train and validation splits both need samples")
         rng = np.random.default_rng(cfg.seed + 1)
@@ -160,7 +165,8 @@ class TrainingRun:
                 self.best, self.best_epoch, self.bad_epochs = val_loss, self.epoch, 0
                 torch.save(self.model.state_dict(), self.out / "weights.pt")
                 write_meta(self.out, self.net, self.arch, cfg, self.norm, self.schema, self.fingerprint, WINDOW,
-                           {"best_epoch": self.best_epoch, "val_loss": self.best, "val_rmse": rmse.tolist(),
+                           {"residual_gamma": self.residual_gamma,
+                            "best_epoch": self.best_epoch, "val_loss": self.best, "val_rmse": rmse.tolist(),
                             "history": self.history, "dataset_path": str(self.data)})
             else:
                 self.bad_epochs += 1

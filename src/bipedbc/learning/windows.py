@@ -54,7 +54,12 @@ def dataset_schema(path: str | Path) -> dict:
             "sample_period_s": header["sample_period_s"]}
 
 
-def load_split(path: str | Path, split: str, net: str) -> Split:
+DCM_FEATURES = slice(6, 9)
+"""dcm_x, dcm_z, dcm_y in FEATURE_NAMES: the robot's xi_R, in the order of xi_ref's axes."""
+
+
+def load_split(path: str | Path, split: str, net: str, residual_gamma=None) -> Split:
+    """Per-episode features and targets; with ``residual_gamma`` the target is xi_ref - gamma xi_R."""
     key = TARGETS[net]
     with open_dataset(path) as f:
         if "mask" not in f or split not in f["mask"]:
@@ -65,6 +70,8 @@ def load_split(path: str | Path, split: str, net: str) -> Split:
             g = f["data"][n]
             x = g["robot_features"][()].astype(np.float32)
             y = g[key][()].astype(np.float32)
+            if residual_gamma is not None:
+                y = y - np.asarray(residual_gamma, dtype=np.float32) * x[:, DCM_FEATURES]
             if len(x) == 0:
                 continue
             feats.append(x)

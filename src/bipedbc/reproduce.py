@@ -1,0 +1,166 @@
+"""``bipedbc reproduce``: the whole study in one command.
+
+1. collect teleoperated demonstrations with the synthetic operator (``bipedbc collect``);
+2. train DCM Net and W Net (the paper's simulator MLPs, ``bipedbc train --net both --arch mlp``);
+3. DAgger rounds: run the current BC in the loop with the operator as shadow labeller (blend beta),
+   append those episodes to the dataset, retrain (``bipedbc collect --dagger-model``); plain
+   behaviour cloning (round 0) is kept and evaluated too, so the report shows what DAgger changes;
+4. export the final model (one fused ONNX graph, ``bipedbc export``);
+5. evaluate FRC, FRC-I, teleop and BC (``bipedbc evaluate``) and write the report.
+
+Every step is resumable: rerun the same command after an interruption and finished steps are skipped
+(datasets resume episode by episode, training from its last epoch, evaluation from its cached
+episodes). Sizes: :data:`SIZES` (default: under 20 minutes on 2 cores; ``--full``: paper scale).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class StudySize:
+    demos: int
+    """Teleoperated episodes (4 pushes each, about 13 s)."""
+    epochs: int
+    train_windows: int
+    """Windows per training epoch (TrainConfig.max_train_windows)."""
+    dagger_rounds: tuple[tuple[int, float], ...]
+    """(episodes, beta) per DAgger round."""
+    evaluation: str
+    """Suite size: "tiny", "quick" or "full" (SuiteConfig)."""
+
+
+SIZES = {
+    "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny"),
+    "default": StudySize(demos=100, epochs=10, train_windows=120_000, dagger_rounds=((60, 0.5), (60, 0.3)),
+                         evaluation="quick"),
+    "full": StudySize(demos=400, epochs=15, train_windows=200_000,
+                      dagger_rounds=((150, 0.5), (150, 0.3), (150, 0.2)), evaluation="full"),
+}
+
+
+def _train_round(data: Path, out: Path, size: StudySize, seed: int, log) -> None:
+    from bipedbc.learning.config import TrainConfig, default_for, to_dict
+    from bipedbc.learning.onnx_check import export_and_check, export_fused_and_check
+    from bipedbc.learning.train import train
+
+    done = out / "done.json"
+    if done.exists():
+        log(f"  {out}: trained (skipped)")
+        return
+    for net in ("dcm", "w"):
+        arch, cfg = default_for(net, "mlp")
+        cfg = TrainConfig.from_dict({**to_dict(cfg), "epochs": size.epochs, "seed": seed,
+                                     "max_train_windows": size.train_windows})
+        r = train(data, net, arch, cfg, out / net, resume=True)
+        log(f"  {net}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}")
+        export_and_check(out / net)
+    export_fused_and_check(out)
+    done.write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}) + "\n")
+
+
+def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
+              progress: bool = True) -> dict:
+    from bipedbc.data.collect import collect
+    from bipedbc.evaluation.suite import SuiteConfig, evaluate
+
+    size = SIZES[size_name]
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    lines: list[str] = []
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+        lines.append(msg)
+
+    def step(name: str, t: float) -> None:
+        timings[name] = time.perf_counter() - t
+
+    data = out / "demos.h5"
+    log(f"[1/5] demonstrations: {size.demos} teleoperated episodes -> {data}")
+    t = time.perf_counter()
+    s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress)
+    if s["interrupted"]:
+        raise KeyboardInterrupt
+    step("collect", t)
+    log(f"[2/5] behaviour cloning (round 0): paper MLPs, {size.epochs} epochs")
+    t = time.perf_counter()
+    models = out / "models"
+    _train_round(data, models / "round0", size, seed, log)
+    step("train_round0", t)
+    total = size.demos
+    for r, (episodes, beta) in enumerate(size.dagger_rounds, start=1):
+        log(f"[3/5] DAgger round {r}: {episodes} episodes with round {r - 1} in the loop (beta {beta}), retrain")
+        t = time.perf_counter()
+        total += episodes
+        s = collect(data, total, seed=seed, sensing=sensing, workers=workers, resume=True, progress=progress,
+                    dagger_model=str(models / f"round{r - 1}"), beta=beta)
+        if s["interrupted"]:
+            raise KeyboardInterrupt
+        _train_round(data, models / f"round{r}", size, seed, log)
+        step(f"dagger_round{r}", t)
+    final = models / f"round{len(size.dagger_rounds)}"
+    log(f"[4/5] final model: {final} (bc.onnx: both nets in one graph)")
+    log("[5/5] evaluation: frc, frc_i, teleop, bc (DAgger) and bc_round0 (plain cloning)")
+    t = time.perf_counter()
+    kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": seed}
+    make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
+    cfg = make(**kw)
+    command = f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
+    res = evaluate(cfg, out / "evaluation", workers, command, progress)
+    cfg0 = make(controllers=("bc",), model=str(models / "round0"), sensing=sensing, seed=seed,
+                parts=("pulses", "ramps"))
+    res0 = evaluate(cfg0, out / "evaluation_round0", workers, command + " (round 0 model)", progress)
+    step("evaluate", t)
+    timings["total"] = time.perf_counter() - t0
+    summary = {"size": size_name, "study": asdict(size), "seed": seed, "sensing": sensing, "final_model": str(final),
+               "timings_s": timings, "goals": res["goals"]}
+    (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _write_report(out, summary, res, res0)
+    log(f"wrote {out / 'report.md'} ({timings['total'] / 60:.1f} min)")
+    return summary
+
+
+def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
+    ev = (out / "evaluation" / "report.md").read_text()
+    ev = ev.replace("](fig", "](evaluation/fig").replace("](ramps", "](evaluation/ramps").replace(
+        "](front", "](evaluation/front")
+    t = summary["timings_s"]
+    L = ["# bipedbc reproduce", "",
+         f"Size `{summary['size']}`: {json.dumps(summary['study'])}; seed {summary['seed']}; "
+         f"sensing {summary['sensing']}.",
+         "Timings (s): " + ", ".join(f"{k} {v:.0f}" for k, v in t.items()) + ".", "",
+         "## Plain behaviour cloning (round 0) against the DAgger model", "",
+         "| push | round 0 (plain BC) | final (DAgger) |", "|---|---|---|"]
+    for r0 in res0["pulses"] + res0["ramps"]:
+        key = ("width_ms", "series") if "width_ms" in r0 else ("rise_s",)
+        rows = res["pulses"] if "width_ms" in r0 else res["ramps"]
+        r1 = next((x for x in rows if x["controller"] == "bc" and all(x[k] == r0[k] for k in key)), None)
+        name = r0["push"]
+
+        def cell(r):
+            return "—" if r is None or r["contact_loss_N"] is None else \
+                f"{r['contact_loss_N']} N ({r['contact_loss_fraction']:.2f})"
+        L.append(f"| {name} | {cell(r0)} | {cell(r1)} |")
+    L += ["", ev.split("\n", 1)[1]]
+    (out / "report.md").write_text("\n".join(L) + "\n")
+
+
+PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+
+
+def install_pretrained(model: Path, dest: Path = PRETRAINED) -> Path:
+    """Copy what inference needs (both nets' model.json and the fused bc.onnx) into the package."""
+    import shutil
+
+    for net in ("dcm", "w"):
+        (dest / net).mkdir(parents=True, exist_ok=True)
+        shutil.copy2(model / net / "model.json", dest / net / "model.json")
+    shutil.copy2(model / "bc.onnx", dest / "bc.onnx")
+    (dest / "SOURCE.json").write_text(json.dumps({"from": str(model), "installed": time.strftime("%Y-%m-%d")}) + "\n")
+    return dest

@@ -1,0 +1,126 @@
+"""The evaluation suite's pieces: jerk on an analytic signal, the cached search against the linear
+scan, batched against one-at-a-time episodes, DAgger's blend, the pretrained BC in the loop."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bipedbc.evaluation.batch import run_batch
+from bipedbc.evaluation.episode import run_episode
+from bipedbc.evaluation.jerk import jerk_costs
+from bipedbc.evaluation.suite import controller_spec, resolve_model, run_push
+from bipedbc.evaluation.threshold import failed, linear_scan, search_thresholds
+from bipedbc.params import SIM
+from bipedbc.sim.pushes import parse_push
+
+PRETRAINED = resolve_model("pretrained")
+
+
+def test_jerk_cost_of_a_sinusoid_matches_the_analytic_value_and_ignores_high_frequencies():
+    dt = SIM.control_period
+    t = np.arange(0, 4.0, dt)
+    w = 2 * np.pi * 1.0  # 1 Hz body motion, well inside the 10 Hz band
+    a_v, a_r = 0.05, 0.3
+    log = {"t": t, "true_com_vx": a_v * np.sin(w * t), "true_com_vz": np.zeros_like(t),
+           "true_trunk_rate": a_r * np.sin(w * t)}
+    sel = (t >= 1.0) & (t < 3.0)
+    exact_l = np.sum((a_v * w**2 * np.sin(w * t[sel])) ** 2)
+    exact_a = np.sum((a_r * w**2 * np.sin(w * t[sel])) ** 2)
+    # the zero-phase filter (first order, forward-backward twice) passes |H|^4 = 1 / (1 + (f/fc)^2)^2 at 1 Hz
+    gain2 = (1 / (1 + (1.0 / 10.0) ** 2)) ** 4
+    j = jerk_costs(log, push_start=1.0)
+    assert j["J_L"] == pytest.approx(exact_l * gain2, rel=0.02)
+    assert j["J_A"] == pytest.approx(exact_a * gain2, rel=0.02)
+    # 60 Hz sensor-like ripple on the velocity (its raw jerk is 36x the motion's) is filtered out
+    noisy = dict(log, true_com_vx=log["true_com_vx"] + 0.01 * a_v * np.sin(2 * np.pi * 60 * t))
+    assert jerk_costs(noisy, push_start=1.0)["J_L"] == pytest.approx(j["J_L"], rel=0.02)
+
+
+def test_the_suite_search_returns_the_linear_scan_answer(tmp_path):
+    spec = controller_spec("frc")
+    push = parse_push("square:amp=1,width=0.5,start=1.0")
+
+    def run(a: int) -> dict:
+        return run_push(tmp_path, spec, push.scaled(float(a)), "realistic", 0)
+
+    fast = search_thresholds(run, start=8, max_amp=60)
+    assert fast["contact_loss"] == linear_scan(lambda a: failed(run(a)), 60)
+    assert 8 <= fast["contact_loss"] <= 16  # a 500 ms push: reference limit 14.5 N
+    assert fast["foot_slip"] == linear_scan(lambda a: run(a)["foot_slip"], fast["contact_loss"])
+    # a rerun is served from the episode cache
+    assert len(list(tmp_path.glob("*.json"))) <= 16
+
+
+def test_batched_episodes_equal_one_at_a_time():
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.6")] for a in (12, 30, 45)]
+    for controller in ("frc", "bc"):
+        batch = run_batch(controller, pushes, 1.8, seeds=[3, 4, 5], model_dir=PRETRAINED, batch=3)
+        for p, seed, b in zip(pushes, (3, 4, 5), batch, strict=True):
+            one = run_episode(controller, p, 1.8, seed=seed, record=False, stop_after_loss=0.0,
+                              stop_on=("contact_loss", "trunk_tilt"), model_dir=PRETRAINED).summary
+            assert b["balance_lost"] == one["balance_lost"] and b["loss_reason"] == one["loss_reason"]
+            assert b["simulated_s"] == pytest.approx(one["simulated_s"])
+            assert b["max_trunk_angle_deg"] == pytest.approx(one["max_trunk_angle_deg"], abs=1e-4)
+
+
+def test_pretrained_bc_survives_a_moderate_push_and_has_no_fallbacks():
+    ep = run_episode("bc", [parse_push("square:amp=15,width=0.1,start=0.6")], 2.5, seed=0, model_dir=PRETRAINED)
+    assert not ep.summary["balance_lost"]
+    assert ep.summary["bc_fallbacks"] == 0
+    ep = run_episode("bc", [parse_push("square:amp=120,width=0.1,start=0.6")], 2.5, seed=0, model_dir=PRETRAINED)
+    assert ep.summary["balance_lost"]  # beyond the reference limit (34 N): physics still wins
+
+
+def test_dagger_with_beta_one_is_exactly_teleoperation():
+    from bipedbc.learning.dagger import DAggerController
+
+    push = [parse_push("square:amp=20,width=0.2,start=0.5")]
+    tele = run_episode("teleop", push, 1.5, seed=7, sensing="realistic")
+    dag = run_episode(DAggerController(PRETRAINED, 1.0, seed=7), push, 1.5, seed=7, sensing="realistic")
+    np.testing.assert_allclose(dag.log["true_com_x"], tele.log["true_com_x"], atol=1e-12)
+    np.testing.assert_allclose(dag.log["W_ref_x"], tele.log["W_ref_x"], atol=1e-12)
+
+
+def test_pretrained_bc_needs_no_torch_and_no_mujoco():
+    code = ("import sys; from bipedbc.control.bc import BCController; c = BCController(sys.argv[1]); "
+            "assert c.nets.kind == 'onnx_fused', c.nets.kind; "
+            "assert 'torch' not in sys.modules and 'mujoco' not in sys.modules; print('ok')")
+    r = subprocess.run([sys.executable, "-c", code, PRETRAINED], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--controllers", "frc,walker"], "unknown walker"),
+    (["--controllers", "bc"], "--model"),
+    (["--controllers", "frc", "--parts", "pulses,dance"], "--parts"),
+])
+def test_evaluate_bad_arguments_are_one_line_errors(tmp_path, argv, needle):
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--out", str(tmp_path), *argv],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and needle in r.stderr
+
+
+@pytest.mark.slow
+def test_reproduce_tiny_end_to_end(tmp_path):
+    out = tmp_path / "rep"
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--out", str(out)],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = (out / "report.md").read_text()
+    for section in ("## Goals", "## 1. Resistance", "## 2. Jerk", "## 3. Sustained", "## 4. Resistance against",
+                    "## 5. Impulse", "Plain behaviour cloning"):
+        assert section in report
+    res = json.loads((out / "evaluation" / "results.json").read_text())
+    assert res["schema"] == "bipedbc.evaluate/1" and res["goals"]
+    assert {r["controller"] for r in res["pulses"]} == {"frc", "frc_i", "bc", "teleop"}
+    for fig in ("fig13_pulses.png", "ramps.png", "front.png", "fig14_impulse.png", "fig15_impulse_jerk.png"):
+        assert (out / "evaluation" / fig).stat().st_size > 1000
+    # resumable: a rerun finds every step done and rebuilds the report from the cache
+    r2 = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--out", str(out)],
+                        capture_output=True, text=True, timeout=300)
+    assert r2.returncode == 0 and "trained (skipped)" in r2.stdout
