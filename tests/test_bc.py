@@ -68,3 +68,22 @@ def test_bc_without_a_model_is_a_one_line_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "simulate", "--controller", "bc", "--model",
                         str(tmp_path), "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "dcm/ and w/" in r.stderr
+
+
+def test_a_felt_wrench_model_trains_exports_and_runs_its_own_observer(tmp_path_factory, model_dir):
+    """inputs "robot+felt": 11 input channels; in the loop the controller runs its own momentum
+    observer on the wrench it produced, so motion it causes itself is not felt as a push (this tiny
+    model drives the robot away within 0.3 s: its felt force must stay near zero meanwhile)."""
+    from bipedbc.learning.onnx_check import export_fused_and_check
+
+    data = model_dir.parent / "demos.h5"
+    out = tmp_path_factory.mktemp("felt") / "model"
+    felt = ArchConfig("mlp", [16], "relu", "linear", inputs="robot+felt")
+    for net in ("dcm", "w"):
+        train(data, net, felt, CFG, out / net, progress=False)
+    export_fused_and_check(out)
+    ctl = BCController(out)
+    assert ctl.nets.kind == "onnx_fused" and ctl.ring.shape == (200, 11)
+    ep = run_episode(ctl, [], duration=0.2, seed=0, sensing="ideal")
+    assert np.all(np.abs(ep.log["felt_force_x"]) < 1.0)
+    assert np.array_equal(ctl.ring[ctl.head + 99, 9:], np.float32([ctl.felt.f, ctl.felt.mom]))

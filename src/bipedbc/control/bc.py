@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bipedbc.control.estimator import FEATURE_NAMES, StateEstimate
+from bipedbc.control.estimator import INPUT_SETS, StateEstimate
 from bipedbc.control.frc import BalanceController, make_frc
+from bipedbc.control.joint_torque import GRFQP
 from bipedbc.errors import CliError
 from bipedbc.learning.config import WINDOW
 from bipedbc.params import GRAVITY, ROBOT, SIM, TELEOP
@@ -47,7 +48,12 @@ class BCNets:
     def __init__(self, model_dir: Path):
         from bipedbc.learning.schema import ModelMismatchError, read_meta
 
-        self.meta = {n: read_meta(model_dir / n, FEATURE_NAMES, WINDOW, SIM.control_period) for n in ("dcm", "w")}
+        self.meta = {n: read_meta(model_dir / n, None, WINDOW, SIM.control_period) for n in ("dcm", "w")}
+        names = [tuple(m["feature_names"]) for m in self.meta.values()]
+        if names[0] != names[1]:
+            raise ModelMismatchError(f"{model_dir}: dcm and w nets take different inputs ({names[0]}, {names[1]})")
+        self.feature_names = names[0]
+        self.felt = self.feature_names == INPUT_SETS["robot+felt"]
         fused = model_dir / "bc.onnx"
         weights = [model_dir / n / "weights.pt" for n in ("dcm", "w")]
         newest = max((w.stat().st_mtime_ns for w in weights if w.exists()), default=0)
@@ -67,7 +73,7 @@ class BCNets:
         else:
             from bipedbc.learning.artifact import load_net
 
-            self.nets = [load_net(model_dir / n, FEATURE_NAMES, WINDOW, SIM.control_period) for n in ("dcm", "w")]
+            self.nets = [load_net(model_dir / n, self.feature_names, WINDOW, SIM.control_period) for n in ("dcm", "w")]
 
     @staticmethod
     def load(model_dir: Path) -> BCNets:
@@ -107,7 +113,13 @@ class BCController(BalanceController):
 
         self.coupling = DCMCoupling(TELEOP)
         self.fallback = make_frc("frc")
-        self.ring = np.zeros((2 * WINDOW, len(FEATURE_NAMES)), dtype=np.float32)
+        self.ring = np.zeros((2 * WINDOW, len(self.nets.feature_names)), dtype=np.float32)
+        self.felt = None
+        if self.nets.felt:  # the robot's own external-wrench observer, as the BFI loop runs it
+            from bipedbc.teleop.bfi import ExternalWrenchEstimator
+
+            self.felt = ExternalWrenchEstimator(TELEOP)
+        self._x = np.zeros(len(self.nets.feature_names), dtype=np.float32)
         self.reset()
 
     def reset(self) -> None:
@@ -118,6 +130,19 @@ class BCController(BalanceController):
         self.coupling.reset()
         self.last_xi_ref = np.zeros(3)
         self.last_w_ref = np.zeros(3)
+        self.produced = np.zeros(3)
+        if self.felt is not None:
+            self.felt.reset()
+
+    def _inputs(self, est: StateEstimate) -> np.ndarray:
+        """This tick's network inputs: the nine features (and the felt wrench)."""
+        f = est.features
+        if self.felt is None:
+            return f
+        x = self._x
+        x[:9] = f
+        x[9], x[10] = self.felt.update(f[2], f[5], self.produced)
+        return x
 
     def _push(self, f: np.ndarray) -> np.ndarray:
         if not self.filled:
@@ -131,7 +156,7 @@ class BCController(BalanceController):
         return self.ring[self.head:self.head + WINDOW]
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
-        xi_ref, w_ref = self.nets(self._push(est.features))
+        xi_ref, w_ref = self.nets(self._push(self._inputs(est)))
         return self._combine(est, xi_ref, w_ref)
 
     def _combine(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
@@ -152,7 +177,7 @@ class BCController(BalanceController):
     def observe(self, meas) -> np.ndarray:
         """Estimate the state and push it into the window; returns the window (a view)."""
         self._est = self.estimator.update(meas)
-        return self._push(self._est.features)
+        return self._push(self._inputs(self._est))
 
     def act(self, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
         """Equation 4, guard, GRF QP and torques for the state of the last observe()."""
@@ -160,6 +185,8 @@ class BCController(BalanceController):
         w = self._combine(est, xi_ref, w_ref)
         tau = self.jtc.torques(w, est)
         self.last_estimate, self.last_wrench, self.last_grf = est, w, self.jtc.last_grf
+        if self.felt is not None:  # the wrench actually produced, for next tick's felt-wrench estimate
+            self.produced = GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
         return tau
 
     def step(self, meas) -> np.ndarray:
@@ -170,5 +197,8 @@ class BCController(BalanceController):
         return {"bc_fallbacks": self.fallbacks}
 
     def log_signals(self) -> dict[str, float]:
-        return {f"xi_ref_{a}": float(self.last_xi_ref[i]) for i, a in enumerate("xzy")} | \
-               {f"W_ref_{a}": float(self.last_w_ref[i]) for i, a in enumerate("xzy")}
+        out = {f"xi_ref_{a}": float(self.last_xi_ref[i]) for i, a in enumerate("xzy")} | \
+              {f"W_ref_{a}": float(self.last_w_ref[i]) for i, a in enumerate("xzy")}
+        if self.felt is not None:
+            out["felt_force_x"], out["felt_moment_y"] = float(self.felt.f), float(self.felt.mom)
+        return out

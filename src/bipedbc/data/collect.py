@@ -68,6 +68,7 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
         "W_ref": cols(["W_ref_x", "W_ref_z", "W_ref_y"]),
         "W_D": cols(["wrench_fx", "wrench_fz", "wrench_my"]),
         "F_ext": log["push_fx"][:n],
+        "felt_wrench": cols(["F_ext_est", "M_ext_est"]),
     }
     attrs = {
         "seed": s, "pushes": [format_push(p) for p in pushes], "balance_lost": bool(ep.summary["balance_lost"]),

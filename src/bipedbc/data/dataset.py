@@ -15,6 +15,9 @@
         W_ref (T,3)          target of W Net: alpha (.) W_H
         W_D (T,3)            the wrench commanded to the robot (equation 4)
         F_ext (T,)           the push force on the robot (N) -- for analysis only, never a network input
+        felt_wrench (T,2)    the robot's own estimate of its external force and moment (momentum
+                             observer on its estimated state and produced wrench; what the BFI feeds
+                             the operator), N and N·m -- an optional network input ("robot+felt")
                             attrs: seed, split ('train'|'valid'|'test'), pushes (JSON list of specs),
                                    balance_lost, loss_reason, loss_time_s, kept_until_s, num_samples
     /mask/train, /mask/valid, /mask/test    names of the episodes in each split (bytes)
@@ -38,12 +41,16 @@ from bipedbc.control.estimator import FEATURE_UNITS
 FORMAT = "bipedbc-demonstrations-1"
 ARRAYS = {
     "t": 1, "robot_features": 9, "xi_R": 3, "xi_H": 3, "W_H": 3, "xi_ref": 3, "W_ref": 3, "W_D": 3, "F_ext": 1,
+    "felt_wrench": 2,
 }
+OPTIONAL = {"felt_wrench"}
+"""Arrays that files written before they existed lack (still valid; a model that needs them refuses)."""
 UNITS = {
     "t": "s",
     "robot_features": list(FEATURE_UNITS),
     "xi_R": ["m", "m", "rad"], "xi_H": ["m", "m", "rad"], "xi_ref": ["1", "1", "1"],
     "W_H": ["N", "N", "N*m"], "W_ref": ["N", "N", "N*m"], "W_D": ["N", "N", "N*m"], "F_ext": "N",
+    "felt_wrench": ["N", "N*m"],
 }
 SPLITS = ("train", "valid", "test")
 SPLIT_FRACTIONS = (0.8, 0.1, 0.1)
@@ -146,8 +153,8 @@ def info(path: str | Path) -> dict:
         samples = int(sum(data[n]["t"].shape[0] for n in names))
         stats = {}
         for key, width in ARRAYS.items():
-            if not names:
-                break
+            if not names or key not in data[names[0]]:
+                continue
             arr = np.concatenate([data[n][key][()].reshape(-1, width) for n in names])
             stats[key] = {"mean": arr.mean(axis=0).tolist(), "std": arr.std(axis=0).tolist(),
                           "min": arr.min(axis=0).tolist(), "max": arr.max(axis=0).tolist()}
@@ -168,7 +175,7 @@ def validate(path: str | Path) -> list[str]:
             units = json.loads(f.attrs["units"])
         except (KeyError, ValueError) as e:
             raise DatasetError(f"{path}: file attributes incomplete ({e})") from None
-        if set(units) != set(ARRAYS):
+        if not set(ARRAYS) - OPTIONAL <= set(units) <= set(ARRAYS):
             problems.append("units attribute does not list every column")
         if "data" not in f:
             raise DatasetError(f"{path}: no /data group")
@@ -178,6 +185,8 @@ def validate(path: str | Path) -> list[str]:
             try:
                 lengths = set()
                 for key, width in ARRAYS.items():
+                    if key in OPTIONAL and key not in g:
+                        continue
                     a = g[key][()]
                     lengths.add(a.shape[0])
                     if width > 1 and (a.ndim != 2 or a.shape[1] != width):

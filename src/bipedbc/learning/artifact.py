@@ -24,7 +24,6 @@ import numpy as np
 import torch
 
 from bipedbc import __version__
-from bipedbc.control.estimator import FEATURE_NAMES
 from bipedbc.learning.config import ArchConfig, TrainConfig, to_dict
 from bipedbc.learning.models import build
 from bipedbc.learning.schema import ModelMismatchError, read_meta
@@ -92,7 +91,7 @@ def write_meta(out: Path, net: str, arch: ArchConfig, train: TrainConfig, norm: 
     (out / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
-def load_net(path: str | Path, feature_names=FEATURE_NAMES, window: int | None = None,
+def load_net(path: str | Path, feature_names=None, window: int | None = None,
              control_period: float = SIM.control_period, fingerprint: str | None = None) -> LoadedNet:
     path = Path(path)
     meta = read_meta(path, feature_names, window, control_period, fingerprint)
@@ -154,7 +153,10 @@ def export_fused_onnx(model_dir: str | Path) -> Path:
         raise ModelMismatchError(f"{model_dir}: dcm and w nets use different windows ({dcm.window}, {w.window})")
     model = _Fused(dcm, w).eval()
     out = model_dir / "bc.onnx"
-    dummy = torch.zeros(1, dcm.window, 9)
+    if dcm.arch.inputs != w.arch.inputs:
+        raise ModelMismatchError(f"{model_dir}: dcm and w nets take different inputs ({dcm.arch.inputs}, "
+                                 f"{w.arch.inputs})")
+    dummy = torch.zeros(1, dcm.window, dcm.arch.n_features)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
@@ -176,7 +178,7 @@ def export_onnx(path: str | Path, precision: str = "float32") -> Path:
     dt = torch.float64 if precision == "float64" else torch.float32
     model = _WithNorm(loaded, dt).to(dt).eval()
     out = Path(path) / "model.onnx"
-    dummy = torch.zeros(1, loaded.window, 9, dtype=dt)
+    dummy = torch.zeros(1, loaded.window, loaded.arch.n_features, dtype=dt)
     with warnings.catch_warnings():
         # the TorchScript exporter (no onnxscript needed) warns about its own deprecation and LSTM tracing
         warnings.simplefilter("ignore")

@@ -54,10 +54,25 @@ class ArchConfig:
     lstm_layers: int = 1
     """Stacked LSTM layers: 1, 2 or 3."""
     lstm_units: int = 32
+    inputs: str = "robot"
+    """Input set (control.estimator.INPUT_SETS): "robot", the paper's nine features, or "robot+felt",
+    those plus the robot's felt external force and moment (its momentum observer, what the BFI feeds
+    the operator). A window of kinematics alone holds no memory of a force that has been steady for
+    longer than the window; the felt wrench carries it (README, "why memory")."""
+
+    @property
+    def n_features(self) -> int:
+        from bipedbc.control.estimator import INPUT_SETS
+
+        return len(INPUT_SETS[self.inputs])
 
     def validate(self) -> None:
+        from bipedbc.control.estimator import INPUT_SETS
+
         if self.kind not in ARCHS:
             raise ValueError(f"arch kind must be one of {ARCHS}, not {self.kind!r}")
+        if self.inputs not in INPUT_SETS:
+            raise ValueError(f"inputs must be one of {tuple(INPUT_SETS)}, not {self.inputs!r}")
         for a in (self.activation, self.output_activation, *(b.activation for b in self.conv_blocks)):
             if a not in ACTIVATIONS:
                 raise ValueError(f"activation must be one of {ACTIVATIONS}, not {a!r}")

@@ -56,7 +56,9 @@ class DAggerController(BalanceController):
         tau = super().step(meas)
         est = self.last_estimate
         # the operator's observer needs the wrench the robot really produced, whoever commanded it
-        self.expert.produced = GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
+        produced = GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
+        self.expert.produced = produced
+        self.bc.produced = produced
         return tau
 
     def episode_stats(self) -> dict:

@@ -1,6 +1,7 @@
 """The three candidate structures of DCM Net and W Net (table 1), built from an :class:`ArchConfig`.
 
-Every network maps a window (B, 100, 9) of normalised robot features to 3 normalised targets.
+Every network maps a window (B, 100, F) of normalised inputs (F = 9 robot features, or 11 with the
+felt wrench: ArchConfig.inputs) to 3 normalised targets.
 - MLP: flatten (900) -> fully connected layers -> output.
 - CNN-MLP: conv-pooling blocks over time (features as channels) -> flatten -> FC layers -> output.
 - LSTM-MLP: stacked LSTM over time -> last hidden state -> FC layers -> output.
@@ -13,7 +14,6 @@ from torch import nn
 
 from bipedbc.learning.config import WINDOW, ArchConfig
 
-N_FEATURES = 9
 N_OUTPUTS = 3
 
 
@@ -34,7 +34,7 @@ def _head(in_features: int, cfg: ArchConfig) -> nn.Sequential:
 class MLP(nn.Module):
     def __init__(self, cfg: ArchConfig, window: int = WINDOW):
         super().__init__()
-        self.head = _head(window * N_FEATURES, cfg)
+        self.head = _head(window * cfg.n_features, cfg)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(x.flatten(1))
@@ -44,7 +44,7 @@ class CNNMLP(nn.Module):
     def __init__(self, cfg: ArchConfig, window: int = WINDOW):
         super().__init__()
         layers: list[nn.Module] = []
-        channels, length = N_FEATURES, window
+        channels, length = cfg.n_features, window
         for b in cfg.conv_blocks:
             for _ in range(b.n_conv):
                 pad = b.kernel // 2 if b.padding else 0
@@ -66,7 +66,7 @@ class CNNMLP(nn.Module):
 class LSTMMLP(nn.Module):
     def __init__(self, cfg: ArchConfig, window: int = WINDOW):
         super().__init__()
-        self.lstm = nn.LSTM(N_FEATURES, cfg.lstm_units, num_layers=cfg.lstm_layers, batch_first=True)
+        self.lstm = nn.LSTM(cfg.n_features, cfg.lstm_units, num_layers=cfg.lstm_layers, batch_first=True)
         self.head = _head(cfg.lstm_units, cfg)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

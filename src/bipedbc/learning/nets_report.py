@@ -52,7 +52,7 @@ def evaluate_model(data: Path, model_dir: Path) -> tuple[dict, dict]:
     from bipedbc.learning.onnx_check import export_and_check, onnx_input_dtype, onnx_session
 
     net = load_net(model_dir, fingerprint=dataset_fingerprint(data))
-    split = load_split(data, "test", net.net)
+    split = load_split(data, "test", net.net, inputs=net.arch.inputs)
     if not split.features:
         raise ValueError(f"{data}: the test split is empty")
     ws = WindowSet(split, net.norm)

@@ -28,7 +28,7 @@ def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, s
     net = load_net(model_dir)
     if windows is None:
         rng = np.random.default_rng(seed)
-        windows = rng.normal(size=(256, net.window, 9)) * net.norm.x_std + net.norm.x_mean
+        windows = rng.normal(size=(256, net.window, net.arch.n_features)) * net.norm.x_std + net.norm.x_mean
     sess = onnx_session(onnx_path)
     if precision == "float64":
         w = np.asarray(windows, dtype=np.float64)
@@ -54,7 +54,8 @@ def export_fused_and_check(model_dir: str | Path, seed: int = 0) -> dict:
     nets = [load_net(model_dir / n) for n in ("dcm", "w")]
     rng = np.random.default_rng(seed)
     n0 = nets[0].norm
-    windows = (rng.normal(size=(256, nets[0].window, 9)) * n0.x_std + n0.x_mean).astype(np.float32)
+    windows = (rng.normal(size=(256, nets[0].window, nets[0].arch.n_features)) * n0.x_std + n0.x_mean).astype(
+        np.float32)
     got = onnx_session(path).run(None, {"window": windows})
     diff = max(float(np.max(np.abs((g - n.predict(windows)) / n.norm.y_half_range))) for g, n in zip(got, nets,
                                                                                                      strict=True))

@@ -13,8 +13,8 @@ class ModelMismatchError(ValueError):
 
 def read_meta(path: str | Path, feature_names, window: int | None = None, control_period: float | None = None,
               fingerprint: str | None = None) -> dict:
-    """``DIR/model.json``, refused with a one-line message if it was trained on other features, window
-    length, control period or (when given) dataset."""
+    """``DIR/model.json``, refused with a one-line message if it was trained on other features (None:
+    any known input set), window length, control period or (when given) dataset."""
     path = Path(path)
     meta_path = path / "model.json"
     if not meta_path.exists():
@@ -24,7 +24,12 @@ def read_meta(path: str | Path, feature_names, window: int | None = None, contro
         names, win, period = list(meta["feature_names"]), int(meta["window"]), float(meta["control_period_s"])
     except (KeyError, ValueError, TypeError) as e:
         raise ModelMismatchError(f"{meta_path}: unreadable model description ({e})") from None
-    if names != list(feature_names):
+    if feature_names is None:  # any input set this package knows (the nine features, or with the felt wrench)
+        from bipedbc.control.estimator import INPUT_SETS
+
+        if names not in [list(v) for v in INPUT_SETS.values()]:
+            raise ModelMismatchError(f"{path}: trained on unknown inputs {names}")
+    elif names != list(feature_names):
         raise ModelMismatchError(f"{path}: trained on features {names}, but the caller provides {list(feature_names)}")
     if window is not None and win != int(window):
         raise ModelMismatchError(f"{path}: trained on windows of {win} steps, not {window}")

@@ -53,10 +53,10 @@ class TrainingRun:
             from bipedbc.teleop.scaling import scale_factors
 
             self.residual_gamma = [float(g) for g in scale_factors().gamma]
-        train_split = load_split(self.data, "train", net, self.residual_gamma)
+        train_split = load_split(self.data, "train", net, self.residual_gamma, arch.inputs)
         self.norm = Normalizer.fit(train_split)
         self.train_set = WindowSet(train_split, self.norm)
-        self.val_set = WindowSet(load_split(self.data, "valid", net, self.residual_gamma), self.norm)
+        self.val_set = WindowSet(load_split(self.data, "valid", net, self.residual_gamma, arch.inputs), self.norm)
         if len(self.train_set) == 0 or len(self.val_set) == 0:
             raise ValueError(f"{self.data}: train and validation splits both need samples")
         rng = np.random.default_rng(cfg.seed + 1)
@@ -75,6 +75,12 @@ class TrainingRun:
         self.rng = np.random.default_rng(cfg.seed)
         self.fingerprint = dataset_fingerprint(self.data)
         self.schema = dataset_schema(self.data)
+        if arch.inputs != "robot":
+            from bipedbc.control.estimator import FELT_NAMES, FELT_UNITS, INPUT_SETS
+
+            self.schema = {**self.schema, "feature_names": list(INPUT_SETS[arch.inputs]),
+                           "feature_units": list(self.schema["feature_units"]) + list(FELT_UNITS)}
+            assert len(self.schema["feature_names"]) == 9 + len(FELT_NAMES)
 
     # -- checkpoints ---------------------------------------------------------------------------------
     def save_checkpoint(self) -> None:
@@ -131,6 +137,9 @@ class TrainingRun:
         dth, dom = 0.0026 * k * r[:, 2], 0.0017 * k * r[:, 3]
         zero = np.zeros(n)
         raw = np.stack([dx, dz, zero, zero, dth, dom, dx, dz, dth + DCM_TIME_CONSTANT * dom], axis=1)
+        extra = len(self.norm.x_std) - raw.shape[1]
+        if extra:  # the felt wrench is not biased by the sensors' offsets
+            raw = np.concatenate([raw, np.zeros((n, extra))], axis=1)
         return (raw / self.norm.x_std).astype(np.float32)
 
     def evaluate(self, windows: WindowSet, idx: np.ndarray) -> tuple[float, np.ndarray]:

@@ -66,7 +66,7 @@ def inference_time(cfg: ArchConfig, calls: int = 200) -> float:
     torch.set_num_threads(1)
     try:
         model = build(cfg).eval()
-        x = torch.zeros(1, 100, 9)
+        x = torch.zeros(1, 100, cfg.n_features)
         times = []
         with torch.no_grad():
             for _ in range(20):

@@ -58,8 +58,9 @@ DCM_FEATURES = slice(6, 9)
 """dcm_x, dcm_z, dcm_y in FEATURE_NAMES: the robot's xi_R, in the order of xi_ref's axes."""
 
 
-def load_split(path: str | Path, split: str, net: str, residual_gamma=None) -> Split:
-    """Per-episode features and targets; with ``residual_gamma`` the target is xi_ref - gamma xi_R."""
+def load_split(path: str | Path, split: str, net: str, residual_gamma=None, inputs: str = "robot") -> Split:
+    """Per-episode inputs and targets. ``inputs``: "robot" (the nine features) or "robot+felt" (plus
+    the felt wrench); with ``residual_gamma`` the target is xi_ref - gamma xi_R."""
     key = TARGETS[net]
     with open_dataset(path) as f:
         if "mask" not in f or split not in f["mask"]:
@@ -69,6 +70,11 @@ def load_split(path: str | Path, split: str, net: str, residual_gamma=None) -> S
         for n in names:
             g = f["data"][n]
             x = g["robot_features"][()].astype(np.float32)
+            if inputs == "robot+felt":
+                if "felt_wrench" not in g:
+                    raise DatasetError(f"{path}: episode {n} has no felt_wrench (collected by an older version); "
+                                       "recollect it to train a robot+felt model")
+                x = np.concatenate([x, g["felt_wrench"][()].astype(np.float32)], axis=1)
             y = g[key][()].astype(np.float32)
             if residual_gamma is not None:
                 y = y - np.asarray(residual_gamma, dtype=np.float32) * x[:, DCM_FEATURES]
@@ -129,7 +135,8 @@ class WindowSet:
             # window k of this episode covers padded rows [k, k + window): it ends at sample k
             ends.append(offset + np.arange(len(x)))
             offset += len(padded)
-        self.data = np.concatenate(pads) if pads else np.zeros((0, 9), np.float32)
+        width = split.features[0].shape[1] if split.features else 9
+        self.data = np.concatenate(pads) if pads else np.zeros((0, width), np.float32)
         self.targets = np.concatenate(targets) if targets else np.zeros((0, 3), np.float32)
         self.starts = np.concatenate(ends) if ends else np.zeros(0, dtype=np.int64)
         if len(self.data) >= window:
