@@ -17,11 +17,11 @@ demo: .venv
 	$(VENV)/bin/bipedbc demo --out runs/demo
 
 test: .venv
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests
 	$(VENV)/bin/python -m pytest -q
 
 bench: .venv
-	$(VENV)/bin/python benchmarks/bench_frc.py
+	$(VENV)/bin/bipedbc bench
 
 clean:
 	rm -rf $(VENV) runs

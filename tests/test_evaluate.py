@@ -124,3 +124,17 @@ def test_reproduce_tiny_end_to_end(tmp_path):
     r2 = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--out", str(out)],
                         capture_output=True, text=True, timeout=300)
     assert r2.returncode == 0 and "trained (skipped)" in r2.stdout
+
+
+@pytest.mark.slow
+def test_batched_evaluation_gives_the_one_at_a_time_answers(tmp_path):
+    from bipedbc.evaluation.suite import SuiteConfig, build_cases, run_cases
+
+    cfg = SuiteConfig(controllers=("frc", "bc"), model=PRETRAINED, widths_ms=(100,), series_widths_ms=(),
+                      parts=("pulses", "impulse"), impulse_sets=1, impulse_cases=2)
+    cases = build_cases(cfg)
+    one = run_cases(cases, cfg, tmp_path / "one", workers=1, progress=False, batch=1)
+    many = run_cases(cases, cfg, tmp_path / "many", workers=1, progress=False, batch=8)
+    keys = ("contact_loss_N", "foot_slip_N", "contact_loss_Ns", "episodes")
+    for c in cases:
+        assert {k: one[c.key].get(k) for k in keys} == {k: many[c.key].get(k) for k in keys}

@@ -148,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of sensors, operator and irregular pushes. Default: 0")
     p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
     p.add_argument("--quick", action="store_true", help="reduced suite (fewer widths and cases, same code paths)")
+    p.add_argument("--batch", type=int, default=16,
+                   help="episodes advanced together per worker (one network call per tick for all); 1: one at "
+                        "a time. Default: 16")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
 
@@ -174,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="Default: 0")
     p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
     p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
+    p.add_argument("--inputs", choices=("robot", "robot+felt"), default="robot",
+                   help="network inputs: robot (the paper's nine features) or robot+felt (plus the felt external "
+                        "wrench of the robot's momentum observer; docs/bc.md). Default: robot")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained")
@@ -211,6 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="model directory")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     p.add_argument("--threads", type=int, default=2, help="PyTorch threads. Default: 2")
+    p.add_argument("--inputs", choices=("robot", "robot+felt"), default=None,
+                   help="network inputs: robot (nine features) or robot+felt (plus the felt external wrench; "
+                        "docs/bc.md). Default: the config's (robot)")
 
     p = sub.add_parser("tune", help="Bayesian hyperparameter search (Optuna TPE, two objectives)",
                        description="Search table 1's space for one net and structure; objectives: validation "
@@ -425,7 +434,8 @@ def cmd_train(args) -> int:
     nets = ("dcm", "w") if args.net == "both" else (args.net,)
     for net in nets:
         arch, cfg = default_for(net, args.arch)
-        arch = ArchConfig.from_dict({**to_dict(arch), **override.get("arch", {})})
+        arch = ArchConfig.from_dict({**to_dict(arch), **override.get("arch", {}),
+                                     **({"inputs": args.inputs} if args.inputs else {})})
         t = {**to_dict(cfg), **override.get("train", {})}
         if args.epochs is not None:
             t["epochs"] = args.epochs
@@ -510,7 +520,9 @@ def cmd_evaluate(args) -> int:
     cfg = SuiteConfig.quick(**kw) if args.quick else SuiteConfig(**kw)
     command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
         f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
-    res = evaluate(cfg, args.out, args.workers, command)
+    if args.batch < 1:
+        raise CliError("--batch must be at least 1", 2)
+    res = evaluate(cfg, args.out, args.workers, command, batch=args.batch)
     for g in res["goals"]:
         print(f"[{'met' if g['met'] else ('MISSED' if g['met'] is False else 'n/a')}] {g['goal']}: {g['detail']}")
     print(f"wrote {args.out / 'results.json'} and {args.out / 'report.md'} ({res['timings']['total_s']:.0f} s)")
@@ -538,7 +550,7 @@ def cmd_reproduce(args) -> int:
     if args.workers < 1:
         raise CliError("--workers must be at least 1", 2)
     size = "full" if args.full else ("tiny" if args.tiny else "default")
-    r = reproduce(args.out, size, args.seed, args.workers, args.sensing)
+    r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs)
     for g in r["goals"]:
         print(f"[{'met' if g['met'] else ('MISSED' if g['met'] is False else 'n/a')}] {g['goal']}")
     if args.install_pretrained:

@@ -43,8 +43,8 @@ SIZES = {
 }
 
 
-def _train_round(data: Path, out: Path, size: StudySize, seed: int, log) -> None:
-    from bipedbc.learning.config import TrainConfig, default_for, to_dict
+def _train_round(data: Path, out: Path, size: StudySize, seed: int, log, inputs: str = "robot") -> None:
+    from bipedbc.learning.config import ArchConfig, TrainConfig, default_for, to_dict
     from bipedbc.learning.onnx_check import export_and_check, export_fused_and_check
     from bipedbc.learning.train import train
 
@@ -54,6 +54,7 @@ def _train_round(data: Path, out: Path, size: StudySize, seed: int, log) -> None
         return
     for net in ("dcm", "w"):
         arch, cfg = default_for(net, "mlp")
+        arch = ArchConfig.from_dict({**to_dict(arch), "inputs": inputs})
         cfg = TrainConfig.from_dict({**to_dict(cfg), "epochs": size.epochs, "seed": seed,
                                      "max_train_windows": size.train_windows})
         r = train(data, net, arch, cfg, out / net, resume=True)
@@ -64,7 +65,7 @@ def _train_round(data: Path, out: Path, size: StudySize, seed: int, log) -> None
 
 
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
-              progress: bool = True) -> dict:
+              progress: bool = True, inputs: str = "robot") -> dict:
     from bipedbc.data.collect import collect
     from bipedbc.evaluation.suite import SuiteConfig, evaluate
 
@@ -88,10 +89,10 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     if s["interrupted"]:
         raise KeyboardInterrupt
     step("collect", t)
-    log(f"[2/5] behaviour cloning (round 0): paper MLPs, {size.epochs} epochs")
+    log(f"[2/5] behaviour cloning (round 0): paper MLPs, {size.epochs} epochs, inputs {inputs}")
     t = time.perf_counter()
     models = out / "models"
-    _train_round(data, models / "round0", size, seed, log)
+    _train_round(data, models / "round0", size, seed, log, inputs)
     step("train_round0", t)
     total = size.demos
     for r, (episodes, beta) in enumerate(size.dagger_rounds, start=1):
@@ -102,7 +103,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                     dagger_model=str(models / f"round{r - 1}"), beta=beta)
         if s["interrupted"]:
             raise KeyboardInterrupt
-        _train_round(data, models / f"round{r}", size, seed, log)
+        _train_round(data, models / f"round{r}", size, seed, log, inputs)
         step(f"dagger_round{r}", t)
     final = models / f"round{len(size.dagger_rounds)}"
     log(f"[4/5] final model: {final} (bc.onnx: both nets in one graph)")
@@ -111,14 +112,16 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": seed}
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
     cfg = make(**kw)
-    command = f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
+    command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
+               + ("" if inputs == "robot" else f" --inputs {inputs}"))
     res = evaluate(cfg, out / "evaluation", workers, command, progress)
     cfg0 = make(controllers=("bc",), model=str(models / "round0"), sensing=sensing, seed=seed,
                 parts=("pulses", "ramps"))
     res0 = evaluate(cfg0, out / "evaluation_round0", workers, command + " (round 0 model)", progress)
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
-    summary = {"size": size_name, "study": asdict(size), "seed": seed, "sensing": sensing, "final_model": str(final),
+    summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
+               "final_model": str(final),
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
     _write_report(out, summary, res, res0)

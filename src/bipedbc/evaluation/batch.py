@@ -23,7 +23,8 @@ from bipedbc.sim.simulator import Simulator
 
 
 class _Env:
-    def __init__(self, controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on):
+    def __init__(self, controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on,
+                 record_jerk=False):
         self.ctl = (make_controller(controller, model_dir=model_dir, seed=seed) if isinstance(controller, str)
                     else controller())
         self.ctl.reset()
@@ -36,6 +37,8 @@ class _Env:
         self.stop_tick = self.n
         self.k = 0
         self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
+        # the three true velocities the jerk cost differentiates (evaluation.jerk), one row per tick
+        self.jerk_log = np.zeros((self.n, 4)) if record_jerk else None
 
     @property
     def running(self) -> bool:
@@ -49,6 +52,9 @@ class _Env:
 
     def advance(self, tau) -> None:
         sim = self.sim
+        if self.jerk_log is not None:
+            f = sim.true_features()
+            self.jerk_log[self.k] = (sim.time, f[2], f[3], f[5])
         sim.step(tau)
         feet, roll, dcm_x, angle, normal = sim.balance_reading()
         self.monitor.update(sim.time, feet, roll, dcm_x, angle, normal)
@@ -58,21 +64,29 @@ class _Env:
                 self.stop_tick = self.k + int(round(self.stop_after_loss / sim.dt))
 
     def summary(self, wall: float) -> dict:
-        return episode_summary(self.ctl, self.sim, self.monitor, self.pushes, self.duration, self.seed,
-                               self.sensing, wall)
+        s = episode_summary(self.ctl, self.sim, self.monitor, self.pushes, self.duration, self.seed,
+                            self.sensing, wall)
+        if self.jerk_log is not None:
+            from bipedbc.evaluation.jerk import jerk_costs
+
+            j = self.jerk_log[:self.k]
+            log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
+            s["jerk"] = jerk_costs(log, self.pushes[0].start if self.pushes else 0.0)
+        return s
 
 
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
               sensing: str = "realistic", model_dir=None, batch: int = 64, stop_after_loss: float | None = 0.0,
-              stop_on: tuple[str, ...] = ("contact_loss", "trunk_tilt")) -> list[dict]:
+              stop_on: tuple[str, ...] = ("contact_loss", "trunk_tilt"), record_jerk: bool = False) -> list[dict]:
     """Episode summaries for ``pushes[i]`` (a list of pushes per episode) with ``seeds[i]``, run
-    ``batch`` at a time. ``controller`` is a name or a zero-argument factory."""
+    ``batch`` at a time. ``controller`` is a name or a zero-argument factory. ``record_jerk`` adds
+    ``summary["jerk"]`` (J_L, J_A from the first push's start, evaluation.jerk)."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
     out: list[dict] = []
     for lo in range(0, len(pushes), batch):
         idx = range(lo, min(lo + batch, len(pushes)))
-        envs = [_Env(controller, pushes[i], durations[i], seeds[i], sensing, model_dir, stop_after_loss, stop_on)
-                for i in idx]
+        envs = [_Env(controller, pushes[i], durations[i], seeds[i], sensing, model_dir, stop_after_loss, stop_on,
+                     record_jerk) for i in idx]
         t0 = time.perf_counter()
         bc = [e for e in envs if hasattr(e.ctl, "observe")]
         nets = bc[0].ctl.nets if bc else None

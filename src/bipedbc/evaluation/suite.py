@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import multiprocessing as mp
+import os
 import signal
 import time
 from dataclasses import asdict, dataclass, field
@@ -39,7 +40,7 @@ import numpy as np
 from bipedbc.evaluation.jerk import WINDOW as JERK_WINDOW
 from bipedbc.evaluation.jerk import jerk_costs
 from bipedbc.evaluation.limit import reference_limit
-from bipedbc.evaluation.threshold import FAILURE_EVENTS, RECOVERY_TIME, failed, search_thresholds
+from bipedbc.evaluation.threshold import FAILURE_EVENTS, RECOVERY_TIME, drive, failed, threshold_search
 from bipedbc.params import ROBOT
 from bipedbc.sim.pushes import Push, format_push, irregular_push, parse_push
 
@@ -135,33 +136,72 @@ def episode_duration(push: Push) -> float:
     return max(push.end + RECOVERY_TIME, push.start + JERK_WINDOW + 0.05)
 
 
-def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk: bool = False) -> dict:
-    """Outcome of one push episode (and its jerk costs if ``jerk`` and survived), cached in ``cache``."""
-    from bipedbc.evaluation.episode import run_episode
-
+def _episode_path(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk: bool) -> Path:
     key_src = json.dumps([_spec_key(spec), format_push(push), sensing, seed, jerk], sort_keys=True)
-    path = cache / (hashlib.sha256(key_src.encode()).hexdigest()[:24] + ".json")
+    return cache / (hashlib.sha256(key_src.encode()).hexdigest()[:24] + ".json")
+
+
+def _read(path: Path) -> dict | None:
     if path.exists():
         try:
             return json.loads(path.read_text())
         except json.JSONDecodeError:
-            pass  # a file cut by an interruption: run the episode again
-    ctl = build_controller(spec, seed)
-    ep = run_episode(ctl, [push], duration=episode_duration(push), seed=seed, sensing=sensing, record=jerk,
-                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
-    s = ep.summary
+            pass  # a file cut by an interruption: run it again
+    return None
+
+
+def _write(path: Path, obj: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj))
+    tmp.replace(path)
+
+
+def _outcome(push: Push, s: dict, jerk: dict | None) -> dict:
     out = {"push": format_push(push), "failed": failed(s), "foot_slip": bool(s["foot_slip"]),
            "contact_loss": s["contact_loss_time"] is not None, "max_trunk_angle_deg": s["max_trunk_angle_deg"],
            "bc_fallbacks": s.get("bc_fallbacks", 0)}
-    if jerk and not out["failed"]:
-        out.update({k: v for k, v in jerk_costs(ep.log, push.start).items() if k in ("J_L", "J_A")})
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out))
-    tmp.replace(path)
+    if jerk is not None and not out["failed"]:
+        out.update({k: jerk[k] for k in ("J_L", "J_A")})
     return out
 
 
-# ---------------------------------------------------------------- cases (one per pool task)
+def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk: bool = False) -> dict:
+    """Outcome of one push episode (and its jerk costs if ``jerk`` and survived), cached in ``cache``."""
+    from bipedbc.evaluation.episode import run_episode
+
+    path = _episode_path(cache, spec, push, sensing, seed, jerk)
+    hit = _read(path)
+    if hit is not None:
+        return hit
+    ctl = build_controller(spec, seed)
+    ep = run_episode(ctl, [push], duration=episode_duration(push), seed=seed, sensing=sensing, record=jerk,
+                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+    out = _outcome(push, ep.summary, jerk_costs(ep.log, push.start) if jerk else None)
+    _write(path, out)
+    return out
+
+
+def run_pushes_batched(cache: Path, spec: dict, pushes: list[Push], sensing: str, seed: int, jerk: bool,
+                       batch: int) -> list[dict]:
+    """Outcomes of many push episodes of one controller, the uncached ones advanced together
+    (:func:`bipedbc.evaluation.batch.run_batch`); same cache and same outcomes as :func:`run_push`."""
+    from bipedbc.evaluation.batch import run_batch
+
+    paths = [_episode_path(cache, spec, p, sensing, seed, jerk) for p in pushes]
+    out = [_read(p) for p in paths]
+    todo = [i for i, o in enumerate(out) if o is None]
+    if todo:
+        summaries = run_batch(lambda: build_controller(spec, seed), [[pushes[i]] for i in todo],
+                              [episode_duration(pushes[i]) for i in todo], [seed] * len(todo), sensing=sensing,
+                              batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk)
+        for i, s in zip(todo, summaries, strict=True):
+            out[i] = _outcome(pushes[i], s, s.get("jerk"))
+            _write(paths[i], out[i])
+    return out
+
+
+# ---------------------------------------------------------------- cases (one per search or episode)
 
 @dataclass
 class Case:
@@ -177,71 +217,132 @@ class Case:
         return hashlib.sha256(src.encode()).hexdigest()[:24]
 
 
+@dataclass
+class _Plan:
+    """One case as a search: the generator, the amplitude -> push map, and what the result says."""
+
+    search: object
+    push_at: object
+    jerk: bool
+    finish: object
+
+
+def _plan(case: Case) -> _Plan:
+    if case.kind == "threshold":
+        push = parse_push(case.push)
+        lim = reference_limit(push)
+        limit = lim["reference_limit_N"]
+
+        def finish(r: dict, runs: dict) -> dict:
+            c, sl = r["contact_loss"], r["foot_slip"]
+            return {"reference_limit_N": limit, "static_lean_N": lim["static_lean_N"],
+                    "contact_loss_N": c, "foot_slip_N": sl,
+                    "contact_loss_fraction": None if c is None else c / limit,
+                    "foot_slip_fraction": None if sl is None else sl / limit,
+                    "contact_loss_static_lean_fraction": None if c is None else c / lim["static_lean_N"],
+                    "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values()))}
+
+        return _Plan(threshold_search(max(2, int(0.6 * limit)), int(4 * limit) + 20),
+                     lambda a: push.scaled(float(a)), False, finish)
+    if case.kind == "impulse":
+        unit = parse_push(case.push)
+        sign = case.meta["sign"]
+        limit_ns = reference_limit(unit)["reference_limit_impulse_Ns"]
+        g = int(round(limit_ns / IMPULSE_GRID))
+
+        def finish(r: dict, runs: dict) -> dict:
+            first = r["contact_loss"]
+            return {"reference_limit_Ns": limit_ns,
+                    "contact_loss_Ns": None if first is None else first * IMPULSE_GRID,
+                    "contact_loss_fraction": None if first is None else first * IMPULSE_GRID / limit_ns,
+                    "jerk_samples": [{"impulse_Ns": a * IMPULSE_GRID, "J_L": x["J_L"], "J_A": x["J_A"]}
+                                     for a, x in sorted(runs.items()) if not x["failed"] and "J_A" in x],
+                    "episodes": len(runs)}
+
+        return _Plan(threshold_search(max(2, int(0.6 * g)), 4 * g + 20, slip=False),
+                     lambda a: irregular_push(sign * a * IMPULSE_GRID, unit.width, unit.start, unit.seed, unit.point),
+                     True, finish)
+    raise ValueError(case.kind)
+
+
+def _case_done(out: Path, case: Case) -> dict | None:
+    return _read(out / "cases" / f"{case.key}.json")
+
+
+def _save_case(out: Path, case: Case, result: dict) -> None:
+    _write(out / "cases" / f"{case.key}.json", result)
+
+
 def _run_case(job: tuple[Case, str, int, str]) -> tuple[str, dict]:
+    """One case, episode by episode."""
     case, sensing, seed, out_dir = job
     out = Path(out_dir)
-    done = out / "cases" / f"{case.key}.json"
-    if done.exists():
-        try:
-            return case.key, json.loads(done.read_text())
-        except json.JSONDecodeError:
-            pass
+    done = _case_done(out, case)
+    if done is not None:
+        return case.key, done
     cache = out / "episodes"
     t0 = time.perf_counter()
-    push = parse_push(case.push)
     if case.kind == "jerk":
+        push = parse_push(case.push)
         r = run_push(cache, case.spec, push, sensing, seed, jerk=True)
         result = {"amplitude_N": push.amplitude, "lost": r["failed"], "J_L": r.get("J_L"), "J_A": r.get("J_A"),
                   "max_trunk_angle_deg": r["max_trunk_angle_deg"]}
-    elif case.kind == "threshold":
-        lim = reference_limit(push)
-        limit = lim["reference_limit_N"]
+    else:
+        plan = _plan(case)
         runs: dict[int, dict] = {}
 
         def run(a: int) -> dict:
             if a not in runs:
-                runs[a] = run_push(cache, case.spec, push.scaled(float(a)), sensing, seed)
+                runs[a] = run_push(cache, case.spec, plan.push_at(a), sensing, seed, jerk=plan.jerk)
             return runs[a]
 
-        r = search_thresholds(run, start=max(2, int(0.6 * limit)), max_amp=int(4 * limit) + 20)
-        result = {"reference_limit_N": limit, "static_lean_N": lim["static_lean_N"],
-                  "contact_loss_N": r["contact_loss"], "foot_slip_N": r["foot_slip"],
-                  "contact_loss_fraction": None if r["contact_loss"] is None else r["contact_loss"] / limit,
-                  "foot_slip_fraction": None if r["foot_slip"] is None else r["foot_slip"] / limit,
-                  "contact_loss_static_lean_fraction":
-                      None if r["contact_loss"] is None else r["contact_loss"] / lim["static_lean_N"],
-                  "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values()))}
-    elif case.kind == "impulse":
-        unit = parse_push(case.push)
-        sign = case.meta["sign"]
-        limit_ns = reference_limit(unit)["reference_limit_impulse_Ns"]
-        runs = {}
-
-        def push_at(a: int) -> Push:
-            return irregular_push(sign * a * IMPULSE_GRID, unit.width, unit.start, unit.seed, unit.point)
-
-        def run(a: int) -> dict:
-            if a not in runs:
-                runs[a] = run_push(cache, case.spec, push_at(a), sensing, seed, jerk=True)
-            return runs[a]
-
-        g = int(round(limit_ns / IMPULSE_GRID))
-        r = search_thresholds(run, start=max(2, int(0.6 * g)), max_amp=4 * g + 20, slip=False)
-        first = r["contact_loss"]
-        result = {"reference_limit_Ns": limit_ns,
-                  "contact_loss_Ns": None if first is None else first * IMPULSE_GRID,
-                  "contact_loss_fraction": None if first is None else first * IMPULSE_GRID / limit_ns,
-                  "jerk_samples": [{"impulse_Ns": a * IMPULSE_GRID, "J_L": x["J_L"], "J_A": x["J_A"]}
-                                   for a, x in sorted(runs.items()) if not x["failed"] and "J_A" in x],
-                  "episodes": len(runs)}
-    else:
-        raise ValueError(case.kind)
+        result = plan.finish(drive(plan.search, run), runs)
     result["wall_s"] = time.perf_counter() - t0
-    done.parent.mkdir(parents=True, exist_ok=True)
-    tmp = done.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.replace(done)
+    _save_case(out, case, result)
     return case.key, result
+
+
+def _run_group(job: tuple[list[Case], str, int, str, int]) -> list[tuple[str, dict]]:
+    """Searches of one controller in lockstep: each round, every unfinished search asks for its next
+    amplitude and the round's uncached episodes run as one batch (one network call per tick for all
+    of them). The same answers as :func:`_run_case`: the same searches over the same episodes."""
+    cases, sensing, seed, out_dir, batch = job
+    out = Path(out_dir)
+    cache = out / "episodes"
+    results: list[tuple[str, dict]] = []
+    live = []
+    t0 = time.perf_counter()
+    for c in cases:
+        done = _case_done(out, c)
+        if done is not None:
+            results.append((c.key, done))
+            continue
+        plan = _plan(c)
+        live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitude asked for
+    while live:
+        spec = live[0][0].spec
+        answers: dict[int, dict] = {}
+        for jerk in (False, True):
+            items = [it for it in live if it[1].jerk == jerk]
+            if items:
+                pushes = [it[1].push_at(it[3]) for it in items]
+                for it, o in zip(items, run_pushes_batched(cache, spec, pushes, sensing, seed, jerk, batch),
+                                 strict=True):
+                    answers[id(it)] = o
+        still = []
+        for it in live:
+            c, plan, runs, a = it
+            runs[a] = answers[id(it)]
+            try:
+                it[3] = plan.search.send(runs[a])
+                still.append(it)
+            except StopIteration as stop:
+                result = plan.finish(stop.value, runs)
+                result["wall_s"] = (time.perf_counter() - t0) / max(1, len(cases))
+                _save_case(out, c, result)
+                results.append((c.key, result))
+        live = still
+    return results
 
 
 # ---------------------------------------------------------------- building the cases
@@ -303,25 +404,42 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True) -> dict:
-    """Run every case (pool over cases, cached episodes); returns key -> result. Ctrl-C stops cleanly:
-    finished episodes and cases stay on disk for the rerun."""
+def _run_job(job) -> list[tuple[str, dict]]:
+    return _run_group(job[1]) if job[0] == "group" else [_run_case(job[1])]
+
+
+def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True,
+              batch: int = 16) -> dict:
+    """Run every case; returns key -> result. With ``batch`` > 1 the searches of each controller run in
+    lockstep groups of up to ``batch`` (one batched episode round at a time); the process pool spreads
+    groups and single cases over ``workers``. Ctrl-C stops cleanly: finished episodes and cases stay on
+    disk for the rerun."""
     from tqdm import tqdm
 
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     (out / "cases").mkdir(parents=True, exist_ok=True)
-    # expensive cases first, so the pool's tail is short
-    cost = {"impulse": 3, "threshold": 2, "jerk": 1}
-    order = sorted(cases, key=lambda c: (-cost[c.kind], -("teleop" in c.spec["name"]), c.key))
-    jobs = [(c, cfg.sensing, cfg.seed, str(out)) for c in order]
+    jobs: list[tuple] = []
+    singles = [c for c in cases if c.kind == "jerk" or batch <= 1]
+    searches = [c for c in cases if c not in singles]
+    groups: dict[str, list[Case]] = {}
+    for c in sorted(searches, key=lambda c: c.key):
+        groups.setdefault(json.dumps(_spec_key(c.spec), sort_keys=True), []).append(c)
+    for members in groups.values():
+        # split a controller's searches so that both workers get some, each group at most ``batch``
+        n = max(1, min(batch, -(-len(members) // max(1, workers))))
+        jobs += [("group", (members[i:i + n], cfg.sensing, cfg.seed, str(out), batch))
+                 for i in range(0, len(members), n)]
+    jobs.sort(key=lambda j: -len(j[1][0]))  # big groups first, so the pool's tail is short
+    jobs += [("case", (c, cfg.sensing, cfg.seed, str(out))) for c in singles]
     results: dict[str, dict] = {}
-    bar = tqdm(total=len(jobs), unit="case", desc="evaluate", disable=not progress)
+    bar = tqdm(total=len(cases), unit="case", desc="evaluate", disable=not progress)
     pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint) if workers > 1 else None
     try:
-        it = pool.imap_unordered(_run_case, jobs) if pool else map(_run_case, jobs)
-        for key, r in it:
-            results[key] = r
-            bar.update(1)
+        it = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
+        for done in it:
+            for key, r in done:
+                results[key] = r
+            bar.update(len(done))
     finally:
         if pool is not None:
             pool.terminate()
@@ -347,7 +465,8 @@ def resolve_model(model: str | Path | None) -> str | None:
     return str(model)
 
 
-def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True) -> dict:
+def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True,
+             batch: int = 16) -> dict:
     """Run the suite and write OUT/results.json, OUT/report.md and the figures."""
     from bipedbc import __version__
     from bipedbc.evaluation.suite_report import assemble, write_report
@@ -359,9 +478,10 @@ def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", p
 
         BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
     cases = build_cases(cfg)
-    results = run_cases(cases, cfg, out, workers, progress)
+    results = run_cases(cases, cfg, out, workers, progress, batch)
     meta = {"command": command, "seed": cfg.seed, "sensing": cfg.sensing, "controllers": list(cfg.controllers),
             "model": cfg.model, "model_id": model_id(cfg.model) if cfg.model else None, "workers": workers,
+            "batch": batch,
             "bipedbc_version": __version__,
             "config": {**config_dict(cfg), "series_count": SERIES_COUNT, "series_gap_s": SERIES_GAP,
                        "push_start_s": PUSH_START, "recovery_time_s": RECOVERY_TIME,

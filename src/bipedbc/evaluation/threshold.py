@@ -77,16 +77,56 @@ def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_am
     return hi
 
 
-def search_thresholds(run: Callable[[int], dict], start: int = 8, max_amp: int = 2000, slip: bool = True) -> dict:
-    """First failing grid amplitude (contact loss or fall) and, if ``slip``, first with foot slip, from
-    ``run(a)`` -> episode summary (``run`` should cache: both searches share episodes)."""
-    contact = first_failing_amplitude(lambda a: failed(run(a)), start, max_amp)
+def threshold_search(start: int = 8, max_amp: int = 2000, slip: bool = True):
+    """The searches of :func:`search_thresholds` as a generator, so that many of them can advance in
+    lockstep (the batched evaluation): it yields the next integer amplitude to run, is sent that
+    episode's outcome (a summary, or ``{"failed", "foot_slip"}``), and returns the thresholds. Each
+    amplitude is asked for at most once; the order of requests is :func:`first_failing_amplitude`'s."""
+    outcomes: dict[int, dict] = {}
+
+    def first_failing(test, lo_start: int, top: int):
+        lo, hi = 0, max(1, min(lo_start, top))
+        while True:
+            if hi not in outcomes:
+                outcomes[hi] = yield hi
+            if test(outcomes[hi]):
+                break
+            lo = hi
+            if hi >= top:
+                return None
+            hi = min(2 * hi, top)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if mid not in outcomes:
+                outcomes[mid] = yield mid
+            if test(outcomes[mid]):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    contact = yield from first_failing(failed, start, max_amp)
     out = {"contact_loss": contact, "foot_slip": None}
     if slip:
-        slip_bound = contact if contact is not None else max_amp
-        out["foot_slip"] = first_failing_amplitude(lambda a: run(a)["foot_slip"], max(1, min(start, slip_bound)),
-                                                   slip_bound)
+        bound = contact if contact is not None else max_amp
+        out["foot_slip"] = yield from first_failing(lambda o: o["foot_slip"], max(1, min(start, bound)), bound)
     return out
+
+
+def drive(search, run: Callable[[int], dict]):
+    """Run a :func:`threshold_search` generator to its end with ``run(a)`` -> outcome."""
+    try:
+        a = next(search)
+        while True:
+            a = search.send(run(a))
+    except StopIteration as stop:
+        return stop.value
+
+
+def search_thresholds(run: Callable[[int], dict], start: int = 8, max_amp: int = 2000, slip: bool = True) -> dict:
+    """First failing grid amplitude (contact loss or fall) and, if ``slip``, first with foot slip, from
+    ``run(a)`` -> episode summary."""
+    return drive(threshold_search(start, max_amp, slip), run)
 
 
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
