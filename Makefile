@@ -17,7 +17,7 @@ demo: .venv
 	$(VENV)/bin/bipedbc demo --out runs/demo
 
 test: .venv
-	$(VENV)/bin/ruff check src tests
+	$(VENV)/bin/ruff check src tests examples
 	$(VENV)/bin/python -m pytest -q
 
 bench: .venv

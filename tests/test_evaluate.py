@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -138,3 +139,14 @@ def test_batched_evaluation_gives_the_one_at_a_time_answers(tmp_path):
     keys = ("contact_loss_N", "foot_slip_N", "contact_loss_Ns", "episodes")
     for c in cases:
         assert {k: one[c.key].get(k) for k in keys} == {k: many[c.key].get(k) for k in keys}
+
+
+def test_the_example_drives_bc_from_a_recorded_sensor_log_without_mujoco(tmp_path):
+    script = str(Path(__file__).resolve().parents[1] / "examples" / "replay_sensor_log.py")
+    log = str(tmp_path / "log.csv")
+    r = subprocess.run([sys.executable, script, "record", log], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, script, "replay", log], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "max |tau - logged tau| = 0.00e+00" in r.stdout
+    assert "mujoco imported: False, torch imported: False" in r.stdout
