@@ -1,9 +1,9 @@
-# Two entry points, both from a fresh clone with only Python 3.11: `make demo` and `make test`.
+# Entry points from a fresh clone with only Python 3.11: `make reproduce` (the main job), `make test`, `make demo`.
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: reproduce demo test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -12,6 +12,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 .venv: $(STAMP)
+
+reproduce: .venv
+	$(VENV)/bin/bipedbc reproduce --out runs/reproduce
 
 demo: .venv
 	$(VENV)/bin/bipedbc demo --out runs/demo

@@ -114,7 +114,7 @@ def test_reproduce_tiny_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     report = (out / "report.md").read_text()
     for section in ("## Goals", "## 1. Resistance", "## 2. Jerk", "## 3. Sustained", "## 4. Resistance against",
-                    "## 5. Impulse", "Plain behaviour cloning"):
+                    "## 5. Impulse", "The learned controllers step by step", "paper's design"):
         assert section in report
     res = json.loads((out / "evaluation" / "results.json").read_text())
     assert res["schema"] == "bipedbc.evaluate/1" and res["goals"]

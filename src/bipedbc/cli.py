@@ -177,9 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="Default: 0")
     p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
     p.add_argument("--sensing", choices=SENSING_CONDITIONS, default="realistic", help="Default: realistic")
-    p.add_argument("--inputs", choices=("robot", "robot+felt"), default="robot",
-                   help="network inputs: robot (the paper's nine features) or robot+felt (plus the felt external "
-                        "wrench of the robot's momentum observer; docs/bc.md). Default: robot")
+    p.add_argument("--inputs", choices=("robot", "robot+felt"), default="robot+felt",
+                   help="network inputs of the main pipeline: robot+felt (the nine features plus the felt external "
+                        "wrench of the robot's momentum observer; docs/bc.md) or robot (the paper's nine features "
+                        "only). The paper's design (robot, plain cloning) is always trained and evaluated for "
+                        "comparison. Default: robot+felt")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained")

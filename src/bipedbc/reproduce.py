@@ -65,7 +65,7 @@ def _train_round(data: Path, out: Path, size: StudySize, seed: int, log, inputs:
 
 
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
-              progress: bool = True, inputs: str = "robot") -> dict:
+              progress: bool = True, inputs: str = "robot+felt") -> dict:
     from bipedbc.data.collect import collect
     from bipedbc.evaluation.suite import SuiteConfig, evaluate
 
@@ -93,6 +93,9 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     t = time.perf_counter()
     models = out / "models"
     _train_round(data, models / "round0", size, seed, log, inputs)
+    if inputs != "robot":
+        log("      and the paper's design for comparison: the nine robot features, plain cloning")
+        _train_round(data, models / "paper", size, seed, log, "robot")
     step("train_round0", t)
     total = size.demos
     for r, (episodes, beta) in enumerate(size.dagger_rounds, start=1):
@@ -107,17 +110,21 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         step(f"dagger_round{r}", t)
     final = models / f"round{len(size.dagger_rounds)}"
     log(f"[4/5] final model: {final} (bc.onnx: both nets in one graph)")
-    log("[5/5] evaluation: frc, frc_i, teleop, bc (DAgger) and bc_round0 (plain cloning)")
+    log("[5/5] evaluation: frc, frc_i, teleop, bc (final model); plain-cloning models on pulses and ramps")
     t = time.perf_counter()
     kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": seed}
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
     cfg = make(**kw)
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
-               + ("" if inputs == "robot" else f" --inputs {inputs}"))
+               + ("" if inputs == "robot+felt" else f" --inputs {inputs}"))
     res = evaluate(cfg, out / "evaluation", workers, command, progress)
-    cfg0 = make(controllers=("bc",), model=str(models / "round0"), sensing=sensing, seed=seed,
-                parts=("pulses", "ramps"))
-    res0 = evaluate(cfg0, out / "evaluation_round0", workers, command + " (round 0 model)", progress)
+    plain = {"round0": models / "round0"}
+    if inputs != "robot":
+        plain["paper"] = models / "paper"
+    res0 = {}
+    for name, model in plain.items():
+        cfg0 = make(controllers=("bc",), model=str(model), sensing=sensing, seed=seed, parts=("pulses", "ramps"))
+        res0[name] = evaluate(cfg0, out / f"evaluation_{name}", workers, command + f" ({name} model)", progress)
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
@@ -131,25 +138,32 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
 
 def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
     ev = (out / "evaluation" / "report.md").read_text()
-    ev = ev.replace("](fig", "](evaluation/fig").replace("](ramps", "](evaluation/ramps").replace(
-        "](front", "](evaluation/front")
+    for fig in ("fig13", "fig14", "fig15", "ramps", "front"):
+        ev = ev.replace(f"]({fig}", f"](evaluation/{fig}")
     t = summary["timings_s"]
+    inputs = summary["inputs"]
+    cols = ([("paper", "paper's design: 9 features, plain cloning")] if "paper" in res0 else []) + \
+        [("round0", f"{inputs}, plain cloning"), ("final", f"{inputs}, DAgger (final)")]
     L = ["# bipedbc reproduce", "",
-         f"Size `{summary['size']}`: {json.dumps(summary['study'])}; seed {summary['seed']}; "
-         f"sensing {summary['sensing']}.",
+         f"Size `{summary['size']}`: {json.dumps(summary['study'])}; network inputs `{inputs}`; seed "
+         f"{summary['seed']}; sensing {summary['sensing']}.",
          "Timings (s): " + ", ".join(f"{k} {v:.0f}" for k, v in t.items()) + ".", "",
-         "## Plain behaviour cloning (round 0) against the DAgger model", "",
-         "| push | round 0 (plain BC) | final (DAgger) |", "|---|---|---|"]
-    for r0 in res0["pulses"] + res0["ramps"]:
-        key = ("width_ms", "series") if "width_ms" in r0 else ("rise_s",)
-        rows = res["pulses"] if "width_ms" in r0 else res["ramps"]
-        r1 = next((x for x in rows if x["controller"] == "bc" and all(x[k] == r0[k] for k in key)), None)
-        name = r0["push"]
+         "## The learned controllers step by step", "",
+         "First amplitude with loss of foot contact or a fall (fraction of the reference limit); the FRC "
+         "and teleop columns of the tables below are the baselines.", "",
+         "| push | " + " | ".join(c[1] for c in cols) + " |", "|---|" + "---|" * len(cols)]
+    base = res0["round0"]
 
-        def cell(r):
-            return "—" if r is None or r["contact_loss_N"] is None else \
-                f"{r['contact_loss_N']} N ({r['contact_loss_fraction']:.2f})"
-        L.append(f"| {name} | {cell(r0)} | {cell(r1)} |")
+    def cell(rows, r0):
+        key = ("width_ms", "series") if "width_ms" in r0 else ("rise_s",)
+        r = next((x for x in rows if x["controller"] == "bc" and all(x[k] == r0[k] for k in key)), None)
+        return "—" if r is None or r["contact_loss_N"] is None else \
+            f"{r['contact_loss_N']} N ({r['contact_loss_fraction']:.2f})"
+
+    for r0 in base["pulses"] + base["ramps"]:
+        part = "pulses" if "width_ms" in r0 else "ramps"
+        cells = [cell((res if name == "final" else res0[name])[part], r0) for name, _ in cols]
+        L.append(f"| {r0['push']} | " + " | ".join(cells) + " |")
     L += ["", ev.split("\n", 1)[1]]
     (out / "report.md").write_text("\n".join(L) + "\n")
 

@@ -10,6 +10,20 @@ CONTROLLERS = ("frc", "frc_i", "teleop", "bc")
 """Names accepted by :func:`make_controller`."""
 
 
+def resolve_model(model: str | Path | None) -> str | None:
+    """``pretrained`` is the small model shipped inside the package (``bipedbc/pretrained``)."""
+    if model is None:
+        return None
+    if str(model) == "pretrained":
+        path = Path(__file__).resolve().parent.parent / "pretrained"
+        if not (path / "dcm" / "model.json").exists():
+            from bipedbc.errors import CliError
+
+            raise CliError(f"the pretrained model is missing from this installation ({path})")
+        return str(path)
+    return str(model)
+
+
 def make_operator(spec: str | None, seed: int = 0):
     """``None`` or 'human': the synthetic human (seeded); anything else: a recording to replay."""
     if spec in (None, "human"):
@@ -34,7 +48,7 @@ def make_controller(name: str, model_dir: str | Path | None = None, seed: int = 
             raise CliError("--controller bc needs --model DIR (a directory with dcm/ and w/ from bipedbc train)", 2)
         from bipedbc.control.bc import BCController
 
-        return BCController(model_dir)
+        return BCController(resolve_model(model_dir))
     if name == "teleop":
         from bipedbc.teleop.bfi import TeleopController
 

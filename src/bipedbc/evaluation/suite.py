@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bipedbc.control.registry import resolve_model  # noqa: F401 (re-exported for the CLI)
 from bipedbc.evaluation.jerk import WINDOW as JERK_WINDOW
 from bipedbc.evaluation.jerk import jerk_costs
 from bipedbc.evaluation.limit import reference_limit
@@ -449,20 +450,6 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
 
 def config_dict(cfg: SuiteConfig) -> dict:
     return asdict(cfg)
-
-
-def resolve_model(model: str | Path | None) -> str | None:
-    """``pretrained`` is the small model shipped inside the package (``bipedbc/pretrained``)."""
-    if model is None:
-        return None
-    if str(model) == "pretrained":
-        path = Path(__file__).resolve().parent.parent / "pretrained"
-        if not (path / "dcm" / "model.json").exists():
-            from bipedbc.errors import CliError
-
-            raise CliError(f"the pretrained model is missing from this installation ({path})")
-        return str(path)
-    return str(model)
 
 
 def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True,

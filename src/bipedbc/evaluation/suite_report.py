@@ -164,8 +164,8 @@ def goals(res: dict) -> list[dict]:
         if f and not f["lost"]:
             ok_a.append(r["J_A"] < f["J_A"])
             ok_l.append(r["J_L"] <= 1.2 * f["J_L"])
-            lines.append(f"{r['amplitude_N']:g} N: J_A {f['J_A'] / max(r['J_A'], 1e-12):.1f}x lower, "
-                         f"J_L ratio {r['J_L'] / max(f['J_L'], 1e-12):.2f}")
+            lines.append(f"{r['amplitude_N']:g} N: J_A bc/frc {r['J_A'] / max(f['J_A'], 1e-12):.2f}, "
+                         f"J_L bc/frc {r['J_L'] / max(f['J_L'], 1e-12):.2f}")
     beyond = res["front"]["on_or_beyond_front"].get("bc")
     out.append({"goal": "bc's angular jerk below frc's at every amplitude both survive; linear jerk <= 1.2x frc's",
                 "met": (all(ok_a) and all(ok_l)) if ok_a else None, "detail": "; ".join(lines)})
