@@ -5,7 +5,8 @@
 3. DAgger rounds: run the current BC in the loop with the operator as shadow labeller (blend beta),
    append those episodes to the dataset, retrain (``bipedbc collect --dagger-model``); plain
    behaviour cloning (round 0) is kept and evaluated too, so the report shows what DAgger changes;
-4. export the final model (one fused ONNX graph, ``bipedbc export``);
+4. pick the final model among the rounds on FRC's tuning pushes (disjoint from the evaluation), the
+   same rule that picked FRC's gains; every model is exported as one fused ONNX graph;
 5. evaluate FRC, FRC-I, teleop and BC (``bipedbc evaluate``) and write the report.
 
 Every step is resumable: rerun the same command after an interruption and finished steps are skipped
@@ -36,8 +37,8 @@ class StudySize:
 
 SIZES = {
     "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny"),
-    "default": StudySize(demos=100, epochs=10, train_windows=120_000, dagger_rounds=((60, 0.5), (60, 0.3)),
-                         evaluation="quick"),
+    "default": StudySize(demos=100, epochs=8, train_windows=100_000,
+                         dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
     "full": StudySize(demos=400, epochs=15, train_windows=200_000,
                       dagger_rounds=((150, 0.5), (150, 0.3), (150, 0.2)), evaluation="full"),
 }
@@ -62,6 +63,30 @@ def _train_round(data: Path, out: Path, size: StudySize, seed: int, log, inputs:
         export_and_check(out / net)
     export_fused_and_check(out)
     done.write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}) + "\n")
+
+
+def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool) -> dict:
+    """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
+    limit survived on ``tune_frc.TUNING_PUSHES`` (widths and a rise time the evaluation never uses), so
+    the choice cannot be fitted to the evaluation. Ties go to the later (more DAgger) round."""
+    from bipedbc.evaluation.suite import Case, SuiteConfig, controller_spec, run_cases
+    from bipedbc.evaluation.tune_frc import TUNING_PUSHES
+
+    rows = []
+    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m)), p) for p in TUNING_PUSHES]
+                      for m in candidates}
+    all_cases = [c for cs in cases_by_model.values() for c in cs]
+    results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress)
+    for m, cs in cases_by_model.items():
+        fr = []
+        for c in cs:
+            r = results[c.key]
+            first = r["contact_loss_N"] if r["contact_loss_N"] is not None else 4 * r["reference_limit_N"]
+            fr.append((first - 1) / r["reference_limit_N"])
+        rows.append({"model": m, "score": sum(fr) / len(fr), "fractions": dict(zip(TUNING_PUSHES, fr, strict=True))})
+    best = max(reversed(rows), key=lambda r: r["score"])
+    return {"rule": "max mean fraction of the limit survived on TUNING_PUSHES", "candidates": rows,
+            "chosen": best["model"]}
 
 
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
@@ -108,8 +133,15 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
             raise KeyboardInterrupt
         _train_round(data, models / f"round{r}", size, seed, log, inputs)
         step(f"dagger_round{r}", t)
-    final = models / f"round{len(size.dagger_rounds)}"
-    log(f"[4/5] final model: {final} (bc.onnx: both nets in one graph)")
+    log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
+    t = time.perf_counter()
+    candidates = [models / f"round{r}" for r in range(len(size.dagger_rounds) + 1)]
+    selection = select_model(candidates, out / "selection", sensing, seed, workers, progress)
+    final = Path(selection["chosen"])
+    for c in selection["candidates"]:
+        log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
+    log(f"  final model: {final} (bc.onnx: both nets in one graph)")
+    step("select", t)
     log("[5/5] evaluation: frc, frc_i, teleop, bc (final model); plain-cloning models on pulses and ramps")
     t = time.perf_counter()
     kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": seed}
@@ -128,7 +160,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
-               "final_model": str(final),
+               "final_model": str(final), "selection": selection,
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
     _write_report(out, summary, res, res0)
@@ -143,7 +175,7 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
     t = summary["timings_s"]
     inputs = summary["inputs"]
     cols = ([("paper", "paper's design: 9 features, plain cloning")] if "paper" in res0 else []) + \
-        [("round0", f"{inputs}, plain cloning"), ("final", f"{inputs}, DAgger (final)")]
+        [("round0", f"{inputs}, plain cloning"), ("final", f"{inputs}, final ({Path(summary['final_model']).name})")]
     L = ["# bipedbc reproduce", "",
          f"Size `{summary['size']}`: {json.dumps(summary['study'])}; network inputs `{inputs}`; seed "
          f"{summary['seed']}; sensing {summary['sensing']}.",
@@ -164,6 +196,14 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
         part = "pulses" if "width_ms" in r0 else "ramps"
         cells = [cell((res if name == "final" else res0[name])[part], r0) for name, _ in cols]
         L.append(f"| {r0['push']} | " + " | ".join(cells) + " |")
+    sel = summary["selection"]
+    L += ["", f"Model selection ({sel['rule']}; round 0 is plain cloning, round k has k DAgger rounds):", "",
+          "| model | score | " + " | ".join(sel["candidates"][0]["fractions"]) + " |",
+          "|---|---|" + "---|" * len(sel["candidates"][0]["fractions"])]
+    for c in sel["candidates"]:
+        mark = " (chosen)" if c["model"] == sel["chosen"] else ""
+        L.append(f"| {Path(c['model']).name}{mark} | {c['score']:.3f} | "
+                 + " | ".join(f"{v:.2f}" for v in c["fractions"].values()) + " |")
     L += ["", ev.split("\n", 1)[1]]
     (out / "report.md").write_text("\n".join(L) + "\n")
 

@@ -117,6 +117,13 @@ class TrainConfig:
     drawn like the estimate's error under ``realistic`` sensing (CoM 1.5 mm in x, 0.5 mm in z, trunk
     angle 0.15 deg, rate 0.1 deg/s, times this factor; the DCM features consistently), while its target
     stays. It teaches the nets that a robot whose sensors are biased is still standing upright."""
+    position_augmentation: float = 0.0
+    """Standard deviation (m) of a constant lateral offset added to a training window's CoM x and DCM x
+    inputs (0 = off), its targets unchanged. The operator feels forces through the BFI and never sees
+    where the robot stands, so its xi_ref and W_ref do not depend on the robot's lateral position; in
+    teleoperation data they still correlate with it (the robot follows the operator's lean), and a net
+    that reads the lean off the robot's position copies the robot instead of leading it. The offsets
+    break that shortcut (docs/bc.md)."""
     dcm_residual: bool = False
     """DCM Net learns xi_ref - gamma (.) xi_R (the robot's own DCM, last sample of the window, scaled
     as in equation 4) and adds gamma (.) xi_R back, inside the saved model and its ONNX graph: its

@@ -118,6 +118,8 @@ class TrainingRun:
             xb, yb = self.train_set.batch(idx[i:i + cfg.batch_size])
             if cfg.bias_augmentation > 0:
                 xb = xb + self._bias_offsets(len(xb))[:, None, :]
+            if cfg.position_augmentation > 0:
+                xb = xb + self._position_offsets(len(xb))[:, None, :]
             x, y = torch.from_numpy(xb), torch.from_numpy(yb)
             self.opt.zero_grad()
             loss = self.loss(self.model(x), y)
@@ -126,6 +128,14 @@ class TrainingRun:
             self.sched.step()
             total += float(loss.detach()) * len(xb)
         return total / n
+
+    def _position_offsets(self, n: int) -> np.ndarray:
+        """Constant per-window lateral offsets of CoM x and DCM x (normalised units), see TrainConfig."""
+        raw = np.zeros((n, len(self.norm.x_std)))
+        d = self.cfg.position_augmentation * self.rng.normal(size=n)
+        raw[:, 0] = d  # com_x
+        raw[:, 6] = d  # dcm_x
+        return (raw / self.norm.x_std).astype(np.float32)
 
     def _bias_offsets(self, n: int) -> np.ndarray:
         """Constant per-window offsets of the nine features (normalised units), see TrainConfig."""
