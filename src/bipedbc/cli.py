@@ -148,9 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of sensors, operator and irregular pushes. Default: 0")
     p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
     p.add_argument("--quick", action="store_true", help="reduced suite (fewer widths and cases, same code paths)")
-    p.add_argument("--batch", type=int, default=16,
-                   help="episodes advanced together per worker (one network call per tick for all); 1: one at "
-                        "a time. Default: 16")
+    p.add_argument("--batch", type=int, default=8,
+                   help="bc episodes advanced together per worker (one network call per tick for all); 1: one "
+                        "at a time. Default: 8")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
 

@@ -88,6 +88,26 @@ class BCNets:
         xi, w = self.batch(window[None])  # a view of the ring buffer, no copy
         return xi[0], w[0]
 
+    def bind_ring(self, ring: np.ndarray):
+        """For the fused graph: one ONNX Runtime IO binding per window position of ``ring`` (the
+        controller's doubled buffer), each reading its 100 rows in place and writing into two shared
+        output arrays, so a tick is one ``run_with_iobinding`` call with no allocation and no copy.
+        Returns (bindings, xi_ref (1, 3), W_ref (1, 3)), or None for the other kinds."""
+        if self.kind != "onnx_fused":
+            return None
+        import onnxruntime as ort
+
+        xi, w = np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32)
+        out_xi, out_w = ort.OrtValue.ortvalue_from_numpy(xi), ort.OrtValue.ortvalue_from_numpy(w)
+        bindings = []
+        for h in range(WINDOW):
+            io = self.session.io_binding()
+            io.bind_ortvalue_input("window", ort.OrtValue.ortvalue_from_numpy(ring[None, h:h + WINDOW]))
+            io.bind_ortvalue_output("xi_ref", out_xi)
+            io.bind_ortvalue_output("W_ref", out_w)
+            bindings.append(io)
+        return bindings, xi, w
+
     def batch(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(B, 100, 9) float32 windows -> xi_ref (B, 3), W_ref (B, 3)."""
         if self.kind == "onnx_fused":
@@ -120,6 +140,7 @@ class BCController(BalanceController):
 
             self.felt = ExternalWrenchEstimator(TELEOP)
         self._x = np.zeros(len(self.nets.feature_names), dtype=np.float32)
+        self._bound = self.nets.bind_ring(self.ring)
         self.reset()
 
     def reset(self) -> None:
@@ -161,12 +182,11 @@ class BCController(BalanceController):
 
     def _combine(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
         """Equation 4 with the networks' outputs, and the guard."""
-        frc_w = self.fallback.wrench(est)  # keeps the fallback's state (integrator) current every tick
         w = self.coupling(w_ref, xi_ref, est.features[6:9])
         bx, bz, bm = WRENCH_BOUNDS
         if not (np.all(np.isfinite(w)) and abs(w[0]) <= bx and 0.0 <= w[1] <= bz and abs(w[2]) <= bm):
             self.fallbacks += 1
-            w = frc_w
+            w = self.fallback.wrench(est)  # plain FRC: no internal state, so computed only when needed
         self.last_xi_ref, self.last_w_ref = xi_ref, w_ref
         return w
 
@@ -190,7 +210,12 @@ class BCController(BalanceController):
         return tau
 
     def step(self, meas) -> np.ndarray:
-        xi_ref, w_ref = self.nets(self.observe(meas))
+        window = self.observe(meas)
+        if self._bound is not None:  # the same graph on the same rows, bound in place (bind_ring)
+            bindings, xi, w = self._bound
+            self.nets.session.run_with_iobinding(bindings[self.head])
+            return self.act(xi[0].copy(), w[0].copy())
+        xi_ref, w_ref = self.nets(window)
         return self.act(xi_ref, w_ref)
 
     def episode_stats(self) -> dict:

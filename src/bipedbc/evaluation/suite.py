@@ -410,8 +410,8 @@ def _run_job(job) -> list[tuple[str, dict]]:
 
 
 def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True,
-              batch: int = 16) -> dict:
-    """Run every case; returns key -> result. With ``batch`` > 1 the searches of each controller run in
+              batch: int = 8) -> dict:
+    """Run every case; returns key -> result. With ``batch`` > 1 the searches of a learned controller run in
     lockstep groups of up to ``batch`` (one batched episode round at a time); the process pool spreads
     groups and single cases over ``workers``. Ctrl-C stops cleanly: finished episodes and cases stay on
     disk for the rerun."""
@@ -420,7 +420,9 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     jobs: list[tuple] = []
-    singles = [c for c in cases if c.kind == "jerk" or batch <= 1]
+    # lockstep groups only pay for a learned controller (one network call per tick for the group); for
+    # FRC and teleop, many simulations at once only thrash the cache (bipedbc bench: 6.6 -> 3.8 episodes/s)
+    singles = [c for c in cases if c.kind == "jerk" or batch <= 1 or c.spec["name"] != "bc"]
     searches = [c for c in cases if c not in singles]
     groups: dict[str, list[Case]] = {}
     for c in sorted(searches, key=lambda c: c.key):
@@ -453,7 +455,7 @@ def config_dict(cfg: SuiteConfig) -> dict:
 
 
 def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True,
-             batch: int = 16) -> dict:
+             batch: int = 8) -> dict:
     """Run the suite and write OUT/results.json, OUT/report.md and the figures."""
     from bipedbc import __version__
     from bipedbc.evaluation.suite_report import assemble, write_report
