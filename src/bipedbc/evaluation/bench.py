@@ -110,7 +110,12 @@ def format_table(r: dict) -> str:
     for c, t in r["tick_ms"].items():
         lines.append(f"| {c} | {t['median']:.4f} | {t['p99']:.4f} | {r['real_time_factor'][c]:.1f}x |")
     if "episodes_per_s" in r:
-        lines += ["", "| evaluation episodes/s | " + " | ".join(r["episodes_per_s"]) + " |",
-                  "|---|" + "---|" * len(r["episodes_per_s"]),
-                  "| | " + " | ".join(f"{v:.2f}" for v in r["episodes_per_s"].values()) + " |"]
+        eps = r["episodes_per_s"]
+        batches = sorted({int(k.split("/")[1][5:]) for k in eps})
+        rows = sorted({(k.split("/")[0], int(k.split("/")[2][7:])) for k in eps})
+        lines += ["", "| evaluation episodes/s (2.6 s episodes) | " + " | ".join(f"batch {b}" for b in batches) + " |",
+                  "|---|" + "---|" * len(batches)]
+        for c, w in rows:
+            lines.append(f"| {c}, {w} worker{'s' if w > 1 else ''} | "
+                         + " | ".join(f"{eps[f'{c}/batch{b}/workers{w}']:.2f}" for b in batches) + " |")
     return "\n".join(lines)
