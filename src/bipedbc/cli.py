@@ -237,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--study", default=None, help="study name. Default: <net>_<arch>")
     p.add_argument("--epochs", type=int, default=3, help="epochs per trial. Default: 3")
     p.add_argument("--windows", type=int, default=40000, help="training windows per epoch. Default: 40000")
+    p.add_argument("--inputs", choices=("robot", "robot+felt"), default="robot",
+                   help="network inputs (see bipedbc train --inputs). Default: robot")
     p.add_argument("--seed", type=int, default=0, help="Default: 0")
     p.add_argument("--out", type=Path, default=None, help="Default: runs/tune/<net>_<arch>")
     p.add_argument("--threads", type=int, default=1, help="PyTorch threads per worker. Default: 1")
@@ -459,7 +461,7 @@ def cmd_tune(args) -> int:
     torch.set_num_threads(max(1, args.threads))
     out = args.out or Path("runs/tune") / f"{args.net}_{args.arch}"
     run_tune(args.data, args.net, args.arch, args.trials, args.storage, args.study, out, args.epochs, args.seed,
-             args.windows)
+             args.windows, inputs=args.inputs)
     return 0
 
 

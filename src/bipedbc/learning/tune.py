@@ -31,12 +31,12 @@ PRUNE_FACTOR = 2.0
 RMSE_TOLERANCE = 1.10
 
 
-def suggest(trial, arch: str) -> tuple[ArchConfig, TrainConfig]:
+def suggest(trial, arch: str, inputs: str = "robot") -> tuple[ArchConfig, TrainConfig]:
     acts = ["tanh", "relu", "linear"]
     n_fc = trial.suggest_int("n_fc", 1, 6)
     fc = [trial.suggest_int(f"fc_{i}", 16, 512, log=True) for i in range(n_fc)]
     cfg = ArchConfig(arch, fc, trial.suggest_categorical("activation", acts),
-                     trial.suggest_categorical("output_activation", acts))
+                     trial.suggest_categorical("output_activation", acts), inputs=inputs)
     if arch == "cnn_mlp":
         n_blocks = trial.suggest_int("n_blocks", 1, 3)
         cfg.conv_blocks = [ConvBlock(trial.suggest_int(f"b{i}_n_conv", 1, 3),
@@ -97,7 +97,8 @@ def _open_study(optuna, name: str, storage: str, seed: int):
 
 
 def run_tune(data: Path, net: str, arch: str, trials: int, storage: str | None, study_name: str | None,
-             out: Path, epochs: int = 3, seed: int = 0, max_train_windows: int = 40_000) -> dict:
+             out: Path, epochs: int = 3, seed: int = 0, max_train_windows: int = 40_000,
+             inputs: str = "robot") -> dict:
     import optuna
 
     from bipedbc.data.dataset import open_dataset
@@ -115,7 +116,7 @@ def run_tune(data: Path, net: str, arch: str, trials: int, storage: str | None, 
     print(f"study {name} in {storage}: {len(finished)} trials finished, {remaining} to go", flush=True)
 
     def objective(trial):
-        cfg, train_cfg = suggest(trial, arch)
+        cfg, train_cfg = suggest(trial, arch, inputs)
         train_cfg.epochs = epochs
         train_cfg.patience = epochs
         train_cfg.seed = seed
