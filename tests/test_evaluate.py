@@ -150,3 +150,26 @@ def test_the_example_drives_bc_from_a_recorded_sensor_log_without_mujoco(tmp_pat
     assert r.returncode == 0, r.stderr
     assert "max |tau - logged tau| = 0.00e+00" in r.stdout
     assert "mujoco imported: False, torch imported: False" in r.stdout
+
+
+@pytest.mark.slow
+def test_an_interrupted_evaluation_keeps_its_episodes_and_resumes(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "ev"
+    argv = [sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc", "--quick", "--parts",
+            "pulses", "--workers", "1", "--out", str(out)]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "episodes").glob("*.json"))) < 3:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    last = err.strip().splitlines()[-1]  # above it: the progress bar
+    assert p.returncode == 130 and "interrupted" in last and "resume" in last and "Traceback" not in err
+    kept = {f.name for f in (out / "episodes").glob("*.json")}
+    assert len(kept) >= 3
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and (out / "results.json").exists()
+    assert kept <= {f.name for f in (out / "episodes").glob("*.json")}  # nothing finished was lost

@@ -526,7 +526,12 @@ def cmd_evaluate(args) -> int:
         f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
     if args.batch < 1:
         raise CliError("--batch must be at least 1", 2)
-    res = evaluate(cfg, args.out, args.workers, command, batch=args.batch)
+    try:
+        res = evaluate(cfg, args.out, args.workers, command, batch=args.batch)
+    except KeyboardInterrupt:
+        print(f"bipedbc evaluate: interrupted; finished episodes are kept in {args.out / 'episodes'}: rerun the same "
+              "command to resume", file=sys.stderr)
+        return 130
     for g in res["goals"]:
         print(f"[{'met' if g['met'] else ('MISSED' if g['met'] is False else 'n/a')}] {g['goal']}: {g['detail']}")
     print(f"wrote {args.out / 'results.json'} and {args.out / 'report.md'} ({res['timings']['total_s']:.0f} s)")
@@ -554,7 +559,12 @@ def cmd_reproduce(args) -> int:
     if args.workers < 1:
         raise CliError("--workers must be at least 1", 2)
     size = "full" if args.full else ("tiny" if args.tiny else "default")
-    r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs)
+    try:
+        r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs)
+    except KeyboardInterrupt:
+        print(f"bipedbc reproduce: interrupted; what finished is kept in {args.out}: rerun the same command to "
+              "resume", file=sys.stderr)
+        return 130
     for g in r["goals"]:
         print(f"[{'met' if g['met'] else ('MISSED' if g['met'] is False else 'n/a')}] {g['goal']}")
     if args.install_pretrained:
