@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bipedbc.control.estimator import FEATURE_NAMES
-from bipedbc.data.dataset import DatasetWriter
+from bipedbc.data.dataset import DatasetWriter, label_is_physical
 from bipedbc.data.schedule import episode_schedule
 from bipedbc.evaluation.episode import run_episode
 from bipedbc.params import HUMAN, ROBOT, SIM, TELEOP
@@ -54,6 +54,16 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
         kept_until = (t_loss if dagger_model is not None
                       else max([p.start for p in pushes if p.start <= t_loss] or [0.0]))
     n = int(np.searchsorted(t, kept_until - 1e-9))
+    labels_cut = None
+    if dagger_model is not None:
+        # the shadow operator is not in the loop: if what the robot does makes it feel absurd wrenches,
+        # its state can run away (seen once in 80 pure-BC episodes: xi_ref_y 2e5 rad) while the robot
+        # stands. Labels beyond physical bounds end the kept part, or one episode ruins the normaliser.
+        bad = ~label_is_physical(np.column_stack([log[f"xi_ref_{a}"] for a in "xzy"]),
+                                 np.column_stack([log[f"W_ref_{a}"] for a in "xzy"]))
+        if bad[:n].any():
+            n = int(np.argmax(bad[:n]))
+            labels_cut = float(t[n])
 
     def cols(names):
         return np.column_stack([log[c][:n] for c in names])
@@ -75,6 +85,7 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
         "loss_reason": ep.summary["loss_reason"], "loss_time_s": ep.summary["loss_time"],
         "kept_until_s": kept_until, "num_samples": n,
         "executor": "teleop" if dagger_model is None else f"dagger beta={beta} model={dagger_model}",
+        "labels_cut_at_s": labels_cut,
     }
     return index, arrays, attrs
 

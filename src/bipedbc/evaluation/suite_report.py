@@ -128,6 +128,10 @@ def goals(res: dict) -> list[dict]:
     if not {"bc", "frc"} <= ctls:
         return [{"goal": "goals compare bc with frc, frc_i and teleop", "met": None,
                  "detail": "not all of these controllers were evaluated"}]
+    # 0. a healthy model never needs the FRC fallback (else "bc" results are partly FRC's)
+    fb = sum(int(r.get("bc_fallbacks") or 0) for r in res["pulses"] + res["ramps"] if r["controller"] == "bc")
+    out.append({"goal": "bc never falls back to FRC (guard: non-finite or out-of-range wrench)", "met": fb == 0,
+                "detail": f"{fb} fallback ticks over the pulse and ramp searches"})
     # 1. pulses
     worst, lines = None, []
     for r in res["pulses"]:
