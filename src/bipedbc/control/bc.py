@@ -26,10 +26,17 @@ from bipedbc.control.frc import BalanceController, make_frc
 from bipedbc.control.joint_torque import GRFQP
 from bipedbc.errors import CliError
 from bipedbc.learning.config import WINDOW
-from bipedbc.params import GRAVITY, ROBOT, SIM, TELEOP
+from bipedbc.params import JOINT_TORQUE, ROBOT, SIM, TELEOP
 
-WRENCH_BOUNDS = (2.0 * ROBOT.total_mass * GRAVITY, 3.0 * ROBOT.total_mass * GRAVITY, 20.0)
-"""|F_x| (N), F_z upper bound (N; lower bound 0) and |M_y| (N·m) beyond which a wrench is not trusted."""
+WRENCH_BOUNDS = (
+    2.0 * JOINT_TORQUE.fz_max * ROBOT.friction,
+    2.0 * JOINT_TORQUE.fz_max,
+    2.0 * JOINT_TORQUE.fz_max * (ROBOT.stance_width / 2 + ROBOT.friction * ROBOT.com_height),
+)
+"""|F_x| (N), F_z upper bound (N; lower bound 0) and |M_y| (N·m) beyond which no pair of foot contacts
+could produce a wrench (both feet at the QP's 150 N normal-force cap, full friction, the longest lever):
+such an output is garbage, and the guard swaps in FRC for that tick. Anything inside is left to the QP,
+which clips to what the feet can do, exactly as it does for the teleoperated loop."""
 
 
 _LOADED: dict[str, object] = {}

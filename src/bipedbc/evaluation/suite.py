@@ -99,8 +99,11 @@ class SuiteConfig:
 def controller_spec(name: str, model: str | None = None) -> dict:
     spec = {"name": name, "label": name}
     if name == "bc":
+        from bipedbc.control.bc import WRENCH_BOUNDS
+
         spec["model"] = str(model)
         spec["model_id"] = model_id(model)
+        spec["guard"] = [round(b, 6) for b in WRENCH_BOUNDS]  # part of the cache key, like the model
     return spec
 
 
