@@ -52,25 +52,29 @@ def linear_scan(fails: Callable[[int], bool], max_amp: int) -> int | None:
 def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_amp: int = 2000) -> int | None:
     """Same answer as :func:`linear_scan` for a monotone outcome, in O(log) evaluations.
 
-    ``fails(a)`` runs the episode at integer amplitude ``a``. Results are cached so each amplitude is
-    simulated at most once."""
-    cache: dict[int, bool] = {}
+    ``fails(a)`` runs the episode at integer amplitude ``a``; each amplitude is run at most once."""
+    return drive(_bracket_bisect(bool, start, max_amp, {}), fails)
 
-    def f(a: int) -> bool:
-        if a not in cache:
-            cache[a] = fails(a)
-        return cache[a]
 
-    lo = 0  # largest amplitude known to survive (0 N always does)
-    hi = max(1, min(start, max_amp))
-    while not f(hi):
+def _bracket_bisect(test, start: int, top: int, outcomes: dict):
+    """Generator of the search: double from ``start`` until ``test(outcome)`` holds (or ``top`` is
+    reached: None), then bisect on the integer grid. Yields amplitudes, is sent their outcomes (kept
+    in ``outcomes``, so a second search over the same episodes asks only for new amplitudes)."""
+    lo, hi = 0, max(1, min(start, top))  # lo: largest amplitude known to survive (0 always does)
+    while True:
+        if hi not in outcomes:
+            outcomes[hi] = yield hi
+        if test(outcomes[hi]):
+            break
         lo = hi
-        if hi >= max_amp:
+        if hi >= top:
             return None
-        hi = min(2 * hi, max_amp)
+        hi = min(2 * hi, top)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if f(mid):
+        if mid not in outcomes:
+            outcomes[mid] = yield mid
+        if test(outcomes[mid]):
             hi = mid
         else:
             lo = mid
@@ -83,33 +87,12 @@ def threshold_search(start: int = 8, max_amp: int = 2000, slip: bool = True):
     episode's outcome (a summary, or ``{"failed", "foot_slip"}``), and returns the thresholds. Each
     amplitude is asked for at most once; the order of requests is :func:`first_failing_amplitude`'s."""
     outcomes: dict[int, dict] = {}
-
-    def first_failing(test, lo_start: int, top: int):
-        lo, hi = 0, max(1, min(lo_start, top))
-        while True:
-            if hi not in outcomes:
-                outcomes[hi] = yield hi
-            if test(outcomes[hi]):
-                break
-            lo = hi
-            if hi >= top:
-                return None
-            hi = min(2 * hi, top)
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if mid not in outcomes:
-                outcomes[mid] = yield mid
-            if test(outcomes[mid]):
-                hi = mid
-            else:
-                lo = mid
-        return hi
-
-    contact = yield from first_failing(failed, start, max_amp)
+    contact = yield from _bracket_bisect(failed, start, max_amp, outcomes)
     out = {"contact_loss": contact, "foot_slip": None}
     if slip:
         bound = contact if contact is not None else max_amp
-        out["foot_slip"] = yield from first_failing(lambda o: o["foot_slip"], max(1, min(start, bound)), bound)
+        out["foot_slip"] = yield from _bracket_bisect(lambda o: o["foot_slip"], max(1, min(start, bound)), bound,
+                                                      outcomes)
     return out
 
 
