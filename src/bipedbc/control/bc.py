@@ -23,7 +23,6 @@ import numpy as np
 
 from bipedbc.control.estimator import INPUT_SETS, StateEstimate
 from bipedbc.control.frc import BalanceController, make_frc
-from bipedbc.control.joint_torque import GRFQP
 from bipedbc.errors import CliError
 from bipedbc.learning.config import WINDOW
 from bipedbc.params import JOINT_TORQUE, ROBOT, SIM, TELEOP
@@ -209,11 +208,9 @@ class BCController(BalanceController):
     def act(self, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
         """Equation 4, guard, GRF QP and torques for the state of the last observe()."""
         est = self._est
-        w = self._combine(est, xi_ref, w_ref)
-        tau = self.jtc.torques(w, est)
-        self.last_estimate, self.last_wrench, self.last_grf = est, w, self.jtc.last_grf
+        tau = self.torques(est, self._combine(est, xi_ref, w_ref))
         if self.felt is not None:  # the wrench actually produced, for next tick's felt-wrench estimate
-            self.produced = GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
+            self.produced = self.produced_wrench()
         return tau
 
     def step(self, meas) -> np.ndarray:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from bipedbc.control.estimator import StateEstimate, StateEstimator
-from bipedbc.control.joint_torque import JointTorqueController
+from bipedbc.control.joint_torque import GRFQP, JointTorqueController
 from bipedbc.params import FRC_GAINS, FRC_I_GAINS, GRAVITY, ROBOT, SIM, FRCGains
 from bipedbc.sim.sensing import Measurement
 
@@ -56,12 +56,21 @@ class BalanceController:
 
     def step(self, meas: Measurement) -> np.ndarray:
         est = self.estimator.update(meas)
-        w = self.wrench(est)
+        return self.torques(est, self.wrench(est))
+
+    def torques(self, est: StateEstimate, w: np.ndarray) -> np.ndarray:
+        """The joint torque controller for wrench ``w``; keeps what it computed in ``last_*``."""
         tau = self.jtc.torques(w, est)
         self.last_estimate = est
         self.last_wrench = w
         self.last_grf = self.jtc.last_grf
         return tau
+
+    def produced_wrench(self) -> np.ndarray:
+        """The CoM wrench [F_x, F_z, M_y] the last tick's foot forces make (what the QP achieved, not
+        what was asked): the input of the momentum observers that estimate the external wrench."""
+        est = self.last_estimate
+        return GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
 
 
 class FRCController(BalanceController):

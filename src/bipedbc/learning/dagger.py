@@ -22,7 +22,6 @@ from __future__ import annotations
 import numpy as np
 
 from bipedbc.control.frc import BalanceController
-from bipedbc.control.joint_torque import GRFQP
 
 
 class DAggerController(BalanceController):
@@ -54,11 +53,8 @@ class DAggerController(BalanceController):
 
     def step(self, meas):
         tau = super().step(meas)
-        est = self.last_estimate
-        # the operator's observer needs the wrench the robot really produced, whoever commanded it
-        produced = GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
-        self.expert.produced = produced
-        self.bc.produced = produced
+        # both observers need the wrench the robot really produced, whoever commanded it
+        self.expert.produced = self.bc.produced = self.produced_wrench()
         return tau
 
     def episode_stats(self) -> dict:

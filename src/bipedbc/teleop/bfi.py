@@ -25,7 +25,6 @@ import numpy as np
 
 from bipedbc.control.estimator import StateEstimate
 from bipedbc.control.frc import BalanceController
-from bipedbc.control.joint_torque import GRFQP
 from bipedbc.params import HUMAN, ROBOT, SIM, TELEOP, TeleopParams
 from bipedbc.teleop.operator import BFIFeedback, Operator, OperatorOutput
 from bipedbc.teleop.scaling import robot_inertia, scale_factors
@@ -139,8 +138,7 @@ class TeleopController(BalanceController):
     def step(self, meas):
         tau = super().step(meas)
         # the wrench the QP actually produced, for next tick's external-force estimate
-        est = self.last_estimate
-        self.produced = GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
+        self.produced = self.produced_wrench()
         return tau
 
     def log_signals(self) -> dict:
