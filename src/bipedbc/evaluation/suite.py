@@ -110,11 +110,11 @@ def controller_spec(name: str, model: str | None = None) -> dict:
 def model_id(model: str | Path) -> str:
     """Content hash of a bc model directory (so a cached episode never outlives its model)."""
     h = hashlib.sha256()
-    for net in ("dcm", "w"):
-        for name in ("model.json", "weights.pt", "model.onnx"):
-            f = Path(model) / net / name
-            if f.exists():
-                h.update(f.read_bytes())
+    files = [Path(model) / "bc.onnx"] + [Path(model) / net / name for net in ("dcm", "w")
+                                         for name in ("model.json", "weights.pt", "model.onnx")]
+    for f in files:  # bc.onnx is what runs when present (the shipped model has nothing else but model.json)
+        if f.exists():
+            h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -393,7 +393,7 @@ def build_cases(cfg: SuiteConfig) -> list[Case]:
             cases += [Case("ramps", "threshold", s, push, {"rise_s": rise}) for s in specs]
     if "front" in cfg.parts:
         amp = int(round(FRONT_FRACTION * lim100))
-        for s in family_members(cfg.family_size) + [s for s in specs]:
+        for s in family_members(cfg.family_size) + specs:
             cases.append(Case("front", "threshold", s, square(100, False)))
             cases.append(Case("front", "jerk", s, f"square:amp={amp},width=0.1,start={PUSH_START:g}"))
     if "impulse" in cfg.parts:
