@@ -313,6 +313,28 @@ def write_report(res: dict, out: Path) -> None:
 COLORS = {"frc": "tab:blue", "frc_i": "tab:cyan", "bc": "tab:red", "teleop": "tab:green"}
 
 
+def _grouped_bars(ax, groups: list, labels: list[str], value, tick_labels: list[str], limits=None) -> None:
+    """One bar per label in each group (``value(label, group)``; None draws nothing), optionally a
+    reference-limit mark per group."""
+    x = np.arange(len(groups))
+    bw = 0.8 / max(len(labels), 1)
+    for i, c in enumerate(labels):
+        ax.bar(x + (i - (len(labels) - 1) / 2) * bw, [value(c, g) or 0 for g in groups], bw, label=c,
+               color=COLORS.get(c))
+    if limits is not None:
+        ax.scatter(x, limits, marker="_", s=600, color="k", label="reference limit", zorder=3)
+    ax.set_xticks(x, tick_labels)
+
+
+def _save(fig, out: Path, name: str) -> str:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
 def make_figures(res: dict, out: Path) -> dict:
     import matplotlib
 
@@ -325,41 +347,27 @@ def make_figures(res: dict, out: Path) -> dict:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=False)
         for ax, series in zip(axes, (False, True), strict=True):
             widths = sorted({r["width_ms"] for r in res["pulses"] if r["series"] == series})
-            x = np.arange(len(widths))
-            bw = 0.8 / max(len(ctls), 1)
-            for i, c in enumerate(ctls):
-                vals = [(_row(res["pulses"], controller=c, width_ms=w, series=series) or {}).get("contact_loss_N")
-                        for w in widths]
-                ax.bar(x + (i - (len(ctls) - 1) / 2) * bw, [v or 0 for v in vals], bw, label=c,
-                       color=COLORS.get(c))
-            lims = [(_row(res["pulses"], width_ms=w, series=series) or {}).get("reference_limit_N") for w in widths]
-            ax.scatter(x, lims, marker="_", s=600, color="k", label="reference limit", zorder=3)
-            ax.set_xticks(x, [f"{w} ms" for w in widths])
+            _grouped_bars(ax, widths, ctls,
+                          lambda c, w, series=series: (_row(res["pulses"], controller=c, width_ms=w,
+                                                            series=series) or {}).get("contact_loss_N"),
+                          [f"{w} ms" for w in widths],
+                          [(_row(res["pulses"], width_ms=w, series=series) or {}).get("reference_limit_N")
+                           for w in widths])
             ax.set_yscale("log")
             ax.set_ylabel("first amplitude with loss of foot contact (N)")
             ax.set_title("series of pulses" if series else "single pulse")
         axes[0].legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / "fig13_pulses.png", dpi=110)
-        plt.close(fig)
-        figs["pulses"] = "fig13_pulses.png"
+        figs["pulses"] = _save(fig, out, "fig13_pulses.png")
     if res["ramps"]:
         fig, ax = plt.subplots(figsize=(6, 4))
         rises = sorted({r["rise_s"] for r in res["ramps"]})
-        x = np.arange(len(rises))
-        bw = 0.8 / max(len(ctls), 1)
-        for i, c in enumerate(ctls):
-            vals = [(_row(res["ramps"], controller=c, rise_s=r) or {}).get("contact_loss_N") or 0 for r in rises]
-            ax.bar(x + (i - (len(ctls) - 1) / 2) * bw, vals, bw, label=c, color=COLORS.get(c))
-        ax.scatter(x, [_row(res["ramps"], rise_s=r)["reference_limit_N"] for r in rises], marker="_", s=600,
-                   color="k", label="reference limit", zorder=3)
-        ax.set_xticks(x, [f"rise {r:g} s" for r in rises])
+        _grouped_bars(ax, rises, ctls,
+                      lambda c, r: (_row(res["ramps"], controller=c, rise_s=r) or {}).get("contact_loss_N"),
+                      [f"rise {r:g} s" for r in rises],
+                      [_row(res["ramps"], rise_s=r)["reference_limit_N"] for r in rises])
         ax.set_ylabel("peak with loss of foot contact (N)")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / "ramps.png", dpi=110)
-        plt.close(fig)
-        figs["ramps"] = "ramps.png"
+        figs["ramps"] = _save(fig, out, "ramps.png")
     fr = res["front"]
     if fr["points"]:
         fig, ax = plt.subplots(figsize=(6, 4.5))
@@ -375,10 +383,7 @@ def make_figures(res: dict, out: Path) -> dict:
         ax.set_xlabel("100 ms pulse: first amplitude with loss of contact (N)")
         ax.set_ylabel(f"J_A at {fr['amplitude_N']} N ((rad/s^3)^2)")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / "front.png", dpi=110)
-        plt.close(fig)
-        figs["front"] = "front.png"
+        figs["front"] = _save(fig, out, "front.png")
     imp = res["impulse"]
     if imp["per_controller"]:
         fig, ax = plt.subplots(figsize=(5, 4))
@@ -387,26 +392,17 @@ def make_figures(res: dict, out: Path) -> dict:
                yerr=[imp["per_controller"][c]["std_Ns"] for c in labels], capsize=6,
                color=[COLORS.get(c, "0.5") for c in labels])
         ax.set_ylabel("impulse threshold (N·s), mean ± std over sets")
-        fig.tight_layout()
-        fig.savefig(out / "fig14_impulse.png", dpi=110)
-        plt.close(fig)
-        figs["impulse"] = "fig14_impulse.png"
+        figs["impulse"] = _save(fig, out, "fig14_impulse.png")
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         ranges = sorted({tuple(r["range_Ns"]) for r in imp["jerk_by_range"]})
-        x = np.arange(len(ranges))
-        bw = 0.8 / max(len(labels), 1)
         for ax, key in zip(axes, ("J_L_mean", "J_A_mean"), strict=True):
-            for i, c in enumerate(labels):
-                vals = [next((r[key] for r in imp["jerk_by_range"] if r["controller"] == c
-                              and tuple(r["range_Ns"]) == rg), 0) for rg in ranges]
-                ax.bar(x + (i - (len(labels) - 1) / 2) * bw, vals, bw, label=c, color=COLORS.get(c))
-            ax.set_xticks(x, [f"{a:g}-{b:g}" for a, b in ranges])
+            _grouped_bars(ax, ranges, labels,
+                          lambda c, rg, key=key: next((r[key] for r in imp["jerk_by_range"] if r["controller"] == c
+                                                       and tuple(r["range_Ns"]) == rg), None),
+                          [f"{a:g}-{b:g}" for a, b in ranges])
             ax.set_xlabel("impulse range (N·s)")
             ax.set_yscale("log")
             ax.set_ylabel(key.replace("_mean", "") + " (mean of survived pushes)")
         axes[0].legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / "fig15_impulse_jerk.png", dpi=110)
-        plt.close(fig)
-        figs["impulse_jerk"] = "fig15_impulse_jerk.png"
+        figs["impulse_jerk"] = _save(fig, out, "fig15_impulse_jerk.png")
     return figs
