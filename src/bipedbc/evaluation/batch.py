@@ -16,63 +16,7 @@ import time
 import numpy as np
 
 from bipedbc.control.registry import make_controller
-from bipedbc.evaluation.balance import BalanceMonitor
-from bipedbc.evaluation.episode import episode_summary
-from bipedbc.sim.sensing import SensorModel
-from bipedbc.sim.simulator import Simulator
-
-
-class _Env:
-    def __init__(self, controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on,
-                 record_jerk=False):
-        self.ctl = (make_controller(controller, model_dir=model_dir, seed=seed) if isinstance(controller, str)
-                    else controller())
-        self.ctl.reset()
-        self.pushes, self.duration, self.seed, self.sensing = pushes, duration, seed, sensing
-        self.sim = Simulator(pushes, duration)
-        self.sensors = SensorModel(sensing, seed=seed)
-        self.monitor = BalanceMonitor(initial_feet=self.sim.foot_positions().copy(),
-                                      initial_roll=self.sim.foot_roll_angles())
-        self.n = self.sim.n_ticks
-        self.stop_tick = self.n
-        self.k = 0
-        self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
-        # the three true velocities the jerk cost differentiates (evaluation.jerk), one row per tick
-        self.jerk_log = np.zeros((self.n, 4)) if record_jerk else None
-
-    @property
-    def running(self) -> bool:
-        return self.k < min(self.n, self.stop_tick)
-
-    def measure(self):
-        sim = self.sim
-        q, qd = sim.joint_state()
-        angle, rate = sim.imu_truth()
-        return self.sensors.measure(angle, rate, q, qd)
-
-    def advance(self, tau) -> None:
-        sim = self.sim
-        if self.jerk_log is not None:
-            f = sim.true_features()
-            self.jerk_log[self.k] = (sim.time, f[2], f[3], f[5])
-        sim.step(tau)
-        feet, roll, dcm_x, angle, normal = sim.balance_reading()
-        self.monitor.update(sim.time, feet, roll, dcm_x, angle, normal)
-        self.k += 1
-        if self.stop_tick == self.n and self.stop_after_loss is not None:
-            if any(self.monitor.first[r] is not None for r in self.stop_on):
-                self.stop_tick = self.k + int(round(self.stop_after_loss / sim.dt))
-
-    def summary(self, wall: float) -> dict:
-        s = episode_summary(self.ctl, self.sim, self.monitor, self.pushes, self.duration, self.seed,
-                            self.sensing, wall)
-        if self.jerk_log is not None:
-            from bipedbc.evaluation.jerk import jerk_costs
-
-            j = self.jerk_log[:self.k]
-            log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
-            s["jerk"] = jerk_costs(log, self.pushes[0].start if self.pushes else 0.0)
-        return s
+from bipedbc.evaluation.episode import EpisodeRun
 
 
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
@@ -85,8 +29,10 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     out: list[dict] = []
     for lo in range(0, len(pushes), batch):
         idx = range(lo, min(lo + batch, len(pushes)))
-        envs = [_Env(controller, pushes[i], durations[i], seeds[i], sensing, model_dir, stop_after_loss, stop_on,
-                     record_jerk) for i in idx]
+        envs = [EpisodeRun(make_controller(controller, model_dir=model_dir, seed=seeds[i])
+                           if isinstance(controller, str) else controller(),
+                           pushes[i], durations[i], seeds[i], sensing, stop_after_loss, stop_on, record_jerk)
+                for i in idx]
         t0 = time.perf_counter()
         bc = [e for e in envs if hasattr(e.ctl, "observe")]
         nets = bc[0].ctl.nets if bc else None

@@ -57,6 +57,63 @@ class Episode:
                 plot_episode(self, out / "episode.png")
 
 
+class EpisodeRun:
+    """One episode's machinery: simulator, sensors, balance monitor and the stop rule, for a built
+    controller. :func:`run_episode` drives one (and records around it); the batched runner
+    (:mod:`bipedbc.evaluation.batch`) drives many in lockstep. ``measure()`` then ``advance(tau)`` is
+    one tick; ``record_jerk`` keeps the three true velocities the jerk cost needs."""
+
+    def __init__(self, ctl: BalanceController, pushes, duration: float, seed: int, sensing: str,
+                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool = False):
+        self.ctl = ctl
+        ctl.reset()
+        self.pushes, self.duration, self.seed, self.sensing = list(pushes), duration, seed, sensing
+        self.sim = Simulator(pushes, duration)
+        self.sensors = SensorModel(sensing, seed=seed)
+        self.monitor = BalanceMonitor(initial_feet=self.sim.foot_positions().copy(),
+                                      initial_roll=self.sim.foot_roll_angles())
+        self.n = self.sim.n_ticks
+        self.stop_tick = self.n
+        self.k = 0
+        self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
+        self.jerk_log = np.zeros((self.n, 4)) if record_jerk else None
+
+    @property
+    def running(self) -> bool:
+        return self.k < min(self.n, self.stop_tick)
+
+    def measure(self):
+        """The sensor sample the controller gets this tick."""
+        q, qd = self.sim.joint_state()
+        angle, rate = self.sim.imu_truth()
+        return self.sensors.measure(angle, rate, q, qd)
+
+    def advance(self, tau: np.ndarray) -> None:
+        """Apply the torques for one control period; check balance; apply the stop rule."""
+        sim = self.sim
+        if self.jerk_log is not None:
+            f = sim.true_features()
+            self.jerk_log[self.k] = (sim.time, f[2], f[3], f[5])
+        sim.step(tau)
+        feet, roll, dcm_x, angle, normal = sim.balance_reading()
+        self.monitor.update(sim.time, feet, roll, dcm_x, angle, normal)
+        self.k += 1
+        if self.stop_tick == self.n and self.stop_after_loss is not None:
+            if any(self.monitor.first[r] is not None for r in self.stop_on):
+                self.stop_tick = self.k + int(round(self.stop_after_loss / sim.dt))
+
+    def summary(self, wall: float) -> dict:
+        s = episode_summary(self.ctl, self.sim, self.monitor, self.pushes, self.duration, self.seed,
+                            self.sensing, wall)
+        if self.jerk_log is not None:
+            from bipedbc.evaluation.jerk import jerk_costs
+
+            j = self.jerk_log[:self.k]
+            log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
+            s["jerk"] = jerk_costs(log, self.pushes[0].start if self.pushes else 0.0)
+        return s
+
+
 def run_episode(
     controller: str | BalanceController,
     pushes: list[Push] | tuple[Push, ...] = (),
@@ -73,23 +130,16 @@ def run_episode(
     ``stop_on`` (None: never early). ``record`` keeps the per-tick time series."""
     ctl = (make_controller(controller, model_dir=model_dir, seed=seed, operator=operator)
            if isinstance(controller, str) else controller)
-    ctl.reset()
-    sim = Simulator(pushes, duration)
-    sensors = SensorModel(sensing, seed=seed)
-    monitor = BalanceMonitor(initial_feet=sim.foot_positions().copy(), initial_roll=sim.foot_roll_angles())
-    n = sim.n_ticks
+    run = EpisodeRun(ctl, pushes, duration, seed, sensing, stop_after_loss, stop_on)
+    sim, n = run.sim, run.n
     rows = np.zeros((n, len(COLUMNS))) if record else None
     qpos = np.zeros((n, sim.model.nq)) if record else None
     extra_names: list[str] = []
     extra = None
-    stop_tick = n
     t0 = time.perf_counter()
-    k = 0
-    while k < min(n, stop_tick):
-        t = sim.time
-        q, qd = sim.joint_state()
-        angle, rate = sim.imu_truth()
-        tau = ctl.step(sensors.measure(angle, rate, q, qd))
+    while run.running:
+        k, t = run.k, sim.time
+        tau = ctl.step(run.measure())
         if record:
             truth = sim.true_features()
             grf = sim.foot_contact_forces()
@@ -106,20 +156,14 @@ def run_episode(
                 extra_names = list(signals)
                 extra = np.zeros((n, len(extra_names)))
             extra[k] = [signals[c] for c in extra_names]
-        sim.step(tau)
+        run.advance(tau)
         if record:
             rows[k, 1] = sim.push_force_now
             rows[k, 31:37] = sim.applied_torque
             qpos[k] = sim.data.qpos
-        feet, roll, dcm_x, angle, normal = sim.balance_reading()
-        monitor.update(sim.time, feet, roll, dcm_x, angle, normal)
-        k += 1
-        if stop_tick == n and stop_after_loss is not None:
-            first = [monitor.first[r] for r in stop_on if monitor.first[r] is not None]
-            if first:
-                stop_tick = k + int(round(stop_after_loss / sim.dt))
     wall = time.perf_counter() - t0
-    summary = episode_summary(ctl, sim, monitor, pushes, duration, seed, sensing, wall)
+    summary = run.summary(wall)
+    k = run.k
     log = {c: rows[:k, i] for i, c in enumerate(COLUMNS)} if record else {}
     if record and extra_names:
         log.update({c: extra[:k, i] for i, c in enumerate(extra_names)})
