@@ -15,7 +15,7 @@ import pytest
 
 from bipedbc.data.collect import collect
 from bipedbc.data.dataset import DatasetError, info, open_dataset, validate
-from bipedbc.data.schedule import episode_schedule
+from bipedbc.data.schedule import AMPLITUDE_RANGES, _limit, episode_schedule
 
 
 def test_schedule_is_seeded_and_spaced():
@@ -24,6 +24,15 @@ def test_schedule_is_seeded_and_spaced():
     assert a == b and da == db
     for p, q in zip(a, a[1:], strict=False):
         assert q.start >= p.end + 1.99  # each push after the robot recovered from the last
+    # pushes come easiest first, so a loss (which ends the episode) costs only the hardest one
+    for seed in range(20):
+        pushes, _ = episode_schedule(seed, "mixed")
+        fracs = []
+        for p in pushes:
+            kind = "series" if p.count > 1 else p.kind
+            lo, hi = AMPLITUDE_RANGES[kind]
+            fracs.append((abs(p.amplitude) / _limit(p) - lo) / (hi - lo))
+        assert all(f0 <= f1 + 0.05 for f0, f1 in zip(fracs, fracs[1:], strict=False))
     paper, _ = episode_schedule(5, "paper")
     assert all(p.kind == "square" and p.width == 0.18 and p.point is None for p in paper)
     assert len({np.sign(p.amplitude) for s in range(10) for p in episode_schedule(s, "paper")[0]}) == 2

@@ -46,8 +46,8 @@ def test_robot_inertia_matches_mujoco():
     assert robot_inertia() == pytest.approx(inertia, rel=1e-6)
 
 
-def _run_human(force, seconds, seed=0):
-    h = SyntheticHuman(seed=seed)
+def _run_human(force, seconds, seed=0, params=HUMAN):
+    h = SyntheticHuman(params, seed=seed)
     h.reset()
     xs, cops = [], []
     for k in range(int(seconds / SIM.control_period)):
@@ -64,6 +64,17 @@ def test_human_stands_quietly_and_varies_by_seed():
     np.testing.assert_array_equal(xa, xb)
     assert not np.array_equal(xa, xc) and a.delay != c.delay
     assert 0.0005 < np.std(xa) < 0.01  # quiet standing sways millimetres, not centimetres
+
+
+def test_operator_without_variability_is_the_same_person_for_every_seed():
+    quiet = HUMAN.without_variability()
+    push = lambda t: 60.0 * (0.5 < t < 1.0)  # noqa: E731
+    a, xa, ca = _run_human(push, 3.0, seed=1, params=quiet)
+    b, xb, cb = _run_human(push, 3.0, seed=2, params=quiet)
+    np.testing.assert_array_equal(xa, xb)
+    np.testing.assert_array_equal(ca, cb)
+    assert a.delay == HUMAN.delay and a.lean_gain == HUMAN.lean_gain
+    assert np.max(np.abs(xa)) > 0.005  # it still answers the push
 
 
 def test_human_leans_into_a_sustained_push_and_keeps_the_cop_on_its_feet():

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from bipedbc.control.registry import CONTROLLERS
 from bipedbc.errors import BipedbcError, CliError
+from bipedbc.params import OPERATOR_NOISE
 from bipedbc.sim.pushes import PushSpecError, parse_push
 from bipedbc.sim.sensing import SENSING_CONDITIONS
 
@@ -132,6 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "(new episodes only; use with --resume and a larger --episodes to add a round to a file)")
     p.add_argument("--beta", type=float, default=0.5,
                    help="DAgger blend: W_D = beta W_D(operator) + (1 - beta) W_D(bc). Default: 0.5")
+    p.add_argument("--operator-noise", choices=OPERATOR_NOISE, default="literature",
+                   help="literature: the synthetic human's motor noise and trial-to-trial spread as documented "
+                        "(params.HumanParams); none: a deterministic operator, to measure how much of the cloning "
+                        "error is the teacher's own randomness (docs/learning.md). Default: literature")
 
     p = sub.add_parser("evaluate", help="the evaluation suite (pulses, jerk, ramps, FRC front, impulses) -> report",
                        description="Section 3 of the paper and beyond, for the given controllers: square-pulse "
@@ -373,7 +378,7 @@ def cmd_collect(args) -> int:
 
         BCController(args.dagger_model)  # a missing or mismatched model fails here, before any episode runs
     stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
-                    dagger_model=args.dagger_model, beta=args.beta)
+                    dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise)
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)

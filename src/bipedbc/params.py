@@ -14,6 +14,7 @@ is about y. The world origin lies on the ground midway between the two feet.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 GRAVITY = 9.81
@@ -318,6 +319,12 @@ class HumanParams:
     def com_height(self) -> float:
         return self.com_height_ratio * self.height
 
+    def without_variability(self) -> HumanParams:
+        """The same operator with no motor noise (CoP noise, sway) and no trial-to-trial spread (delay,
+        lean gain): a deterministic teacher, to measure how much of the cloning error is the teacher's
+        own randomness (``bipedbc collect --operator-noise none``)."""
+        return dataclasses.replace(self, cop_noise=0.0, sway_noise=0.0, delay_spread=0.0, lean_gain_spread=0.0)
+
     @property
     def inertia(self) -> float:
         return self.mass * (self.radius_of_gyration_ratio * self.height) ** 2
@@ -348,6 +355,16 @@ class TeleopParams:
     external_force_filter_hz: float = 4.0
     """Bandwidth of the momentum observer that estimates the robot's external force and moment (Hz).
     Estimate (rejects sensor noise; time constant 40 ms)."""
+
+
+OPERATOR_NOISE = ("literature", "none")
+"""Synthetic operators: ``literature`` (HUMAN as documented) or ``none`` (HUMAN.without_variability())."""
+
+
+def human_params(operator_noise: str = "literature") -> HumanParams:
+    if operator_noise not in OPERATOR_NOISE:
+        raise ValueError(f"operator noise must be one of {OPERATOR_NOISE}, not {operator_noise!r}")
+    return HUMAN if operator_noise == "literature" else HUMAN.without_variability()
 
 
 ROBOT = RobotParams()

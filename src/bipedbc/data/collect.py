@@ -19,7 +19,7 @@ from bipedbc.control.estimator import FEATURE_NAMES
 from bipedbc.data.dataset import DatasetWriter, label_is_physical
 from bipedbc.data.schedule import episode_schedule
 from bipedbc.evaluation.episode import run_episode
-from bipedbc.params import HUMAN, ROBOT, SIM, TELEOP
+from bipedbc.params import ROBOT, SIM, TELEOP, human_params
 from bipedbc.sim.pushes import format_push
 from bipedbc.teleop.scaling import scale_factors
 
@@ -31,20 +31,24 @@ def episode_seed(seed: int, index: int) -> int:
 def collect_episode(job: tuple) -> tuple[int, dict, dict]:
     """Run one demonstration episode; return (index, arrays, attrs).
 
-    ``job`` = (index, seed, pushes_kind, sensing[, dagger_model, beta]). A teleoperated episode keeps
+    ``job`` = (index, seed, pushes_kind, sensing[, dagger_model, beta[, operator_noise]]). A teleoperated episode keeps
     the samples before the push that led to a loss; a DAgger episode (BC in the loop, the operator
     as shadow labeller, :mod:`bipedbc.learning.dagger`) keeps every sample up to the loss, since the
     states on the way to a loss are the ones the networks must learn to answer."""
     index, seed, pushes_kind, sensing = job[:4]
     dagger_model, beta = (job[4], job[5]) if len(job) > 4 and job[4] is not None else (None, 1.0)
+    human = human_params(job[6] if len(job) > 6 else "literature")
     s = episode_seed(seed, index)
     pushes, duration = episode_schedule(s, pushes_kind)
     if dagger_model is None:
-        controller = "teleop"
+        from bipedbc.teleop.bfi import TeleopController
+        from bipedbc.teleop.human import SyntheticHuman
+
+        controller = TeleopController(SyntheticHuman(human, seed=s))
     else:
         from bipedbc.learning.dagger import DAggerController
 
-        controller = DAggerController(dagger_model, beta, seed=s)
+        controller = DAggerController(dagger_model, beta, seed=s, human=human)
     ep = run_episode(controller, pushes, duration, seed=s, sensing=sensing, record=True, stop_after_loss=0.0)
     log = ep.log
     t = log["t"]
@@ -90,14 +94,18 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
     return index, arrays, attrs
 
 
-def dataset_header(seed: int, pushes_kind: str, sensing: str) -> dict:
+def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature") -> dict:
     sf = scale_factors()
-    return {
+    human = human_params(operator_noise)
+    header = {
         "seed": seed, "pushes": pushes_kind, "sensing": sensing, "operator": "synthetic human",
         "sample_period_s": SIM.control_period, "feature_names": list(FEATURE_NAMES),
-        "robot": dataclasses.asdict(ROBOT), "human": dataclasses.asdict(HUMAN), "teleop": dataclasses.asdict(TELEOP),
+        "robot": dataclasses.asdict(ROBOT), "human": dataclasses.asdict(human), "teleop": dataclasses.asdict(TELEOP),
         "alpha": sf.alpha.tolist(), "beta": sf.beta.tolist(), "gamma": sf.gamma.tolist(), "K": list(TELEOP.K),
     }
+    if operator_noise != "literature":  # older files have no key: the literature operator
+        header["operator_noise"] = operator_noise
+    return header
 
 
 def _ignore_sigint() -> None:
@@ -107,13 +115,14 @@ def _ignore_sigint() -> None:
 
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
             workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
-            beta: float = 0.5) -> dict:
+            beta: float = 0.5, operator_noise: str = "literature") -> dict:
     from tqdm import tqdm
 
-    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing), resume=resume)
+    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise), resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
-    jobs = [(i, seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta) for i in todo]
+    jobs = [(i, seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta, operator_noise)
+            for i in todo]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
     bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
     pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint) if workers > 1 and len(jobs) > 1 else None

@@ -107,8 +107,9 @@ class DatasetWriter:
         if resume and self.path.exists():
             self.f = open_dataset(self.path, "a")
             stored = json.loads(self.f.attrs["header"])
-            for key in ("seed", "pushes", "sensing"):
-                if stored.get(key) != header.get(key):
+            for key in ("seed", "pushes", "sensing", "operator_noise"):
+                if stored.get(key, "literature" if key == "operator_noise" else None) != header.get(
+                        key, "literature" if key == "operator_noise" else None):
                     self.f.close()
                     raise DatasetError(f"{self.path}: --resume with a different {key} "
                                        f"({header.get(key)!r}, file has {stored.get(key)!r})")

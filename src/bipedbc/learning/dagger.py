@@ -29,7 +29,7 @@ class DAggerController(BalanceController):
 
     name = "dagger"
 
-    def __init__(self, model_dir, beta: float, seed: int = 0):
+    def __init__(self, model_dir, beta: float, seed: int = 0, human=None):
         super().__init__()
         from bipedbc.control.bc import BCController
         from bipedbc.teleop.bfi import TeleopController
@@ -39,7 +39,8 @@ class DAggerController(BalanceController):
             raise ValueError(f"beta must lie in [0, 1], not {beta}")
         self.beta = beta
         self.bc = BCController(model_dir)
-        self.expert = TeleopController(SyntheticHuman(seed=seed))
+        self.expert = TeleopController(SyntheticHuman(human, seed=seed) if human is not None
+                                       else SyntheticHuman(seed=seed))
         self.reset()
 
     def reset(self) -> None:
