@@ -58,6 +58,24 @@ def test_collect_writes_a_valid_deterministic_file(tmp_path):
         collect(a, 3, seed=1, workers=1, progress=False)
 
 
+def test_deterministic_operator_is_recorded_and_not_mixed_on_resume(tmp_path):
+    quiet = tmp_path / "quiet.h5"
+    collect(quiet, 1, seed=3, workers=1, progress=False, operator_noise="none")
+    with h5py.File(quiet) as f:
+        header = json.loads(f.attrs["header"])
+        assert header["operator_noise"] == "none" and header["human"]["cop_noise"] == 0.0
+        w_quiet = f["data"]["ep_000000"]["W_ref"][()]
+    lit = tmp_path / "lit.h5"
+    collect(lit, 1, seed=3, workers=1, progress=False)
+    with h5py.File(lit) as f:
+        w_lit = f["data"]["ep_000000"]["W_ref"][()]
+    n = min(len(w_quiet), len(w_lit), 500)  # standing, before the first push
+    # standing, the deterministic operator only answers the robot's sensor noise (measured: 4x calmer)
+    assert np.std(np.diff(w_quiet[:n, 0])) < 0.5 * np.std(np.diff(w_lit[:n, 0]))
+    with pytest.raises(DatasetError, match="operator_noise"):
+        collect(quiet, 2, seed=3, workers=1, progress=False, resume=True)
+
+
 def test_interrupted_collection_keeps_finished_episodes_and_resumes(tmp_path):
     out = tmp_path / "demo.h5"
     cmd = [sys.executable, "-m", "bipedbc.cli", "collect", "--episodes", "40", "--out", str(out), "--seed", "2",
