@@ -55,10 +55,13 @@ def test_windows_never_cross_episodes_and_pad_with_the_first_state(dataset):
 @pytest.mark.parametrize("arch", list(SMALL))
 def test_each_architecture_trains_and_lowers_its_loss(dataset, arch, tmp_path):
     run = TrainingRun(dataset, "w", SMALL[arch], FAST, tmp_path)
-    before, _ = run.evaluate(run.val_set, run.val_idx)
+    # the loss it minimises, on fixed training windows (four episodes are too few to promise that the
+    # held-out episode improves after two epochs)
+    idx = np.sort(np.random.default_rng(0).choice(len(run.train_set), 2000, replace=False))
+    before, _ = run.evaluate(run.train_set, idx)
     run.run(progress=False)
-    after = run.best
-    assert after < before
+    after, _ = run.evaluate(run.train_set, idx)
+    assert after < 0.8 * before
     out = build(SMALL[arch])(torch.zeros(3, 100, 9))
     assert out.shape == (3, 3)
 
