@@ -47,7 +47,9 @@ def _limit(p: Push) -> float:
     return _LIMITS[key]
 
 
-def _shape(rng: np.random.Generator, kind_set: str, start: float) -> tuple[str, Push]:
+def _shape(rng: np.random.Generator, kind_set: str) -> tuple[str, Push]:
+    """A push kind and its unit-amplitude shape, starting at 0 (the schedule sets the start)."""
+    start = 0.0
     if kind_set == "paper":
         return "square", Push("square", 1.0, start=start, width=0.18)
     kind = rng.choice(["square", "series", "ramp", "irregular"], p=[0.35, 0.15, 0.3, 0.2])
@@ -76,7 +78,7 @@ def episode_schedule(seed: int, kind_set: str = "mixed",
     rng = np.random.default_rng(seed)
     drawn = []
     for _ in range(n_pushes):
-        kind, shape = _shape(rng, kind_set, 0.0)
+        kind, shape = _shape(rng, kind_set)
         lo, hi = AMPLITUDE_RANGES[str(kind)]
         frac = float(rng.uniform(lo, hi))
         sign = 1.0 if rng.random() < 0.5 else -1.0
