@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bipedbc.control.estimator import FEATURE_NAMES
-from bipedbc.data.dataset import DatasetWriter, label_is_physical
+from bipedbc.data.dataset import HEADER_DEFAULTS, DatasetWriter, label_is_physical
 from bipedbc.data.schedule import episode_schedule
 from bipedbc.evaluation.episode import run_episode
 from bipedbc.params import ROBOT, SIM, TELEOP, human_params
@@ -31,13 +31,12 @@ def episode_seed(seed: int, index: int) -> int:
 def collect_episode(job: tuple) -> tuple[int, dict, dict]:
     """Run one demonstration episode; return (index, arrays, attrs).
 
-    ``job`` = (index, seed, pushes_kind, sensing[, dagger_model, beta[, operator_noise]]). A teleoperated episode keeps
-    the samples before the push that led to a loss; a DAgger episode (BC in the loop, the operator
-    as shadow labeller, :mod:`bipedbc.learning.dagger`) keeps every sample up to the loss, since the
-    states on the way to a loss are the ones the networks must learn to answer."""
-    index, seed, pushes_kind, sensing = job[:4]
-    dagger_model, beta = (job[4], job[5]) if len(job) > 4 and job[4] is not None else (None, 1.0)
-    human = human_params(job[6] if len(job) > 6 else "literature")
+    ``job`` = (index, seed, pushes_kind, sensing, dagger_model or None, beta, operator_noise). A
+    teleoperated episode keeps the samples before the push that led to a loss; a DAgger episode (BC in
+    the loop, the operator as shadow labeller, :mod:`bipedbc.learning.dagger`) keeps every sample up to
+    the loss, since the states on the way to a loss are the ones the networks must learn to answer."""
+    index, seed, pushes_kind, sensing, dagger_model, beta, operator_noise = job
+    human = human_params(operator_noise)
     s = episode_seed(seed, index)
     pushes, duration = episode_schedule(s, pushes_kind)
     if dagger_model is None:
@@ -103,7 +102,7 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
         "robot": dataclasses.asdict(ROBOT), "human": dataclasses.asdict(human), "teleop": dataclasses.asdict(TELEOP),
         "alpha": sf.alpha.tolist(), "beta": sf.beta.tolist(), "gamma": sf.gamma.tolist(), "K": list(TELEOP.K),
     }
-    if operator_noise != "literature":  # older files have no key: the literature operator
+    if operator_noise != HEADER_DEFAULTS["operator_noise"]:  # the default is written as before: no key
         header["operator_noise"] = operator_noise
     return header
 

@@ -69,6 +69,10 @@ def label_is_physical(xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
     return ok
 
 
+HEADER_DEFAULTS = {"operator_noise": "literature"}
+"""Header keys that files written before them lack, and what their absence means."""
+
+
 class DatasetError(ValueError):
     """A dataset file that is missing, truncated, corrupt or not ours."""
 
@@ -108,11 +112,10 @@ class DatasetWriter:
             self.f = open_dataset(self.path, "a")
             stored = json.loads(self.f.attrs["header"])
             for key in ("seed", "pushes", "sensing", "operator_noise"):
-                if stored.get(key, "literature" if key == "operator_noise" else None) != header.get(
-                        key, "literature" if key == "operator_noise" else None):
+                want, have = header.get(key, HEADER_DEFAULTS.get(key)), stored.get(key, HEADER_DEFAULTS.get(key))
+                if want != have:
                     self.f.close()
-                    raise DatasetError(f"{self.path}: --resume with a different {key} "
-                                       f"({header.get(key)!r}, file has {stored.get(key)!r})")
+                    raise DatasetError(f"{self.path}: --resume with a different {key} ({want!r}, file has {have!r})")
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.f = h5py.File(self.path, "w")

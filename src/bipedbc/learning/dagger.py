@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from bipedbc.control.frc import BalanceController
+from bipedbc.params import HUMAN, HumanParams
 
 
 class DAggerController(BalanceController):
@@ -29,7 +30,7 @@ class DAggerController(BalanceController):
 
     name = "dagger"
 
-    def __init__(self, model_dir, beta: float, seed: int = 0, human=None):
+    def __init__(self, model_dir, beta: float, seed: int = 0, human: HumanParams = HUMAN):
         super().__init__()
         from bipedbc.control.bc import BCController
         from bipedbc.teleop.bfi import TeleopController
@@ -39,8 +40,7 @@ class DAggerController(BalanceController):
             raise ValueError(f"beta must lie in [0, 1], not {beta}")
         self.beta = beta
         self.bc = BCController(model_dir)
-        self.expert = TeleopController(SyntheticHuman(human, seed=seed) if human is not None
-                                       else SyntheticHuman(seed=seed))
+        self.expert = TeleopController(SyntheticHuman(human, seed=seed))
         self.reset()
 
     def reset(self) -> None:
