@@ -87,3 +87,55 @@ def test_a_felt_wrench_model_trains_exports_and_runs_its_own_observer(tmp_path_f
     ep = run_episode(ctl, [], duration=0.2, seed=0, sensing="ideal")
     assert np.all(np.abs(ep.log["felt_force_x"]) < 1.0)
     assert np.array_equal(ctl.ring[ctl.head + 99, 9:], np.float32([ctl.felt.f, ctl.felt.mom]))
+
+
+def test_controller_json_low_passes_the_dcm_reference_only(model_dir, tmp_path):
+    """MODEL/controller.json's cut-off turns a step of the cloned xi_ref into a first-order response
+    (63 % after one time constant 1 / (2 pi f)); W_ref passes unfiltered; the model's hash changes."""
+    import json
+    import shutil
+    from types import SimpleNamespace
+
+    from bipedbc.evaluation.suite import model_id
+
+    m = tmp_path / "filtered"
+    shutil.copytree(model_dir, m)
+    before = model_id(m)
+    (m / "controller.json").write_text(json.dumps({"xi_ref_filter_hz": 8.0}))
+    assert model_id(m) != before  # cached episodes of the unfiltered model are not reused
+    ctl = BCController(m)
+    est = SimpleNamespace(features=np.zeros(9))
+    ctl._combine(est, np.zeros(3), np.zeros(3))  # the filter starts at the first outputs
+    ticks = round(1.0 / (2 * np.pi * 8.0) / 0.0018)
+    for _ in range(ticks):
+        ctl._combine(est, np.array([0.1, 0.0, 0.0]), np.array([1.0, 60.0, 0.0]))
+    assert 0.6 < ctl.last_xi_ref[0] / 0.1 < 0.66
+    assert ctl.last_w_ref[0] == 1.0 and ctl.fallbacks == 0
+
+
+def test_a_bad_controller_json_is_a_one_line_error(model_dir, tmp_path):
+    import shutil
+
+    m = tmp_path / "bad"
+    shutil.copytree(model_dir, m)
+    (m / "controller.json").write_text('{"xi_ref_filter_hz": -3}')
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "simulate", "--controller", "bc", "--model", str(m),
+                        "--duration", "0.1", "--no-figure", "--out", str(tmp_path / "sim")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1 and "controller.json" in r.stderr
+
+
+def test_install_pretrained_carries_the_controller_settings(tmp_path):
+    import shutil
+
+    from bipedbc.control.registry import resolve_model
+    from bipedbc.reproduce import install_pretrained
+
+    src = tmp_path / "src"
+    shutil.copytree(resolve_model("pretrained"), src)
+    (src / "controller.json").write_text('{"xi_ref_filter_hz": 5.0}')
+    dest = install_pretrained(src, tmp_path / "dest")
+    assert BCController(dest).settings["xi_ref_filter_hz"] == 5.0
+    (src / "controller.json").unlink()
+    install_pretrained(src, dest)  # a model without settings leaves none behind
+    assert BCController(dest).settings["xi_ref_filter_hz"] == 0.0

@@ -119,6 +119,11 @@ def test_reproduce_tiny_end_to_end(tmp_path):
     res = json.loads((out / "evaluation" / "results.json").read_text())
     assert res["schema"] == "bipedbc.evaluate/1" and res["goals"]
     assert {r["controller"] for r in res["pulses"]} == {"frc", "frc_i", "bc", "teleop"}
+    # every round is also a candidate with a low-pass on DCM Net's xi_ref (its own model directory)
+    cands = [Path(c["model"]) for c in json.loads((out / "reproduce.json").read_text())["selection"]["candidates"]]
+    filtered = [c for c in cands if c.name.endswith("_xi8hz")]
+    assert len(filtered) == 2 and len(cands) == 4
+    assert json.loads((filtered[0] / "controller.json").read_text())["xi_ref_filter_hz"] == 8.0
     for fig in ("fig13_pulses.png", "ramps.png", "front.png", "fig14_impulse.png", "fig15_impulse_jerk.png"):
         assert (out / "evaluation" / fig).stat().st_size > 1000
     # resumable: a rerun finds every step done and rebuilds the report from the cache

@@ -187,6 +187,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "wrench of the robot's momentum observer; docs/bc.md) or robot (the paper's nine features "
                         "only). The paper's design (robot, plain cloning) is always trained and evaluated for "
                         "comparison. Default: robot+felt")
+    p.add_argument("--xi-ref-filters", metavar="HZ,...",
+                   help="also offer the model selection every round with these cut-offs of a low-pass on DCM Net's "
+                        "xi_ref (0 = none; e.g. 15,8,4,0), written to the model's controller.json. More resistance "
+                        "on pulses, at the cost of smoothness (docs/bc.md). Default: the size's (none, except "
+                        "--tiny's 8,0)")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained")
@@ -564,8 +569,18 @@ def cmd_reproduce(args) -> int:
     if args.workers < 1:
         raise CliError("--workers must be at least 1", 2)
     size = "full" if args.full else ("tiny" if args.tiny else "default")
+    filters = None
+    if args.xi_ref_filters is not None:
+        try:
+            filters = tuple(float(f) for f in args.xi_ref_filters.split(","))
+        except ValueError:
+            raise CliError(f"--xi-ref-filters: comma-separated cut-offs in Hz, not {args.xi_ref_filters!r}",
+                           2) from None
+        if not all(0 <= f < float("inf") for f in filters):
+            raise CliError(f"--xi-ref-filters: cut-offs must be >= 0 Hz, not {args.xi_ref_filters!r}", 2)
     try:
-        r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs)
+        r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
+                      xi_ref_filters=filters)
     except KeyboardInterrupt:
         print(f"bipedbc reproduce: interrupted; what finished is kept in {args.out}: rerun the same command to "
               "resume", file=sys.stderr)

@@ -5,8 +5,10 @@
 3. DAgger rounds: run the current BC in the loop with the operator as shadow labeller (blend beta),
    append those episodes to the dataset, retrain (``bipedbc collect --dagger-model``); plain
    behaviour cloning (round 0) is kept and evaluated too, so the report shows what DAgger changes;
-4. pick the final model among the rounds on FRC's tuning pushes (disjoint from the evaluation), the
-   same rule that picked FRC's gains; every model is exported as one fused ONNX graph;
+4. pick the final model among the rounds, each with a few cut-offs of the low-pass on DCM Net's output
+   (``StudySize.xi_ref_filters``, written to the model's ``controller.json``), on FRC's tuning pushes
+   (disjoint from the evaluation), the same rule that picked FRC's gains; every model is exported as one
+   fused ONNX graph;
 5. evaluate FRC, FRC-I, teleop and BC (``bipedbc evaluate``) and write the report.
 
 Every step is resumable: rerun the same command after an interruption and finished steps are skipped
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 
@@ -33,10 +35,18 @@ class StudySize:
     """(episodes, beta) per DAgger round."""
     evaluation: str
     """Suite size: "tiny", "quick" or "full" (SuiteConfig)."""
+    xi_ref_filters: tuple[float, ...] = (0.0,)
+    """Cut-offs (Hz; 0 = none) of the low-pass on DCM Net's xi_ref tried with every round in the model
+    selection (``--xi-ref-filters``; docs/bc.md "Filtering the cloned DCM reference"): the cloned xi_ref
+    partly copies the robot's own DCM within a few ticks, which cancels equation 4's feedback; delaying
+    that copy restores it, and makes the motion rougher. The selection rule sees resistance only, so it
+    would always take a filter; the default offers none (the measured trade is in docs/bc.md). Tried
+    from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
 
 
 SIZES = {
-    "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny"),
+    "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny",
+                      xi_ref_filters=(8.0, 0.0)),
     "default": StudySize(demos=100, epochs=8, train_windows=100_000,
                          dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
     "full": StudySize(demos=400, epochs=15, train_windows=200_000,
@@ -65,10 +75,37 @@ def _train_round(data: Path, out: Path, size: StudySize, seed: int, log, inputs:
     done.write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}) + "\n")
 
 
+def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
+    """``model`` (a trained round) with a low-pass on DCM Net's xi_ref, as a model directory of its own:
+    hard links to its fused ONNX graph and the nets' model.json, plus ``controller.json``. The round's
+    own directory is never changed (its content hash keys cached episodes)."""
+    import os
+    import shutil
+
+    from bipedbc.control.bc import CONTROLLER_FILE
+
+    if xi_ref_filter_hz == 0:
+        return model
+    dest = out / f"{model.name}_xi{xi_ref_filter_hz:g}hz"
+    for rel in ("bc.onnx", "dcm/model.json", "w/model.json"):
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if target.exists():
+            target.unlink()
+        try:
+            os.link(model / rel, target)
+        except OSError:
+            shutil.copy2(model / rel, target)
+    (dest / CONTROLLER_FILE).write_text(json.dumps(
+        {"xi_ref_filter_hz": xi_ref_filter_hz, "w_ref_filter_hz": 0.0,
+         "note": f"nets of {model.name} (bipedbc reproduce model selection)"}) + "\n")
+    return dest
+
+
 def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool) -> dict:
     """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
     limit survived on ``tune_frc.TUNING_PUSHES`` (widths and a rise time the evaluation never uses), so
-    the choice cannot be fitted to the evaluation. Ties go to the later (more DAgger) round."""
+    the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list."""
     from bipedbc.evaluation.suite import Case, SuiteConfig, controller_spec, run_cases
     from bipedbc.evaluation.tune_frc import TUNING_PUSHES
 
@@ -90,11 +127,14 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
 
 
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
-              progress: bool = True, inputs: str = "robot+felt") -> dict:
+              progress: bool = True, inputs: str = "robot+felt",
+              xi_ref_filters: tuple[float, ...] | None = None) -> dict:
     from bipedbc.data.collect import collect
     from bipedbc.evaluation.suite import SuiteConfig, evaluate
 
     size = SIZES[size_name]
+    if xi_ref_filters is not None:
+        size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -135,7 +175,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         step(f"dagger_round{r}", t)
     log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
     t = time.perf_counter()
-    candidates = [models / f"round{r}" for r in range(len(size.dagger_rounds) + 1)]
+    candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
+                  for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
     selection = select_model(candidates, out / "selection", sensing, seed, workers, progress)
     final = Path(selection["chosen"])
     for c in selection["candidates"]:
@@ -148,7 +189,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
     cfg = make(**kw)
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
-               + ("" if inputs == "robot+felt" else f" --inputs {inputs}"))
+               + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
+               + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}"))
     res = evaluate(cfg, out / "evaluation", workers, command, progress)
     plain = {"round0": models / "round0"}
     if inputs != "robot":
@@ -197,7 +239,8 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
         cells = [cell((res if name == "final" else res0[name])[part], r0) for name, _ in cols]
         L.append(f"| {r0['push']} | " + " | ".join(cells) + " |")
     sel = summary["selection"]
-    L += ["", f"Model selection ({sel['rule']}; round 0 is plain cloning, round k has k DAgger rounds):", "",
+    L += ["", f"Model selection ({sel['rule']}; round 0 is plain cloning, round k has k DAgger rounds; "
+          "_xiFhz: with a low-pass at F Hz on DCM Net's xi_ref):", "",
           "| model | score | " + " | ".join(sel["candidates"][0]["fractions"]) + " |",
           "|---|---|" + "---|" * len(sel["candidates"][0]["fractions"])]
     for c in sel["candidates"]:
@@ -212,12 +255,18 @@ PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 
 
 def install_pretrained(model: Path, dest: Path = PRETRAINED) -> Path:
-    """Copy what inference needs (both nets' model.json and the fused bc.onnx) into the package."""
+    """Copy what inference needs (both nets' model.json, the fused bc.onnx and controller.json, if any)
+    into the package."""
     import shutil
+
+    from bipedbc.control.bc import CONTROLLER_FILE
 
     for net in ("dcm", "w"):
         (dest / net).mkdir(parents=True, exist_ok=True)
         shutil.copy2(model / net / "model.json", dest / net / "model.json")
     shutil.copy2(model / "bc.onnx", dest / "bc.onnx")
+    (dest / CONTROLLER_FILE).unlink(missing_ok=True)
+    if (model / CONTROLLER_FILE).exists():
+        shutil.copy2(model / CONTROLLER_FILE, dest / CONTROLLER_FILE)
     (dest / "SOURCE.json").write_text(json.dumps({"from": str(model), "installed": time.strftime("%Y-%m-%d")}) + "\n")
     return dest

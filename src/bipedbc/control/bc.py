@@ -5,7 +5,10 @@ with the first state at start-up); DCM Net gives xi_ref and W Net W_ref from tha
 
     W_D = W_ref + K (.) (xi_ref - gamma (.) xi_R)          (equation 4 with the operator's terms replaced)
 
-goes to the same joint torque controller as FRC. K, gamma and the 40 Hz low-pass on xi_R are the
+goes to the same joint torque controller as FRC. Optionally (``MODEL/controller.json``,
+``{"xi_ref_filter_hz": f1, "w_ref_filter_hz": f2}``) first-order low-passes on the networks' xi_ref
+and W_ref: the cut-offs are part of the model, chosen with the DAgger round on FRC's tuning pushes
+(``reproduce.select_model``), never on the evaluation. K, gamma and the 40 Hz low-pass on xi_R are the
 teleoperation loop's (``TeleopParams``), so the robot tracks the cloned operator exactly as it tracked
 the operator. Guard: a non-finite or physically absurd wrench falls back to the FRC wrench for that
 tick; fallbacks are counted in the episode summary (a healthy model has none).
@@ -36,6 +39,41 @@ WRENCH_BOUNDS = (
 could produce a wrench (both feet at the QP's 150 N normal-force cap, full friction, the longest lever):
 such an output is garbage, and the guard swaps in FRC for that tick. Anything inside is left to the QP,
 which clips to what the feet can do, exactly as it does for the teleoperated loop."""
+
+
+CONTROLLER_FILE = "controller.json"
+"""Per-model settings of the controller around the networks (output low-pass cut-offs; absent = none)."""
+
+
+FILTER_KEYS = ("xi_ref_filter_hz", "w_ref_filter_hz")
+
+
+def controller_settings(model_dir: Path) -> dict:
+    """``MODEL/controller.json``, checked: cut-offs (Hz >= 0; 0 or absent: no filter) of first-order
+    low-passes on DCM Net's xi_ref and W Net's W_ref."""
+    import json
+
+    path = Path(model_dir) / CONTROLLER_FILE
+    out: dict = dict.fromkeys(FILTER_KEYS, 0.0) | {"filter_axes": "xzy"}
+    if not path.exists():
+        return out
+    try:
+        d = json.loads(path.read_text())
+        out.update({k: float(d.get(k, 0.0)) for k in FILTER_KEYS})
+        out["filter_axes"] = str(d.get("filter_axes", "xzy"))
+    except (ValueError, TypeError, AttributeError) as e:
+        raise CliError(f"{path}: not a controller settings file ({e})") from None
+    unknown = set(d) - set(out) - {"note"}
+    if unknown or not all(np.isfinite(out[k]) and out[k] >= 0 for k in FILTER_KEYS) \
+            or not set(out["filter_axes"]) <= set("xzy"):
+        raise CliError(f"{path}: expected {{{', '.join(FILTER_KEYS)}: Hz >= 0, filter_axes: subset of 'xzy'}}, "
+                       f"got {d}")
+    return out
+
+
+def _lowpass_alpha(hz: float) -> float:
+    """Per-tick gain of a first-order low-pass at ``hz`` (1: no filter)."""
+    return 1.0 - float(np.exp(-2.0 * np.pi * hz * SIM.control_period)) if hz > 0 else 1.0
 
 
 _LOADED: dict[str, object] = {}
@@ -138,6 +176,10 @@ class BCController(BalanceController):
         from bipedbc.teleop.bfi import DCMCoupling
 
         self.coupling = DCMCoupling(TELEOP)
+        self.settings = controller_settings(model_dir)
+        self._alpha = tuple(np.array([_lowpass_alpha(self.settings[k]) if a in self.settings["filter_axes"] else 1.0
+                                      for a in "xzy"]) for k in FILTER_KEYS)
+        self._filtering = any(np.any(a < 1.0) for a in self._alpha)
         self.fallback = make_frc("frc")
         self.ring = np.zeros((2 * WINDOW, len(self.nets.feature_names)), dtype=np.float32)
         self.felt = None
@@ -154,6 +196,7 @@ class BCController(BalanceController):
         self.filled = False
         self.head = 0
         self.fallbacks = 0
+        self._filtered = None
         self.coupling.reset()
         self.last_xi_ref = np.zeros(3)
         self.last_w_ref = np.zeros(3)
@@ -187,7 +230,14 @@ class BCController(BalanceController):
         return self._combine(est, xi_ref, w_ref)
 
     def _combine(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
-        """Equation 4 with the networks' outputs, and the guard."""
+        """Output low-pass (if any), equation 4 with the networks' outputs, and the guard."""
+        if self._filtering:
+            if self._filtered is None:
+                self._filtered = (np.array(xi_ref, dtype=float), np.array(w_ref, dtype=float))
+            fx, fw = self._filtered
+            fx += self._alpha[0] * (xi_ref - fx)
+            fw += self._alpha[1] * (w_ref - fw)
+            xi_ref, w_ref = fx, fw
         w = self.coupling(w_ref, xi_ref, est.features[6:9])
         bx, bz, bm = WRENCH_BOUNDS
         if not (np.all(np.isfinite(w)) and abs(w[0]) <= bx and 0.0 <= w[1] <= bz and abs(w[2]) <= bm):
