@@ -24,21 +24,26 @@ def resolve_model(model: str | Path | None) -> str | None:
     return str(model)
 
 
-def make_operator(spec: str | None, seed: int = 0):
-    """``None`` or 'human': the synthetic human (seeded); anything else: a recording to replay."""
+def make_operator(spec: str | None, seed: int = 0, human=None):
+    """``None`` or 'human': the synthetic human (seeded; ``human``: its HumanParams, default
+    ``params.HUMAN``); anything else: a recording to replay (which takes no parameters)."""
     if spec in (None, "human"):
+        from bipedbc.params import HUMAN
         from bipedbc.teleop.human import SyntheticHuman
 
-        return SyntheticHuman(seed=seed)
+        return SyntheticHuman(HUMAN if human is None else human, seed=seed)
+    if human is not None:
+        raise ValueError("a recorded operator takes no HumanParams")
     from bipedbc.teleop.operator import ReplayOperator
 
     return ReplayOperator(spec)
 
 
 def make_controller(name: str, model_dir: str | Path | None = None, seed: int = 0,
-                    operator: str | None = None) -> BalanceController:
+                    operator: str | None = None, human=None) -> BalanceController:
     """A fresh controller instance. ``seed`` seeds a synthetic operator's variation; ``operator``
-    selects it ('human' or the path of a recording); ``model_dir`` is for learned controllers."""
+    selects it ('human' or the path of a recording) and ``human`` its HumanParams; ``model_dir`` is for
+    learned controllers."""
     if name in ("frc", "frc_i"):
         return make_frc(name)
     if name == "bc":
@@ -52,5 +57,5 @@ def make_controller(name: str, model_dir: str | Path | None = None, seed: int = 
     if name == "teleop":
         from bipedbc.teleop.bfi import TeleopController
 
-        return TeleopController(make_operator(operator, seed))
+        return TeleopController(make_operator(operator, seed, human))
     raise ValueError(f"unknown controller {name!r} (choose from {', '.join(CONTROLLERS)})")

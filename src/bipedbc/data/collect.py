@@ -40,10 +40,9 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
     s = episode_seed(seed, index)
     pushes, duration = episode_schedule(s, pushes_kind)
     if dagger_model is None:
-        from bipedbc.teleop.bfi import TeleopController
-        from bipedbc.teleop.human import SyntheticHuman
+        from bipedbc.control.registry import make_controller
 
-        controller = TeleopController(SyntheticHuman(human, seed=s))
+        controller = make_controller("teleop", seed=s, human=human)
     else:
         from bipedbc.learning.dagger import DAggerController
 

@@ -33,14 +33,14 @@ class DAggerController(BalanceController):
     def __init__(self, model_dir, beta: float, seed: int = 0, human: HumanParams = HUMAN):
         super().__init__()
         from bipedbc.control.bc import BCController
+        from bipedbc.control.registry import make_operator
         from bipedbc.teleop.bfi import TeleopController
-        from bipedbc.teleop.human import SyntheticHuman
 
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must lie in [0, 1], not {beta}")
         self.beta = beta
         self.bc = BCController(model_dir)
-        self.expert = TeleopController(SyntheticHuman(human, seed=seed))
+        self.expert = TeleopController(make_operator(None, seed, human))
         self.reset()
 
     def reset(self) -> None:
