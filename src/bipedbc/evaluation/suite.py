@@ -244,7 +244,8 @@ def _plan(case: Case) -> _Plan:
                     "contact_loss_fraction": None if c is None else c / limit,
                     "foot_slip_fraction": None if sl is None else sl / limit,
                     "contact_loss_static_lean_fraction": None if c is None else c / lim["static_lean_N"],
-                    "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values()))}
+                    "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values())),
+                    "bc_fallbacks_survived": int(sum(x["bc_fallbacks"] for x in runs.values() if not x["failed"]))}
 
         return _Plan(threshold_search(max(2, int(0.6 * limit)), int(4 * limit) + 20),
                      lambda a: push.scaled(float(a)), False, finish)

@@ -31,14 +31,16 @@ def assemble(cases: list[Case], results: dict[str, dict], cfg, meta: dict) -> di
     out["pulses"] = [{"controller": c.spec["label"], "width_ms": c.meta["width_ms"], "series": c.meta["series"],
                       "push": c.push, **{k: r[k] for k in ("reference_limit_N", "contact_loss_N", "foot_slip_N",
                                                            "contact_loss_fraction", "foot_slip_fraction",
-                                                           "bc_fallbacks", "episodes")}}
+                                                           "bc_fallbacks", "episodes")},
+                      "bc_fallbacks_survived": r.get("bc_fallbacks_survived")}
                      for c, r in by_part.get("pulses", [])]
     out["jerk"] = [{"controller": c.spec["label"], "amplitude_N": r["amplitude_N"], "lost": r["lost"],
                     "J_L": r["J_L"], "J_A": r["J_A"]} for c, r in by_part.get("jerk", [])]
     out["ramps"] = [{"controller": c.spec["label"], "rise_s": c.meta["rise_s"], "hold_s": cfg.ramp_hold_s,
                      "push": c.push, **{k: r[k] for k in ("reference_limit_N", "static_lean_N", "contact_loss_N",
                                                           "foot_slip_N", "contact_loss_fraction",
-                                                          "contact_loss_static_lean_fraction", "bc_fallbacks")}}
+                                                          "contact_loss_static_lean_fraction", "bc_fallbacks")},
+                     "bc_fallbacks_survived": r.get("bc_fallbacks_survived")}
                     for c, r in by_part.get("ramps", [])]
     out["front"] = _front(by_part.get("front", []))
     out["impulse"] = _impulse(by_part.get("impulse", []))
@@ -129,9 +131,13 @@ def goals(res: dict) -> list[dict]:
         return [{"goal": "goals compare bc with frc, frc_i and teleop", "met": None,
                  "detail": "not all of these controllers were evaluated"}]
     # 0. a healthy model never needs the FRC fallback (else "bc" results are partly FRC's)
-    fb = sum(int(r.get("bc_fallbacks") or 0) for r in res["pulses"] + res["ramps"] if r["controller"] == "bc")
+    rows = [r for r in res["pulses"] + res["ramps"] if r["controller"] == "bc"]
+    fb = sum(int(r.get("bc_fallbacks") or 0) for r in rows)
+    survived = [r.get("bc_fallbacks_survived") for r in rows]
+    where = "" if fb == 0 or None in survived else \
+        f" ({sum(survived)} of them in episodes the robot survived, {fb - sum(survived)} in episodes it lost)"
     out.append({"goal": "bc never falls back to FRC (guard: non-finite or out-of-range wrench)", "met": fb == 0,
-                "detail": f"{fb} fallback ticks over the pulse and ramp searches"})
+                "detail": f"{fb} fallback ticks over the pulse and ramp searches{where}"})
     # 1. pulses
     worst, lines = None, []
     for r in res["pulses"]:
