@@ -139,3 +139,22 @@ def test_install_pretrained_carries_the_controller_settings(tmp_path):
     (src / "controller.json").unlink()
     install_pretrained(src, dest)  # a model without settings leaves none behind
     assert BCController(dest).settings["xi_ref_filter_hz"] == 0.0
+
+
+def test_the_suite_splits_fallback_ticks_by_episode_outcome(model_dir, tmp_path):
+    """A NaN model runs on the FRC fallback every tick: its pulse search counts fallbacks both in the
+    episodes it survives (below the threshold) and in the ones it loses."""
+    import shutil
+
+    from bipedbc.evaluation.suite import SuiteConfig, build_cases, run_cases
+
+    broken = tmp_path / "broken"
+    shutil.copytree(model_dir, broken)
+    for net in ("dcm", "w"):
+        weights = torch.load(broken / net / "weights.pt", weights_only=True)
+        torch.save({k: torch.full_like(v, float("nan")) for k, v in weights.items()}, broken / net / "weights.pt")
+        (broken / net / "model.onnx").unlink(missing_ok=True)
+    cfg = SuiteConfig(controllers=("bc",), model=str(broken), widths_ms=(100,), series_widths_ms=(), parts=("pulses",))
+    (case,) = build_cases(cfg)
+    r = run_cases([case], cfg, tmp_path / "ev", workers=1, progress=False)[case.key]
+    assert r["contact_loss_N"] is not None and 0 < r["bc_fallbacks_survived"] < r["bc_fallbacks"]
