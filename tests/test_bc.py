@@ -105,12 +105,14 @@ def test_controller_json_low_passes_the_dcm_reference_only(model_dir, tmp_path):
     assert model_id(m) != before  # cached episodes of the unfiltered model are not reused
     ctl = BCController(m)
     est = SimpleNamespace(features=np.zeros(9))
-    ctl._combine(est, np.zeros(3), np.zeros(3))  # the filter starts at the first outputs
+    ctl._combine(est, np.array([0.0, 1.0, 0.0]), np.array([0.0, 60.0, 0.0]))  # the filter starts here
     ticks = round(1.0 / (2 * np.pi * 8.0) / 0.0018)
-    for _ in range(ticks):
-        ctl._combine(est, np.array([0.1, 0.0, 0.0]), np.array([1.0, 60.0, 0.0]))
+    for _ in range(ticks):  # xi_ref in equation 4's normalised units: z = 1 is the operator standing
+        ctl._combine(est, np.array([0.1, 1.0, 0.0]), np.array([1.0, 60.0, 0.0]))
     assert 0.6 < ctl.last_xi_ref[0] / 0.1 < 0.66
     assert ctl.last_w_ref[0] == 1.0 and ctl.fallbacks == 0
+    ctl._combine(est, np.array([0.1, -1.0, 0.0]), np.array([1.0, 60.0, 0.0]))  # an operator below the floor
+    assert ctl.fallbacks == 1
 
 
 def test_a_bad_controller_json_is_a_one_line_error(model_dir, tmp_path):

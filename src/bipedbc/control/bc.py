@@ -10,7 +10,7 @@ goes to the same joint torque controller as FRC. Optionally (``MODEL/controller.
 and W_ref: the cut-offs are part of the model, chosen with the DAgger round on FRC's tuning pushes
 (``reproduce.select_model``), never on the evaluation. K, gamma and the 40 Hz low-pass on xi_R are the
 teleoperation loop's (``TeleopParams``), so the robot tracks the cloned operator exactly as it tracked
-the operator. Guard: a non-finite or physically absurd wrench falls back to the FRC wrench for that
+the operator. Guard: a non-finite or physically absurd prediction falls back to the FRC wrench for that
 tick; fallbacks are counted in the episode summary (a healthy model has none).
 
 The ring buffer stores every state twice (at i and i + 100), so the window is always one contiguous
@@ -37,8 +37,25 @@ WRENCH_BOUNDS = (
 )
 """|F_x| (N), F_z upper bound (N; lower bound 0) and |M_y| (N·m) beyond which no pair of foot contacts
 could produce a wrench (both feet at the QP's 150 N normal-force cap, full friction, the longest lever):
-such an output is garbage, and the guard swaps in FRC for that tick. Anything inside is left to the QP,
-which clips to what the feet can do, exactly as it does for the teleoperated loop."""
+a W Net prediction W_ref beyond them is garbage, and the guard swaps in FRC for that tick."""
+
+
+def _xi_ref_bounds() -> tuple[float, float, float]:
+    from bipedbc.params import HUMAN
+    from bipedbc.teleop.scaling import scale_factors
+
+    beta_y = float(scale_factors(HUMAN, ROBOT).beta[2])
+    return 3.0, 2.0, beta_y * np.pi / 2
+
+
+XI_REF_BOUNDS = _xi_ref_bounds()
+"""|xi_x|, xi_z upper bound (lower bound 0) and |xi_y| of a DCM Net prediction, in equation 4's normalised
+operator units (beta xi_H: x per foot distance, z per CoM height, y the trunk DCM angle scaled by beta_y):
+an operator DCM three support widths to the side, twice its height or 90 deg tilted is garbage. The guard
+checks the networks' predictions (the issue's "out-of-range prediction"), not the final W_D: near a fall,
+equation 4's feedback on the robot's own state asks for far more than the feet can give, which the QP clips
+exactly as in the teleoperated loop (checking W_D made the guard fire on the last ticks of lost episodes
+with the predictions in range)."""
 
 
 CONTROLLER_FILE = "controller.json"
@@ -230,17 +247,21 @@ class BCController(BalanceController):
         return self._combine(est, xi_ref, w_ref)
 
     def _combine(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
-        """Output low-pass (if any), equation 4 with the networks' outputs, and the guard."""
-        if self._filtering:
+        """The guard on the predictions, the output low-pass (if any), equation 4."""
+        bx, bz, bm = WRENCH_BOUNDS
+        cx, cz, cy = XI_REF_BOUNDS
+        ok = bool(np.all(np.isfinite(xi_ref)) and np.all(np.isfinite(w_ref))
+                  and abs(w_ref[0]) <= bx and 0.0 <= w_ref[1] <= bz and abs(w_ref[2]) <= bm
+                  and abs(xi_ref[0]) <= cx and 0.0 < xi_ref[1] <= cz and abs(xi_ref[2]) <= cy)
+        if ok and self._filtering:  # a rejected prediction never enters the filter
             if self._filtered is None:
                 self._filtered = (np.array(xi_ref, dtype=float), np.array(w_ref, dtype=float))
             fx, fw = self._filtered
             fx += self._alpha[0] * (xi_ref - fx)
             fw += self._alpha[1] * (w_ref - fw)
             xi_ref, w_ref = fx, fw
-        w = self.coupling(w_ref, xi_ref, est.features[6:9])
-        bx, bz, bm = WRENCH_BOUNDS
-        if not (np.all(np.isfinite(w)) and abs(w[0]) <= bx and 0.0 <= w[1] <= bz and abs(w[2]) <= bm):
+        w = self.coupling(w_ref, xi_ref, est.features[6:9])  # advances the xi_R low-pass every tick
+        if not (ok and np.all(np.isfinite(w))):
             self.fallbacks += 1
             w = self.fallback.wrench(est)  # plain FRC: no internal state, so computed only when needed
         self.last_xi_ref, self.last_w_ref = xi_ref, w_ref

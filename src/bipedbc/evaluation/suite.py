@@ -99,11 +99,12 @@ class SuiteConfig:
 def controller_spec(name: str, model: str | None = None) -> dict:
     spec = {"name": name, "label": name}
     if name == "bc":
-        from bipedbc.control.bc import WRENCH_BOUNDS
+        from bipedbc.control.bc import WRENCH_BOUNDS, XI_REF_BOUNDS
 
         spec["model"] = str(model)
         spec["model_id"] = model_id(model)
-        spec["guard"] = [round(b, 6) for b in WRENCH_BOUNDS]  # part of the cache key, like the model
+        # part of the cache key, like the model: what the guard checks and its bounds
+        spec["guard"] = ["predictions"] + [round(b, 6) for b in WRENCH_BOUNDS + XI_REF_BOUNDS]
     return spec
 
 
