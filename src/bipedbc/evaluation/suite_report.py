@@ -136,7 +136,7 @@ def goals(res: dict) -> list[dict]:
     survived = [r.get("bc_fallbacks_survived") for r in rows]
     where = "" if fb == 0 or None in survived else \
         f" ({sum(survived)} of them in episodes the robot survived, {fb - sum(survived)} in episodes it lost)"
-    out.append({"goal": "bc never falls back to FRC (guard: non-finite or out-of-range wrench)", "met": fb == 0,
+    out.append({"goal": "bc never falls back to FRC (guard: non-finite or out-of-range prediction)", "met": fb == 0,
                 "detail": f"{fb} fallback ticks over the pulse and ramp searches{where}"})
     # 1. pulses
     worst, lines = None, []
