@@ -177,7 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the same command after an interruption.")
     p.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="Default: runs/reproduce")
     size = p.add_mutually_exclusive_group()
-    size.add_argument("--full", action="store_true", help="paper scale (hours)")
+    size.add_argument("--full", action="store_true",
+                      help="paper scale: 400 demonstrations, the full evaluation suite (50 min on 2 cores); "
+                           "the shipped model comes from it")
     size.add_argument("--tiny", action="store_true", help="a minutes-long smoke run of every step")
     p.add_argument("--seed", type=int, default=0, help="Default: 0")
     p.add_argument("--workers", type=int, default=2, help="processes. Default: 2")
