@@ -30,6 +30,18 @@ def model_dir(tmp_path_factory):
     return root / "model"
 
 
+def _nan_copy(model_dir, dest):
+    """A copy of the model whose weights are all NaN (and no ONNX files, so PyTorch runs them)."""
+    import shutil
+
+    shutil.copytree(model_dir, dest)
+    for net in ("dcm", "w"):
+        weights = torch.load(dest / net / "weights.pt", weights_only=True)
+        torch.save({k: torch.full_like(v, float("nan")) for k, v in weights.items()}, dest / net / "weights.pt")
+        (dest / net / "model.onnx").unlink(missing_ok=True)
+    return dest
+
+
 def test_ring_buffer_keeps_the_last_100_states_in_order(model_dir):
     ctl = BCController(model_dir)
     for k in range(250):
@@ -47,15 +59,7 @@ def test_bc_runs_in_the_loop_and_reports_its_fallbacks(model_dir):
 
 
 def test_a_broken_model_falls_back_to_frc_every_tick(model_dir, tmp_path):
-    import shutil
-
-    broken = tmp_path / "broken"
-    shutil.copytree(model_dir, broken)
-    for net in ("dcm", "w"):
-        weights = torch.load(broken / net / "weights.pt", weights_only=True)
-        weights = {k: torch.full_like(v, float("nan")) for k, v in weights.items()}
-        torch.save(weights, broken / net / "weights.pt")
-        (broken / net / "model.onnx").unlink(missing_ok=True)
+    broken = _nan_copy(model_dir, tmp_path / "broken")
     ep = run_episode("bc", [], duration=1.0, seed=0, sensing="ideal", model_dir=broken)
     assert ep.summary["bc_fallbacks"] == int(round(1.0 / 0.0018))
     assert not ep.summary["balance_lost"]  # the FRC fallback holds the robot
@@ -146,16 +150,9 @@ def test_install_pretrained_carries_the_controller_settings(tmp_path):
 def test_the_suite_splits_fallback_ticks_by_episode_outcome(model_dir, tmp_path):
     """A NaN model runs on the FRC fallback every tick: its pulse search counts fallbacks both in the
     episodes it survives (below the threshold) and in the ones it loses."""
-    import shutil
-
     from bipedbc.evaluation.suite import SuiteConfig, build_cases, run_cases
 
-    broken = tmp_path / "broken"
-    shutil.copytree(model_dir, broken)
-    for net in ("dcm", "w"):
-        weights = torch.load(broken / net / "weights.pt", weights_only=True)
-        torch.save({k: torch.full_like(v, float("nan")) for k, v in weights.items()}, broken / net / "weights.pt")
-        (broken / net / "model.onnx").unlink(missing_ok=True)
+    broken = _nan_copy(model_dir, tmp_path / "broken")
     cfg = SuiteConfig(controllers=("bc",), model=str(broken), widths_ms=(100,), series_widths_ms=(), parts=("pulses",))
     (case,) = build_cases(cfg)
     r = run_cases([case], cfg, tmp_path / "ev", workers=1, progress=False)[case.key]

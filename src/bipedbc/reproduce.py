@@ -5,8 +5,8 @@
 3. DAgger rounds: run the current BC in the loop with the operator as shadow labeller (blend beta),
    append those episodes to the dataset, retrain (``bipedbc collect --dagger-model``); plain
    behaviour cloning (round 0) is kept and evaluated too, so the report shows what DAgger changes;
-4. pick the final model among the rounds, each with a few cut-offs of the low-pass on DCM Net's output
-   (``StudySize.xi_ref_filters``, written to the model's ``controller.json``), on FRC's tuning pushes
+4. pick the final model among the rounds (and, with ``--xi-ref-filters``, each round with cut-offs of a
+   low-pass on DCM Net's output, written to the model's ``controller.json``) on FRC's tuning pushes
    (disjoint from the evaluation), the same rule that picked FRC's gains; every model is exported as one
    fused ONNX graph;
 5. evaluate FRC, FRC-I, teleop and BC (``bipedbc evaluate``) and write the report.

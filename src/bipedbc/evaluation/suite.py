@@ -110,8 +110,10 @@ def controller_spec(name: str, model: str | None = None) -> dict:
 
 def model_id(model: str | Path) -> str:
     """Content hash of a bc model directory (so a cached episode never outlives its model)."""
+    from bipedbc.control.bc import CONTROLLER_FILE
+
     h = hashlib.sha256()
-    files = [Path(model) / "bc.onnx", Path(model) / "controller.json"] + [
+    files = [Path(model) / "bc.onnx", Path(model) / CONTROLLER_FILE] + [
         Path(model) / net / name for net in ("dcm", "w") for name in ("model.json", "weights.pt", "model.onnx")]
     for f in files:  # bc.onnx is what runs when present (the shipped model has nothing else but model.json)
         if f.exists():
