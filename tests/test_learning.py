@@ -145,3 +145,50 @@ def test_bias_augmentation_offsets_are_constant_per_window_and_consistent(datase
     assert 0.001 < off[:, 0].std() < 0.002
     run.run(progress=False)
     assert np.isfinite(run.best)
+
+
+def test_variance_axis_weighting_gives_every_axis_the_same_weight_per_standard_deviation(dataset, tmp_path):
+    """With ``axis_weighting="variance"`` an error of one target standard deviation costs the same on
+    the trunk moment W_y (a small signal in a wide range) as on the lateral force W_x; with the paper's
+    ``range`` weighting W_y's costs far less. The constant axis (W_z = m g) keeps factor 1."""
+    costs = {}
+    for weighting in ("range", "variance"):
+        cfg = TrainConfig(**{**FAST.__dict__, "axis_weighting": weighting})
+        run = TrainingRun(dataset, "w", SMALL["mlp"], cfg, tmp_path / weighting)
+        y = run.train_set.targets
+        std = y.std(axis=0)
+        assert std[1] < 1e-6 and std[0] > 0.05 and std[2] > 1e-3  # x varies, z is m g, y varies
+        s = run.axis_scale.numpy()
+        assert s[1] == 1.0
+        for ax in (0, 2):
+            err = np.zeros_like(y)
+            err[:, ax] = std[ax]  # one standard deviation of error on this axis only
+            pred = torch.from_numpy((y + err) * s)
+            costs[weighting, ax] = float(run.loss(pred, torch.from_numpy(y * s)))
+    assert costs["variance", 0] == pytest.approx(costs["variance", 2], rel=1e-4)
+    assert costs["range", 2] < 0.5 * costs["range", 0]
+
+
+def test_model_files_from_before_axis_weighting_read_as_range():
+    d = {k: v for k, v in FAST.__dict__.items() if k != "axis_weighting"}
+    assert TrainConfig.from_dict(d).axis_weighting == "range"
+    with pytest.raises(ValueError, match="axis_weighting"):
+        TrainConfig.from_dict({**FAST.__dict__, "axis_weighting": "uniform"}).validate()
+
+
+def test_the_operators_motor_noise_sets_a_floor_under_w_x_and_none_under_the_trunk_moment():
+    """examples/label_noise_floor.py on one real teleoperated episode: this tick's CoP noise changes
+    W_x by cop_noise * m g / h (a few % of its spread) and never the trunk moment, which the hip
+    strategy sets (equation 2 tilts the GRF about the CoM)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = str(Path(__file__).resolve().parents[1] / "examples" / "label_noise_floor.py")
+    r = subprocess.run([sys.executable, script, "--episodes", "1", "--json"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    floor = json.loads(r.stdout.strip().splitlines()[-1])["normalised_floor"]
+    assert 0.005 < floor["cop_noise"]["W_x"] < 0.1
+    assert floor["cop_noise_and_sway"]["W_x"] > floor["cop_noise"]["W_x"]
+    assert floor["cop_noise"]["W_y"] < 1e-9 and floor["cop_noise_and_sway"]["W_y"] < 1e-9

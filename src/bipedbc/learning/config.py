@@ -19,6 +19,7 @@ ARCHS = ("mlp", "cnn_mlp", "lstm_mlp")
 ACTIVATIONS = ("tanh", "relu", "linear")
 LOSSES = ("mse", "huber", "logcosh")
 OPTIMIZERS = ("sgd", "adam", "rmsprop")
+AXIS_WEIGHTINGS = ("range", "variance")
 NETS = ("dcm", "w")
 WINDOW = 100
 """Input window: the last 100 control steps including the current one (figure 6a)."""
@@ -124,6 +125,13 @@ class TrainConfig:
     teleoperation data they still correlate with it (the robot follows the operator's lean), and a net
     that reads the lean off the robot's position copies the robot instead of leading it. The offsets
     break that shortcut (docs/bc.md)."""
+    axis_weighting: str = "range"
+    """How the loss weighs the three target axes. ``range``: equally in the net's output units (each
+    target scaled to +-0.9 of its training range so a tanh can reach it), the paper's setting; an axis
+    whose range is wide against its spread, such as the trunk moment W_y (std 0.05 of its half range,
+    against 0.27 for W_x), then carries ~1/27 of the weight of W_x in the loss. ``variance``: each
+    axis' error is divided by the standard deviation of its training targets, so the loss is the
+    mean of the squared *normalised* errors, the metric of ``bipedbc nets-report`` (docs/learning.md)."""
     dcm_residual: bool = False
     """DCM Net learns xi_ref - gamma (.) xi_R (the robot's own DCM, last sample of the window, scaled
     as in equation 4) and adds gamma (.) xi_R back, inside the saved model and its ONNX graph: its
@@ -138,12 +146,15 @@ class TrainConfig:
             raise ValueError(f"loss must be one of {LOSSES}, not {self.loss!r}")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {OPTIMIZERS}, not {self.optimizer!r}")
+        if self.axis_weighting not in AXIS_WEIGHTINGS:
+            raise ValueError(f"axis_weighting must be one of {AXIS_WEIGHTINGS}, not {self.axis_weighting!r}")
         if not (self.lr > 0 and self.decay >= 0 and self.batch_size >= 1 and self.epochs >= 1):
             raise ValueError("lr > 0, decay >= 0, batch_size >= 1 and epochs >= 1 are required")
 
     @staticmethod
     def from_dict(d: dict) -> TrainConfig:
-        cfg = TrainConfig(**d)
+        # a model or checkpoint written before axis_weighting existed was trained with "range"
+        cfg = TrainConfig(**{"axis_weighting": "range", **d})
         cfg.validate()
         return cfg
 

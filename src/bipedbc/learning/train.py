@@ -42,6 +42,23 @@ def optimizer_for(cfg: TrainConfig, params) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=cfg.lr)
 
 
+def axis_scale(targets: np.ndarray, weighting: str) -> np.ndarray:
+    """Per-axis factor on the normalised error before the loss (``TrainConfig.axis_weighting``).
+
+    ``variance``: 1 / std of the normalised training targets, rescaled so the factors' mean square
+    over the varying axes is 1 (the loss keeps its magnitude, so the learning rate keeps its meaning);
+    a constant axis (W_z = m g, DCM z) keeps factor 1."""
+    if weighting == "range":
+        return np.ones(targets.shape[1], dtype=np.float32)
+    std = targets.astype(np.float64).std(axis=0)
+    varying = std > 1e-6
+    scale = np.ones_like(std)
+    scale[varying] = 1.0 / std[varying]
+    if varying.any():
+        scale[varying] /= np.sqrt(np.mean(scale[varying] ** 2))
+    return scale.astype(np.float32)
+
+
 class TrainingRun:
     """Everything of one run, built from the dataset and the two configs."""
 
@@ -67,6 +84,7 @@ class TrainingRun:
         decay = cfg.decay
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.opt, lambda step: 1.0 / (1.0 + decay * step))
         self.loss = loss_fn(cfg.loss)
+        self.axis_scale = torch.from_numpy(axis_scale(self.train_set.targets, cfg.axis_weighting))
         self.epoch = 0
         self.best = float("inf")
         self.best_epoch = -1
@@ -122,7 +140,7 @@ class TrainingRun:
                 xb = xb + self._position_offsets(len(xb))[:, None, :]
             x, y = torch.from_numpy(xb), torch.from_numpy(yb)
             self.opt.zero_grad()
-            loss = self.loss(self.model(x), y)
+            loss = self.loss(self.model(x) * self.axis_scale, y * self.axis_scale)
             loss.backward()
             self.opt.step()
             self.sched.step()
@@ -162,7 +180,8 @@ class TrainingRun:
                 preds.append(self.model(torch.from_numpy(xb)).numpy())
         pred = np.concatenate(preds)
         target = windows.targets[idx]
-        loss = float(self.loss(torch.from_numpy(pred), torch.from_numpy(target)))
+        s = self.axis_scale.numpy()
+        loss = float(self.loss(torch.from_numpy(pred * s), torch.from_numpy(target * s)))
         rmse = np.sqrt(np.mean((self.norm.y_inverse(pred) - self.norm.y_inverse(target)) ** 2, axis=0))
         return loss, rmse
 
