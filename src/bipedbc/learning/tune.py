@@ -4,6 +4,8 @@
   LSTM layers and cells; output activation; loss; optimiser; learning rate and decay; batch size).
 - Two objectives, both minimised: the validation RMSE (mean over the axes whose target varies of
   RMSE / target standard deviation) and the single-sample inference time (PyTorch, one thread, median of 200 calls).
+  Every trial trains with ``axis_weighting="variance"``, the loss that matches that first objective
+  (docs/learning.md "Meeting 0.05").
 - Sampler: Optuna's TPE (multi-objective), seeded.
 - Pruning: Optuna cannot prune multi-objective trials through ``trial.report``, so a documented rule
   does it: a trial whose validation loss after its first epoch is more than twice the median
@@ -56,6 +58,7 @@ def suggest(trial, arch: str, inputs: str = "robot") -> tuple[ArchConfig, TrainC
         lr=trial.suggest_float("lr", 1e-4, 1e-2, log=True),
         decay=trial.suggest_float("decay", 1e-6, 1e-2, log=True),
         batch_size=trial.suggest_int("batch_size", 64, 2048, log=True),
+        axis_weighting="variance",
     )
     return cfg, train
 
