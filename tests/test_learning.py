@@ -192,3 +192,24 @@ def test_the_operators_motor_noise_sets_a_floor_under_w_x_and_none_under_the_tru
     assert 0.005 < floor["cop_noise"]["W_x"] < 0.1
     assert floor["cop_noise_and_sway"]["W_x"] > floor["cop_noise"]["W_x"]
     assert floor["cop_noise"]["W_y"] < 1e-9 and floor["cop_noise_and_sway"]["W_y"] < 1e-9
+
+
+def test_the_offline_accuracy_recipe_trains_both_nets_with_its_settings(dataset, tmp_path):
+    """``bipedbc train --config examples/offline_accuracy.json`` (the documented recipe for the 0.05 goal)
+    as a user runs it, one short epoch: both nets get the recipe's structure and loss weighting."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    recipe = Path(__file__).resolve().parents[1] / "examples" / "offline_accuracy.json"
+    out = tmp_path / "nets"
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "train", "--data", str(dataset), "--net", "both",
+                        "--arch", "mlp", "--inputs", "robot+felt", "--epochs", "1", "--config", str(recipe),
+                        "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    for net in ("dcm", "w"):
+        meta = json.loads((out / net / "model.json").read_text())
+        assert meta["arch"]["activation"] == "relu" and meta["arch"]["output_activation"] == "linear"
+        assert meta["train"]["axis_weighting"] == "variance" and meta["train"]["decay"] == 0.001
+        loaded = load_net(out / net)
+        assert len(loaded.norm.x_mean) == 11  # nine robot features + the felt wrench
