@@ -213,3 +213,17 @@ def test_the_offline_accuracy_recipe_trains_both_nets_with_its_settings(dataset,
         assert meta["train"]["axis_weighting"] == "variance" and meta["train"]["decay"] == 0.001
         loaded = load_net(out / net)
         assert len(loaded.norm.x_mean) == 11  # nine robot features + the felt wrench
+
+
+def test_the_closed_loop_score_refuses_a_directory_without_a_fused_model(tmp_path):
+    """examples/closed_loop_score.py on a directory that holds no bc.onnx: one line naming the fix, exit 2."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = str(Path(__file__).resolve().parents[1] / "examples" / "closed_loop_score.py")
+    r = subprocess.run([sys.executable, script, "--models", str(tmp_path), "--out", str(tmp_path / "s")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "bipedbc export" in r.stderr
+    assert not (tmp_path / "s" / "score.json").exists()
