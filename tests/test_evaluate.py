@@ -172,9 +172,27 @@ def test_an_interrupted_evaluation_keeps_its_episodes_and_resumes(tmp_path):
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     last = err.strip().splitlines()[-1]  # above it: the progress bar
-    assert p.returncode == 130 and "interrupted" in last and "resume" in last and "Traceback" not in err
+    assert p.returncode == 130 and "interrupted" in last and "resume" in last and "Traceback" not in err, err[-2000:]
     kept = {f.name for f in (out / "episodes").glob("*.json")}
     assert len(kept) >= 3
     r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and (out / "results.json").exists()
     assert kept <= {f.name for f in (out / "episodes").glob("*.json")}  # nothing finished was lost
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the swallow, on purpose
+def test_a_ctrl_c_swallowed_by_a_finaliser_still_stops_the_evaluation():
+    """Python prints a KeyboardInterrupt raised inside ``__del__`` as "ignored" and goes on; the suite's
+    handler remembers the signal, so the run stops at the next finished job all the same."""
+    from bipedbc.evaluation.suite import _CtrlC
+
+    with _CtrlC() as ctrl_c:
+        class Finaliser:
+            def __del__(self):
+                ctrl_c._handler(2, None)  # what the signal does if it lands in a finaliser
+
+        f = Finaliser()
+        del f  # the KeyboardInterrupt is raised in __del__ and swallowed by the interpreter
+        assert ctrl_c.pressed
+        with pytest.raises(KeyboardInterrupt):
+            ctrl_c.check()

@@ -412,6 +412,35 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _CtrlC:
+    """Ctrl-C that is never lost. Python raises KeyboardInterrupt wherever the main thread happens to be,
+    and where that is a finaliser (``__del__``, a weakref callback) the exception is printed as "ignored"
+    and the run goes on. This handler also remembers the signal, and :meth:`check` (called after each
+    finished job) raises it again from a safe place."""
+
+    def __init__(self) -> None:
+        self.pressed = False
+
+    def __enter__(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not the main thread: leave signals alone
+            self._previous = None
+        return self
+
+    def _handler(self, signum, frame) -> None:
+        self.pressed = True
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        if self.pressed:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
 def _run_job(job) -> list[tuple[str, dict]]:
     return _run_group(job[1]) if job[0] == "group" else [_run_case(job[1])]
 
@@ -445,11 +474,13 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
     bar = tqdm(total=len(cases), unit="case", desc="evaluate", disable=not progress)
     pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint) if workers > 1 else None
     try:
-        it = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
-        for done in it:
-            for key, r in done:
-                results[key] = r
-            bar.update(len(done))
+        with _CtrlC() as ctrl_c:
+            it = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
+            for done in it:
+                for key, r in done:
+                    results[key] = r
+                bar.update(len(done))
+                ctrl_c.check()
     finally:
         if pool is not None:
             pool.terminate()
