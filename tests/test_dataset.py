@@ -123,3 +123,15 @@ def test_corrupt_truncated_and_foreign_files_are_rejected(tmp_path):
     r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "dataset", "info", str(truncated)], capture_output=True,
                        text=True, timeout=60, env={**os.environ})
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(os.environ.get("HDF5_USE_FILE_LOCKING", "").upper() == "FALSE", reason="HDF5 file locking off")
+def test_a_file_another_process_is_writing_is_named_as_in_use(tmp_path):
+    """While a collect holds the file for writing, HDF5 locks it: a reader is told so, not that it is corrupt."""
+    path = tmp_path / "busy.h5"
+    collect(path, 1, seed=0, workers=1, progress=False)
+    with h5py.File(path, "a"):
+        r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "dataset", "info", str(path)], capture_output=True,
+                           text=True, timeout=60)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "in use by another process" in r.stderr and "not a readable" not in r.stderr

@@ -94,6 +94,8 @@ def open_dataset(path: str | Path, mode: str = "r") -> h5py.File:
     try:
         f = h5py.File(path, mode)
     except OSError as e:
+        if "unable to lock file" in str(e):  # HDF5's file lock: another process has it open for writing
+            raise DatasetError(f"{path}: in use by another process (is a collect still writing it?)") from None
         raise DatasetError(f"{path}: not a readable HDF5 file ({e})") from None
     if f.attrs.get("format") != FORMAT:
         f.close()
