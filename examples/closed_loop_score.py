@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         models = [Path(resolve_model(m)) for m in args.models]
         for m in models:
             if not (m / "bc.onnx").exists():
-                raise CliError(f"{m} is not a bc model directory (no bc.onnx; run: bipedbc export --models {m})")
+                raise CliError(f"{m} is not a bc model directory (no bc.onnx; run: bipedbc export {m})")
         result = select_model(models, args.out, args.sensing, args.seed, args.workers, progress=True)
     except CliError as e:
         print(f"error: {e}", file=sys.stderr)

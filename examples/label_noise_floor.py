@@ -68,13 +68,13 @@ def main() -> None:
         w = arrays["W_ref"]
         rec = np.array([[r[0], r[1], r[2]] for r in RECORD]) * alpha  # (ticks, 3 variants, 3 axes)
         # one operator step per control tick; the episode's kept samples are the first len(w) ticks
-        rec, wr = rec[:len(w)], w
-        if len(rec) < len(wr) or not np.allclose(rec[:, 0, 0], wr[:, 0], atol=1e-5):
+        rec = rec[:len(w)]
+        if len(rec) < len(w) or not np.allclose(rec[:, 0, 0], w[:, 0], atol=1e-5):
             raise SystemExit(f"episode {i}: the recorded wrench does not match the dataset's W_ref")
-        w_ref.append(wr)
+        w_ref.append(w)
         d_white.append(rec[:, 0] - rec[:, 1])
         d_all.append(rec[:, 0] - rec[:, 2])
-        print(f"episode {i}: {len(wr)} samples", flush=True)
+        print(f"episode {i}: {len(w)} samples", flush=True)
     w_ref, d_white, d_all = (np.concatenate(a) for a in (w_ref, d_white, d_all))
     std = w_ref.std(axis=0)
     floors = {}

@@ -225,5 +225,5 @@ def test_the_closed_loop_score_refuses_a_directory_without_a_fused_model(tmp_pat
     r = subprocess.run([sys.executable, script, "--models", str(tmp_path), "--out", str(tmp_path / "s")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
-    assert r.stderr.strip().count("\n") == 0 and "bipedbc export" in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and f"bipedbc export {tmp_path}" in r.stderr
     assert not (tmp_path / "s" / "score.json").exists()
