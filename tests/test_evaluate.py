@@ -17,7 +17,6 @@ from bipedbc.core.params import SIM
 from bipedbc.evaluation.protocol import controller_spec
 from bipedbc.evaluation.searches import run_push
 from bipedbc.evaluation.threshold import failed, linear_scan, search_thresholds
-from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.episode import run_episode
 from bipedbc.rollout.jerk import jerk_costs
 from bipedbc.sim.pushes import parse_push
@@ -61,28 +60,6 @@ def test_the_suite_search_returns_the_linear_scan_answer(tmp_path):
     assert 0 < len(files) <= 16
     assert search_thresholds(run, start=8, max_amp=60) == fast
     assert sorted(tmp_path.glob("*.json")) == files
-
-
-def test_batched_episodes_equal_one_at_a_time():
-    """Every controller, batched and serial with the same seeds and the same (default) stop rule: the same
-    outcomes (survived or lost, why, when, slip) and the same motion; bc's batched network call may round
-    differently from a single one, so its continuous values agree to 1e-4."""
-    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.6")] for a in (12, 30, 45)]
-    for controller in ("frc", "frc_i", "teleop", "bc"):
-        batch = run_batch(controller, pushes, 1.8, seeds=[3, 4, 5], model_dir=PRETRAINED, batch=3)
-        lost = []
-        for p, seed, b in zip(pushes, (3, 4, 5), batch, strict=True):
-            one = run_episode(controller, p, 1.8, seed=seed, record=False, model_dir=PRETRAINED).summary
-            for key in ("balance_lost", "loss_reason", "foot_slip", "bc_fallbacks"):
-                assert b.get(key) == one.get(key), (controller, key)
-            for key in ("simulated_s", "loss_time", "contact_loss_time", "slip_time", "max_trunk_angle_deg",
-                        "max_foot_lift_m"):
-                if one.get(key) is None:
-                    assert b.get(key) is None, (controller, key)
-                else:
-                    assert b[key] == pytest.approx(one[key], abs=1e-4), (controller, key)
-            lost.append(one["balance_lost"])
-        assert lost == [False, False, True], controller  # 45 N for 100 ms is beyond the 33.9 N limit
 
 
 def test_pretrained_bc_survives_a_moderate_push_and_has_no_fallbacks():

@@ -3,6 +3,7 @@ and an independent solver (quadprog) agrees."""
 
 from __future__ import annotations
 
+import daqp
 import numpy as np
 import pytest
 import quadprog
@@ -66,8 +67,9 @@ def test_daqp_and_quadprog_agree():
 def test_the_batched_exact_solver_agrees_with_daqp_on_every_constraint():
     """Random stances and wrenches, from standing to far beyond what the feet give, so that each of the eight
     constraints (friction both ways and both f_z bounds, per foot) is active in many problems: the batched
-    solver's forces agree with DAQP's to 1e-9 of the force scale (max |f|, at least 1 N), its objective is
-    never worse, and it violates no constraint."""
+    solver gives, bit for bit, the forces of the one-problem solver; both agree with DAQP alone (on every
+    problem) to 1e-9 of the force scale (max |f|, at least 1 N), the objective is never worse than DAQP's, and
+    no constraint is violated."""
     qp = GRFQP()
     rng = np.random.default_rng(0)
     n = 4000
@@ -76,13 +78,14 @@ def test_the_batched_exact_solver_agrees_with_daqp_on_every_constraint():
     rows = np.stack([-cz, cx - lx, -cz, cx - rx], axis=1)
     wrenches = np.stack([rng.normal(0, 40, n), rng.uniform(-20, 400, n), rng.normal(0, 8, n)], axis=1)
     batched = qp.solve_batch(rows, wrenches)
-    serial = np.array([qp.solve(r, w) for r, w in zip(rows, wrenches, strict=True)])
+    assert np.array_equal(batched, np.array([qp.solve(r, w) for r, w in zip(rows, wrenches, strict=True)]))
+    H, g = qp.cost_terms(rows, wrenches)
+    serial = np.array([daqp.solve(H[i], g[i], qp.C, qp.bupper, qp.blower, qp.sense)[0] for i in range(n)])
     G, h = qp.inequalities()
     active = np.abs(serial @ G.T - h) < 1e-7
     assert (active.sum(axis=0) > 100).all(), active.sum(axis=0)  # every constraint exercised
     scale = np.maximum(1.0, np.abs(serial).max(axis=1))
     assert (np.abs(batched - serial).max(axis=1) / scale).max() < 1e-9
-    H, g = qp.cost_terms(rows, wrenches)
 
     def objective(x):
         return 0.5 * np.einsum("bi,bij,bj->b", x, H, x) + np.einsum("bi,bi->b", g, x)

@@ -1,7 +1,11 @@
 """The interface every balance controller implements: a sensor measurement in, joint torques out.
 
 The wrench-level controllers (FRC, the teleoperated loop, the cloned controller) differ only in the
-desired CoM wrench; the state estimator and the joint torque controller of equation 5 are shared."""
+desired CoM wrench; the state estimator and the joint torque controller of equation 5 are shared.
+
+A controller is built for one robot or, with ``batch=B``, for B robots advanced in lockstep (the batched
+evaluation): the same class and the same expressions (:mod:`bipedbc.core.ops`), its per-robot state held
+in (B,) arrays, one measurement of B robots in, (B, 6) torques out."""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import numpy as np
 
 from bipedbc.control.estimator import StateEstimate, StateEstimator
 from bipedbc.control.joint_torque import GRFQP, JointTorqueController
+from bipedbc.core.ops import ops_for, take
 from bipedbc.core.params import ROBOT, SIM
 from bipedbc.core.types import Measurement
 
@@ -19,10 +24,14 @@ class BalanceController:
     Subclasses implement :meth:`wrench`. After each :meth:`step`, ``last_estimate``, ``last_wrench``
     and ``last_grf`` hold what the controller computed (for logging)."""
     name = "base"
+    batch_state: tuple[str, ...] = ()
+    """Attributes holding one row per robot in a batch (kept for the robots still running, :meth:`keep`)."""
 
-    def __init__(self, estimator: StateEstimator | None = None):
-        self.estimator = estimator if estimator is not None else StateEstimator()
-        self.jtc = JointTorqueController()
+    def __init__(self, estimator: StateEstimator | None = None, batch: int | None = None):
+        self.batch = batch
+        self.ops = ops_for(batch)
+        self.estimator = estimator if estimator is not None else StateEstimator(ops=self.ops)
+        self.jtc = JointTorqueController(ops=self.ops)
         self.mass = ROBOT.total_mass
         self.height = ROBOT.com_height
         self.dt = SIM.control_period
@@ -32,11 +41,22 @@ class BalanceController:
 
     def reset(self) -> None:
         """Forget internal state (integrators, buffers) before a new episode."""
+
+    def batched(self, n: int) -> BalanceController | None:
+        """A controller of the same configuration for ``n`` robots in lockstep, or None if this kind has no
+        batched form (the batched runner then steps one instance per robot)."""
+        return None
+
+    def keep(self, idx: np.ndarray) -> None:
+        """Batch only: keep the robots ``idx`` (the episodes still running), drop the others' state."""
+        take(self, idx, self.batch_state)
+        self.batch = len(idx)
     def wrench(self, est: StateEstimate) -> np.ndarray:
         raise NotImplementedError
 
-    def episode_stats(self) -> dict:
-        """Extra entries for the episode summary (e.g. fallback counts of a learned controller)."""
+    def episode_stats(self, i: int | None = None) -> dict:
+        """Extra entries for the episode summary (e.g. fallback counts of a learned controller); of robot ``i``
+        for a batch."""
         return {}
 
     def log_signals(self) -> dict[str, float]:
@@ -59,5 +79,6 @@ class BalanceController:
     def produced_wrench(self) -> np.ndarray:
         """The CoM wrench [F_x, F_z, M_y] the last tick's foot forces make (what the QP achieved, not
         what was asked): the input of the momentum observers that estimate the external wrench."""
-        est = self.last_estimate
-        return GRFQP.wrench_matrix(est.contact_points, est.com3) @ self.last_grf
+        m0, m1, m2, m3 = GRFQP.moment_row(self.last_estimate.contact_points, self.last_estimate.com3)
+        f0, f1, f2, f3 = self.ops.columns(self.last_grf)
+        return self.ops.pack((f0 + f2, f1 + f3, m0 * f0 + m1 * f1 + m2 * f2 + m3 * f3))

@@ -10,6 +10,7 @@ import numpy as np
 
 from bipedbc.control.scaling import robot_inertia, scale_factors
 from bipedbc.core.filters import LowPass
+from bipedbc.core.ops import SCALAR, take
 from bipedbc.core.params import HUMAN, ROBOT, SIM, TELEOP, TeleopParams
 
 
@@ -17,7 +18,8 @@ class ExternalWrenchEstimator:
     """F_ext and M_ext of the robot from its estimated motion and the wrench it produced: a momentum
     observer (first order, bandwidth L), which unlike a differentiated velocity does not amplify
     sensor noise:  r = L (m (v - v0) - integral(F_produced + r) dt)  ->  F_ext."""
-    def __init__(self, params: TeleopParams = TELEOP):
+    def __init__(self, params: TeleopParams = TELEOP, ops=SCALAR):
+        self.ops = ops
         self.m = ROBOT.total_mass
         self.I = robot_inertia()
         self.dt = SIM.control_period
@@ -25,16 +27,23 @@ class ExternalWrenchEstimator:
         self.reset()
 
     def reset(self) -> None:
-        self.v0: tuple[float, float] | None = None
+        self.v0: tuple | None = None
         self.int_f = self.int_m = 0.0
         self.f = self.mom = 0.0
 
-    def update(self, vx: float, rate: float, produced: np.ndarray) -> tuple[float, float]:
+    def keep(self, idx) -> None:
+        """Batch only: keep robots ``idx``."""
+        if self.v0 is not None:
+            self.v0 = (self.v0[0][idx], self.v0[1][idx])
+        take(self, idx, ("int_f", "int_m", "f", "mom"))
+
+    def update(self, vx, rate, produced: np.ndarray) -> tuple:
+        """Floats, or (B,) arrays for a batch; ``produced`` (3,) or (B, 3)."""
         if self.v0 is None:
             self.v0 = (vx, rate)
         dt, L = self.dt, self.L
-        self.int_f += (float(produced[0]) + self.f) * dt
-        self.int_m += (float(produced[2]) + self.mom) * dt
+        self.int_f = self.int_f + (produced[..., 0] + self.f) * dt
+        self.int_m = self.int_m + (produced[..., 2] + self.mom) * dt
         self.f = L * (self.m * (vx - self.v0[0]) - self.int_f)
         self.mom = L * (self.I * (rate - self.v0[1]) - self.int_m)
         return self.f, self.mom

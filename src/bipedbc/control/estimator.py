@@ -9,7 +9,8 @@ v_trunk = -(J_theta * gyro + J_joints * qd), averaged over the two feet. The CoM
 come from the same kinematics.
 
 The outputs are the nine features of Figure 5a (:data:`FEATURE_NAMES`) plus the kinematic quantities
-the joint torque controller needs (contact points, contact Jacobians, leg gravity torques).
+the joint torque controller needs (contact points, contact Jacobians, leg gravity torques). One robot's
+estimate holds floats; a batch's (``ops`` = ARRAY) the same fields as (B,) arrays and ``features`` (B, 9).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bipedbc.control.kinematics import PlanarKinematics
+from bipedbc.core.ops import SCALAR
 from bipedbc.core.params import DCM_TIME_CONSTANT, ROBOT, RobotParams
 from bipedbc.core.types import Measurement
 from bipedbc.robot.mjcf import nominal_stance
@@ -44,7 +46,8 @@ class StateEstimate:
 class StateEstimator:
     """Leg-kinematics state estimator of the planar (frontal-plane) robot. No MuJoCo inside."""
 
-    def __init__(self, params: RobotParams = ROBOT):
+    def __init__(self, params: RobotParams = ROBOT, ops=SCALAR):
+        self.ops = ops
         self.kin = PlanarKinematics(params)
         stance = nominal_stance(params)
         q = stance.joints
@@ -57,11 +60,11 @@ class StateEstimator:
         self.T = DCM_TIME_CONSTANT
 
     def update(self, meas: Measurement) -> StateEstimate:
-        kin = self.kin
+        kin, ops = self.kin, self.ops
         th, om = meas.imu_angle, meas.gyro
-        q = meas.q.tolist()
-        qd = meas.qd.tolist()
-        legs = (kin.leg(th, q[0], q[1], q[2], 0), kin.leg(th, q[3], q[4], q[5], 1))
+        q = ops.columns(meas.q)
+        qd = ops.columns(meas.qd)
+        legs = (kin.leg(th, q[0], q[1], q[2], 0, ops), kin.leg(th, q[3], q[4], q[5], 1, ops))
         (a0x, a0z), (a1x, a1z) = self.anchors
         l0, l1 = legs
         roll = 0.5 * self.radius * (l0.roll - self.anchor_roll[0] + l1.roll - self.anchor_roll[1])
@@ -82,7 +85,7 @@ class StateEstimator:
         cvx, cvz = kin.com_velocity(legs, c, (vx, vz), om, qd)
         cx, cz = x + c[0], z + c[2]
         T = self.T
-        f = np.array((cx, cz, cvx, cvz, th, om, cx + T * cvx, cz + T * cvz, th + T * om))
+        f = ops.pack((cx, cz, cvx, cvz, th, om, cx + T * cvx, cz + T * cvz, th + T * om))
         cp = tuple((x + leg.contact[0], leg.contact[1], z + leg.contact[2]) for leg in legs)
         return StateEstimate(
             features=f,

@@ -25,29 +25,35 @@ from bipedbc.core.params import FRC_GAINS, FRC_I_GAINS, GRAVITY, FRCGains
 class FRCController(BalanceController):
     """PD (and optionally integral) feedback toward the fixed upright reference."""
 
-    def __init__(self, gains: FRCGains = FRC_GAINS, name: str = "frc", estimator: StateEstimator | None = None):
-        super().__init__(estimator)
+    batch_state = ("integral",)
+
+    def __init__(self, gains: FRCGains = FRC_GAINS, name: str = "frc", estimator: StateEstimator | None = None,
+                 batch: int | None = None):
+        super().__init__(estimator, batch)
         self.gains = gains
         self.name = name
         self.kp = np.asarray(gains.kp, dtype=float)
         self.kd = np.asarray(gains.kd, dtype=float)
-        self.integral = 0.0
+        self.reset()
 
     def reset(self) -> None:
-        self.integral = 0.0
+        self.integral = 0.0 if self.batch is None else np.zeros(self.batch)
+
+    def batched(self, n: int) -> FRCController:
+        return FRCController(self.gains, self.name, batch=n)
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
-        f = est.features
+        f = est.features.T  # the nine features, each a float or a (B,) column
         kp, kd, g = self.kp, self.kd, self.gains
         fx = -kp[0] * f[0] - kd[0] * f[2]
         if g.ki_x > 0.0:
             self.integral += f[0] * self.dt
             lim = g.integral_limit / g.ki_x
-            self.integral = min(max(self.integral, -lim), lim)
+            self.integral = self.ops.clip(self.integral, -lim, lim)
             fx -= g.ki_x * self.integral
         fz = self.mass * GRAVITY - kp[1] * (f[1] - self.height) - kd[1] * f[3]
         my = -kp[2] * f[4] - kd[2] * f[5]
-        return np.array([fx, fz, my])
+        return self.ops.pack((fx, fz, my))
 
 
 @register("frc")
@@ -66,10 +72,10 @@ def _make_frc_with_gains(gains: dict, label: str = "frc_gains", **_) -> FRCContr
     return FRCController(FRCGains(kp=tuple(gains["kp"]), kd=tuple(gains["kd"]), ki_x=gains.get("ki_x", 0.0)), label)
 
 
-def make_frc(name: str = "frc", gains: FRCGains | None = None) -> FRCController:
-    """``frc`` (PD) or ``frc_i`` (PD + integral) with the tuned gains from params."""
+def make_frc(name: str = "frc", gains: FRCGains | None = None, batch: int | None = None) -> FRCController:
+    """``frc`` (PD) or ``frc_i`` (PD + integral) with the tuned gains from params (for ``batch`` robots)."""
     if name == "frc":
-        return FRCController(gains or FRC_GAINS, "frc")
+        return FRCController(gains or FRC_GAINS, "frc", batch=batch)
     if name == "frc_i":
-        return FRCController(gains or FRC_I_GAINS, "frc_i")
+        return FRCController(gains or FRC_I_GAINS, "frc_i", batch=batch)
     raise ConfigError(f"unknown FRC controller {name!r} (frc, frc_i)")

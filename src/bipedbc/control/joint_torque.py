@@ -24,11 +24,13 @@ import daqp
 import numpy as np
 
 from bipedbc.control.estimator import StateEstimate
+from bipedbc.core.ops import ARRAY, SCALAR
 from bipedbc.core.params import JOINT_TORQUE, ROBOT, JointTorqueParams
 
 
 class GRFQP:
-    """The 4-variable GRF distribution QP, solved with DAQP (a dual active-set solver)."""
+    """The 4-variable GRF distribution QP: the unconstrained minimiser where it is feasible, else DAQP (a dual
+    active-set solver); for one problem or a batch, with the same numbers either way."""
 
     def __init__(self, params: JointTorqueParams = JOINT_TORQUE, friction: float = ROBOT.friction):
         self.p = params
@@ -59,65 +61,102 @@ class GRFQP:
         """A (3x4): [F_x, F_z, M_y] about ``com`` produced by [f_xl, f_zl, f_xr, f_zr]."""
         return np.array(((1.0, 0.0, 1.0, 0.0), (0.0, 1.0, 0.0, 1.0), GRFQP.moment_row(contact_points, com)))
 
-    def solve(self, moment_row, wrench) -> np.ndarray:
-        """Foot forces [f_xl, f_zl, f_xr, f_zr] (N) that best produce ``wrench`` = [F_x, F_z, M_y].
-
-        ``moment_row`` is the M_y row of A (:meth:`moment_row`); the F_x and F_z rows are fixed.
-        H and g are assembled in plain floats (faster than NumPy for 4x4), then DAQP solves."""
+    def _terms(self, m, W, ops) -> tuple[tuple, tuple]:
+        """H (its ten upper entries, row by row) and g of the objective 0.5 x^T H x + g^T x, from the M_y row
+        ``m`` = (m0, m1, m2, m3) of A and the wrench ``W`` = (F_x, F_z, M_y): floats, or (B,) arrays."""
         wx, wz, wm = self.w
-        Wx, Wz, My = float(wrench[0]), float(wrench[1]), float(wrench[2])
-        m0, m1, m2, m3 = moment_row
-        rho = Wx / Wz if Wz > 1e-6 else 0.0
+        Wx, Wz, My = W
+        m0, m1, m2, m3 = m
+        if ops.batched:
+            rho = np.where(Wz > 1e-6, Wx / np.where(Wz > 1e-6, Wz, 1.0), 0.0)
+        else:
+            rho = Wx / Wz if Wz > 1e-6 else 0.0
         t, e = self.eps_t, self.eps
         # 0.5 H = A^T S A + T, T = eps_t * blockdiag([[1, -rho], [-rho, rho^2]]) + eps * I
-        a = wm * m0
-        b = wm * m1
-        c = wm * m2
-        d = wm * m3
-        h00 = wx + a * m0 + t + e
-        h01 = a * m1 - t * rho
-        h02 = wx + a * m2
-        h03 = a * m3
-        h11 = wz + b * m1 + t * rho * rho + e
-        h12 = b * m2
-        h13 = wz + b * m3
-        h22 = wx + c * m2 + t + e
-        h23 = c * m3 - t * rho
-        h33 = wz + d * m3 + t * rho * rho + e
+        a, b, c, d = wm * m0, wm * m1, wm * m2, wm * m3
+        h = (wx + a * m0 + t + e, a * m1 - t * rho, wx + a * m2, a * m3,
+             wz + b * m1 + t * rho * rho + e, b * m2, wz + b * m3,
+             wx + c * m2 + t + e, c * m3 - t * rho,
+             wz + d * m3 + t * rho * rho + e)
+        g = (wx * Wx + a * My, wz * Wz + b * My, wx * Wx + c * My, wz * Wz + d * My)
+        return tuple(2.0 * v for v in h), tuple(-2.0 * v for v in g)
+
+    @staticmethod
+    def _unconstrained(h: tuple, g: tuple) -> tuple:
+        """The minimiser of 0.5 x^T H x + g^T x (H x = -g) by an LDL^T factorisation of the 4x4 H, written out:
+        floats or (B,) arrays, the same operations either way."""
+        h00, h01, h02, h03, h11, h12, h13, h22, h23, h33 = h
+        d0 = h00
+        l10, l20, l30 = h01 / d0, h02 / d0, h03 / d0
+        d1 = h11 - l10 * h01
+        l21 = (h12 - l20 * h01) / d1
+        l31 = (h13 - l30 * h01) / d1
+        d2 = h22 - l20 * h02 - l21 * l21 * d1
+        l32 = (h23 - l30 * h02 - l31 * l21 * d1) / d2
+        d3 = h33 - l30 * h03 - l31 * l31 * d1 - l32 * l32 * d2
+        y0 = -g[0]
+        y1 = -g[1] - l10 * y0
+        y2 = -g[2] - l20 * y0 - l21 * y1
+        y3 = -g[3] - l30 * y0 - l31 * y1 - l32 * y2
+        x3 = y3 / d3
+        x2 = y2 / d2 - l32 * x3
+        x1 = y1 / d1 - l21 * x2 - l31 * x3
+        x0 = y0 / d0 - l10 * x1 - l20 * x2 - l30 * x3
+        return x0, x1, x2, x3
+
+    def _violations(self, x: tuple) -> tuple:
+        """G x - h beyond the tolerance, per row of :meth:`inequalities` (True: violated)."""
+        mu, p = self.mu, self.p
+        f0, f1, f2, f3 = x
+        tol0 = 1e-9
+        return (f0 - mu * f1 > tol0, -f0 - mu * f1 > tol0, f2 - mu * f3 > tol0, -f2 - mu * f3 > tol0,
+                p.fz_min - f1 > 1e-9 * (1.0 + p.fz_min), f1 - p.fz_max > 1e-9 * (1.0 + p.fz_max),
+                p.fz_min - f3 > 1e-9 * (1.0 + p.fz_min), f3 - p.fz_max > 1e-9 * (1.0 + p.fz_max))
+
+    def _daqp(self, h: tuple, g: tuple) -> np.ndarray:
+        h00, h01, h02, h03, h11, h12, h13, h22, h23, h33 = h
         H = np.array(((h00, h01, h02, h03), (h01, h11, h12, h13), (h02, h12, h22, h23), (h03, h13, h23, h33)))
-        H *= 2.0
-        g = np.array((wx * Wx + a * My, wz * Wz + b * My, wx * Wx + c * My, wz * Wz + d * My))
-        g *= -2.0
-        x, _, exitflag, _ = daqp.solve(H, g, self.C, self.bupper, self.blower, self.sense)
+        x, _, exitflag, _ = daqp.solve(H, np.array(g), self.C, self.bupper, self.blower, self.sense)
         self.last_exitflag = exitflag
         if exitflag < 1:
             raise RuntimeError(f"GRF QP failed (daqp exit flag {exitflag})")
         return x
 
-    def cost_terms(self, moment_rows: np.ndarray, wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """H (B, 4, 4) and g (B, 4) of the QP (objective 0.5 x^T H x + g^T x) for B problems at once, the
-        same expressions as :meth:`solve`."""
-        wx, wz, wm = self.w
+    def solve(self, moment_row, wrench) -> np.ndarray:
+        """Foot forces [f_xl, f_zl, f_xr, f_zr] (N) that best produce ``wrench`` = [F_x, F_z, M_y].
+
+        ``moment_row`` is the M_y row of A (:meth:`moment_row`); the F_x and F_z rows are fixed. The
+        unconstrained minimiser first (plain floats): where it violates no constraint it is the optimum (most
+        ticks of a standing robot); otherwise DAQP, a dual active-set solver, solves the QP."""
+        h, g = self._terms(moment_row, (float(wrench[0]), float(wrench[1]), float(wrench[2])), SCALAR)
+        x = self._unconstrained(h, g)
+        if any(self._violations(x)):
+            return self._daqp(h, g)
+        self.last_exitflag = 1
+        return np.array(x)
+
+    def solve_batch(self, moment_rows: np.ndarray, wrenches: np.ndarray) -> np.ndarray:
+        """Foot forces (B, 4) for B problems at once: :meth:`solve` on every row, the unconstrained minimisers of
+        all B computed together on (B,) arrays and DAQP run only for the rows where that minimiser violates a
+        constraint (15-25 % of the ticks of a threshold search). Each row's numbers are those :meth:`solve`
+        computes for it alone, bit for bit."""
         m = np.asarray(moment_rows, dtype=float)
         W = np.asarray(wrenches, dtype=float)
-        Wx, Wz, My = W[:, 0], W[:, 1], W[:, 2]
-        rho = np.where(Wz > 1e-6, Wx / np.where(Wz > 1e-6, Wz, 1.0), 0.0)
-        t, e = self.eps_t, self.eps
-        a, b, c, d = (wm * m[:, i] for i in range(4))
-        H = np.empty((len(m), 4, 4))
-        H[:, 0, 0] = wx + a * m[:, 0] + t + e
-        H[:, 0, 1] = H[:, 1, 0] = a * m[:, 1] - t * rho
-        H[:, 0, 2] = H[:, 2, 0] = wx + a * m[:, 2]
-        H[:, 0, 3] = H[:, 3, 0] = a * m[:, 3]
-        H[:, 1, 1] = wz + b * m[:, 1] + t * rho * rho + e
-        H[:, 1, 2] = H[:, 2, 1] = b * m[:, 2]
-        H[:, 1, 3] = H[:, 3, 1] = wz + b * m[:, 3]
-        H[:, 2, 2] = wx + c * m[:, 2] + t + e
-        H[:, 2, 3] = H[:, 3, 2] = c * m[:, 3] - t * rho
-        H[:, 3, 3] = wz + d * m[:, 3] + t * rho * rho + e
-        H *= 2.0
-        g = -2.0 * np.stack((wx * Wx + a * My, wz * Wz + b * My, wx * Wx + c * My, wz * Wz + d * My), axis=1)
-        return H, g
+        h, g = self._terms(tuple(m.T), tuple(W.T), ARRAY)
+        x = np.stack(self._unconstrained(h, g), axis=1)
+        bad = np.logical_or.reduce(self._violations(tuple(x.T)))
+        for i in np.flatnonzero(bad):
+            x[i] = self._daqp(tuple(float(v[i]) for v in h), tuple(float(v[i]) for v in g))
+        return x
+
+    def cost_terms(self, moment_rows: np.ndarray, wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """H (B, 4, 4) and g (B, 4) of the QP (objective 0.5 x^T H x + g^T x) for B problems at once."""
+        h, g = self._terms(tuple(np.asarray(moment_rows, dtype=float).T), tuple(np.asarray(wrenches, dtype=float).T),
+                           ARRAY)
+        h00, h01, h02, h03, h11, h12, h13, h22, h23, h33 = h
+        H = np.stack([np.stack(r, axis=-1) for r in ((h00, h01, h02, h03), (h01, h11, h12, h13),
+                                                      (h02, h12, h22, h23), (h03, h13, h23, h33))], axis=-2)
+        return H, np.stack(g, axis=-1)
 
     def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
         """The constraints as G x <= h (8 rows): the four friction rows, then f_z >= f_z_min and
@@ -129,76 +168,14 @@ class GRFQP:
         h = np.array([0.0, 0.0, 0.0, 0.0, -p.fz_min, p.fz_max, -p.fz_min, p.fz_max])
         return G, h
 
-    _FOOT_ROWS = ((0, 1, 4, 5), (2, 3, 6, 7))
-    """Per foot: its two friction rows, then its f_z >= f_z_min and f_z <= f_z_max rows (of :meth:`inequalities`)."""
-
-    @staticmethod
-    def _addable(active: np.ndarray) -> np.ndarray:
-        """(B, 8): which constraints can join each active set and keep it independent: per foot at most one
-        friction row and one f_z bound (two rows for the foot's two unknowns)."""
-        ok = np.ones_like(active)
-        for fp, fm, lo, hi in GRFQP._FOOT_ROWS:
-            fric = active[:, fp] | active[:, fm]
-            bound = active[:, lo] | active[:, hi]
-            ok[:, fp] &= ~fric
-            ok[:, fm] &= ~fric
-            ok[:, lo] &= ~bound
-            ok[:, hi] &= ~bound
-        return ok & ~active
-
-    def solve_batch(self, moment_rows: np.ndarray, wrenches: np.ndarray, max_iter: int = 12) -> np.ndarray:
-        """Foot forces (B, 4) for B problems at once. A primal active-set iteration runs on all B in lockstep,
-        each step one batched solve of the padded KKT system [[H, G_A^T], [G_A, 0]] (an inactive constraint's
-        row pins its multiplier to 0); a step adds the most violated constraint or drops the most negative
-        multiplier. A problem stops only when its KKT conditions hold (no violated constraint, no negative
-        multiplier), which for this strictly convex QP is the optimum; one not settled after ``max_iter``
-        steps is handed to DAQP. So the answer is always the QP's solution, whatever the iteration does."""
-        H, g = self.cost_terms(moment_rows, wrenches)
-        G, h = self.inequalities()
-        n = len(H)
-        active = np.zeros((n, 8), dtype=bool)
-        x = np.zeros((n, 4))
-        todo = np.ones(n, dtype=bool)
-        eye8 = np.eye(8)
-        for _ in range(max_iter):
-            idx = np.flatnonzero(todo)
-            if not len(idx):
-                break
-            A = active[idx]
-            K = np.zeros((len(idx), 12, 12))
-            K[:, :4, :4] = H[idx]
-            K[:, :4, 4:] = G.T[None] * A[:, None, :]
-            K[:, 4:, :4] = G[None] * A[:, :, None]
-            K[:, 4:, 4:] = eye8[None] * ~A[:, None, :]
-            r = np.zeros((len(idx), 12))
-            r[:, :4] = -g[idx]
-            r[:, 4:] = h[None] * A
-            sol = np.linalg.solve(K, r[..., None])[..., 0]
-            x[idx], lam = sol[:, :4], sol[:, 4:]
-            rows = np.arange(len(idx))
-            viol = np.where(self._addable(A), x[idx] @ G.T - h, -np.inf)
-            worst = viol.argmax(axis=1)
-            any_violation = ((x[idx] @ G.T - h) > 1e-9 * (1.0 + np.abs(h))[None]).any(axis=1)
-            add = viol[rows, worst] > 1e-9 * (1.0 + np.abs(h[worst]))
-            lam_act = np.where(A, lam, np.inf)
-            drop_i = lam_act.argmin(axis=1)
-            drop = ~add & (lam_act[rows, drop_i] < -1e-12)
-            active[idx[add], worst[add]] = True
-            active[idx[drop], drop_i[drop]] = False
-            settled = ~add & ~drop & ~any_violation
-            todo[idx[settled]] = False
-        for i in np.flatnonzero(todo):  # not settled: the reference solver
-            x[i], _, exitflag, _ = daqp.solve(H[i], g[i], self.C, self.bupper, self.blower, self.sense)
-            if exitflag < 1:
-                raise RuntimeError(f"GRF QP failed (daqp exit flag {exitflag})")
-        return x
-
 
 class JointTorqueController:
-    """W_D -> GRFs -> joint torques, from the estimated state only."""
+    """W_D -> GRFs -> joint torques, from the estimated state only; for one robot (floats, DAQP) or, with
+    ``ops`` = ARRAY, a batch ((B,) arrays, :meth:`GRFQP.solve_batch`)."""
 
-    def __init__(self, params: JointTorqueParams = JOINT_TORQUE):
+    def __init__(self, params: JointTorqueParams = JOINT_TORQUE, ops=SCALAR):
         self.p = params
+        self.ops = ops
         self.qp = GRFQP(params)
         self.tau_max = ROBOT.actuator.peak_torque
         self.foot_y0 = 0.0
@@ -206,12 +183,13 @@ class JointTorqueController:
         self.last_wrench = np.zeros(3)
 
     def torques(self, wrench: np.ndarray, est: StateEstimate) -> np.ndarray:
-        cp = est.contact_points
-        f = self.qp.solve(GRFQP.moment_row(cp, est.com3), wrench)
+        cp, ops = est.contact_points, self.ops
+        row = GRFQP.moment_row(cp, est.com3)
+        f = self.qp.solve_batch(ops.pack(row), wrench) if ops.batched else self.qp.solve(row, wrench)
         self.last_grf = f
         self.last_wrench = wrench
         p = self.p
-        fl = f.tolist()
+        fl = ops.columns(f)
         g = est.leg_gravity
         tau = []
         for i in range(2):
@@ -222,5 +200,5 @@ class JointTorqueController:
             J = est.leg_jacobians[i]
             for j in range(3):
                 t = J[0][j] * fx + J[1][j] * fy + J[2][j] * fz + g[3 * i + j]
-                tau.append(min(max(t, -self.tau_max), self.tau_max))
-        return np.array(tau)
+                tau.append(ops.clip(t, -self.tau_max, self.tau_max))
+        return ops.pack(tau)

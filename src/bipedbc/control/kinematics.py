@@ -12,15 +12,15 @@ Chain of one leg (as in robot/mjcf.py): trunk R_y(theta) -> hip at (+-hip_latera
 R_y(psi) R_x(alpha) (0, 0, -1) and the shank direction R_y(psi) R_x(alpha - beta) (0, 0, -1).
 
 Generalised coordinates, as MuJoCo's planar model orders them: [x, z, theta, left(phi, alpha, beta),
-right(phi, alpha, beta)]. Plain Python floats are used throughout: for 3-vectors they are several
-times faster than NumPy.
+right(phi, alpha, beta)]. Every quantity is written once over floats (one robot: several times faster
+than NumPy for 3-vectors) or (B,) arrays (a batch of robots), :mod:`bipedbc.core.ops`.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+from bipedbc.core.ops import SCALAR
 from bipedbc.core.params import GRAVITY, ROBOT, RobotParams
 
 
@@ -58,15 +58,17 @@ class PlanarKinematics:
         self.mass = p.total_mass
         self.radius = p.foot_radius
 
-    def leg(self, theta: float, phi: float, alpha: float, beta: float, side: int) -> LegTerms:
+    def leg(self, theta, phi, alpha, beta, side: int, ops=SCALAR) -> LegTerms:
+        """One leg's terms; angles are floats, or (B,) arrays with ``ops`` = ARRAY."""
         hx, hz = self.hips[side]
-        ct, st = math.cos(theta), math.sin(theta)
+        ct, st = ops.cos(theta), ops.sin(theta)
         px = ct * hx + st * hz  # hip: R_y(theta) (hx, 0, hz)
         pz = -st * hx + ct * hz
         psi = theta + phi
-        c, s = math.cos(psi), math.sin(psi)
-        ca, sa = math.cos(alpha), math.sin(alpha)
-        cg, sg = math.cos(alpha - beta), math.sin(alpha - beta)
+        c, s = ops.cos(psi), ops.sin(psi)
+        ca, sa = ops.cos(alpha), ops.sin(alpha)
+        ab = alpha - beta
+        cg, sg = ops.cos(ab), ops.sin(ab)
         l1, l2 = self.l1, self.l2
         m1, m2, m3 = self.m1, self.m2, self.m3
         # knee and foot relative to the hip; shank direction (unit) from the knee

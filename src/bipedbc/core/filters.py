@@ -36,3 +36,19 @@ class LowPass:
         else:
             self.y = self.y + self.gain * (x - self.y)
         return self.y
+
+    def masked(self, x: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """A batch of signals (B, n): advance only the rows where ``ok``; the others keep their state and pass
+        their input through (a rejected sample never enters the filter). A row's first accepted sample
+        initialises it."""
+        if self.y is None:
+            self.y = np.full(np.shape(x), np.nan)
+        fresh = ok & np.isnan(self.y).any(axis=-1)
+        step = self.y + self.gain * (x - self.y)
+        self.y = np.where(fresh[:, None], x, np.where(ok[:, None], step, self.y))
+        return np.where(ok[:, None], self.y, x)
+
+    def keep(self, idx) -> None:
+        """Batch only: keep rows ``idx`` of the state."""
+        if self.y is not None and np.ndim(self.y):
+            self.y = self.y[idx]

@@ -58,8 +58,8 @@ class DAggerController(BalanceController):
         self.expert.produced = self.bc.produced = self.produced_wrench()
         return tau
 
-    def episode_stats(self) -> dict:
-        return {"dagger_beta": self.beta, **self.bc.episode_stats()}
+    def episode_stats(self, i: int | None = None) -> dict:
+        return {"dagger_beta": self.beta, **self.bc.episode_stats(i)}
 
     def log_signals(self) -> dict:
         return self.expert.log_signals()

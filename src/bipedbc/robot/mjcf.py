@@ -110,6 +110,7 @@ def _leg_xml(p: RobotParams, side: str, sign: float) -> str:
             <inertial pos="0 0 0" mass="{_f(p.foot_mass)}" diaginertia="{_vec(foot_i, foot_i, foot_i)}"/>
             <geom name="{side}_foot" class="foot" size="{_f(p.foot_radius)}"/>
             <site name="{side}_foot" size="0.004"/>
+            <site name="{side}_foot_zone" size="{_f(1.5 * p.foot_radius)}" group="5" rgba="0 0 0 0"/>
           </body>
         </body>
       </body>"""
@@ -171,6 +172,15 @@ def build_robot_xml(base: str = "planar", p: RobotParams = ROBOT, s: SimParams =
   <sensor>
     <framequat name="imu_quat" objtype="site" objname="imu"/>
     <gyro name="imu_gyro" site="imu"/>
+    <!-- ground truth for the balance monitor, read in one slice (robot/model.py BALANCE_SENSORS) -->
+    <framepos name="left_foot_pos" objtype="xbody" objname="left_foot"/>
+    <framepos name="right_foot_pos" objtype="xbody" objname="right_foot"/>
+    <framezaxis name="left_foot_zaxis" objtype="xbody" objname="left_foot"/>
+    <framezaxis name="right_foot_zaxis" objtype="xbody" objname="right_foot"/>
+    <subtreecom name="com" body="trunk"/>
+    <subtreelinvel name="com_vel" body="trunk"/>
+    <touch name="left_foot_normal" site="left_foot_zone"/>
+    <touch name="right_foot_normal" site="right_foot_zone"/>
   </sensor>
   <keyframe>
     <key name="stance" qpos="{key_base} {key_q}"/>

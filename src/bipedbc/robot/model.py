@@ -10,6 +10,12 @@ import numpy as np
 from bipedbc.core.errors import ConfigError
 from bipedbc.robot.mjcf import JOINT_NAMES, MODEL_DIR, MODEL_FILES, SIDES
 
+BALANCE_SENSORS = ("left_foot_pos", "right_foot_pos", "left_foot_zaxis", "right_foot_zaxis", "com", "com_vel",
+                   "left_foot_normal", "right_foot_normal")
+"""The sensors the balance monitor reads, consecutive in ``sensordata`` (20 numbers): foot centres (2 x 3),
+foot z axes (2 x 3), whole-body CoM and its velocity, each foot's normal contact force. MuJoCo computes them
+inside ``mj_step`` from the state the step started from, as it does ``xpos`` and ``subtree_com``."""
+
 
 @dataclass
 class RobotModel:
@@ -32,6 +38,8 @@ class RobotModel:
     """actuator ids in JOINT_NAMES order."""
     stance_qpos: np.ndarray
     """qpos of the nominal stance keyframe."""
+    balance_sensors: slice
+    """Where :data:`BALANCE_SENSORS` lie in ``sensordata``."""
 
     def reset(self, data: mujoco.MjData) -> None:
         """Put ``data`` into the nominal stance at rest and recompute derived quantities."""
@@ -76,4 +84,14 @@ def load_model(base: str = "planar", with_scene: bool = True) -> RobotModel:
         base_dofs=base_dofs,
         actuators=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in JOINT_NAMES]),
         stance_qpos=model.key_qpos[key].copy(),
+        balance_sensors=_sensor_slice(model, BALANCE_SENSORS),
     )
+
+
+def _sensor_slice(model: mujoco.MjModel, names: tuple[str, ...]) -> slice:
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, n) for n in names]
+    adr = [int(model.sensor_adr[i]) for i in ids]
+    end = adr[-1] + int(model.sensor_dim[ids[-1]])
+    if min(ids) < 0 or adr != sorted(adr) or end - adr[0] != sum(int(model.sensor_dim[i]) for i in ids):
+        raise ConfigError(f"the model's balance sensors {names} are missing or not consecutive")
+    return slice(adr[0], end)

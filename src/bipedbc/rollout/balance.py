@@ -14,101 +14,144 @@ duration of each such interval; that alone is no loss either (a point foot can u
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
+from bipedbc.core.ops import take
 from bipedbc.core.params import ROBOT, THRESHOLDS, BalanceThresholds
 
 LOSS_REASONS = ("contact_loss", "dcm_outside_support", "trunk_tilt")
 
 
-@dataclass
-class BalanceMonitor:
-    initial_feet: np.ndarray
-    """(2, 3) foot centre positions at the start (m)."""
-    initial_roll: np.ndarray
-    """(2,) foot rotations about y at the start (rad)."""
-    foot_radius: float = ROBOT.foot_radius
-    thresholds: BalanceThresholds = THRESHOLDS
-    first: dict[str, float | None] = field(default_factory=lambda: {
-        "contact_loss": None, "dcm_outside_support": None, "trunk_tilt": None, "foot_slip": None})
-    max_lift: float = 0.0
-    max_slip: float = 0.0
-    max_angle: float = 0.0
-    unloaded: list[dict] = field(default_factory=list)
-    _unloaded_since: list[float | None] = field(default_factory=lambda: [None, None])
+EVENTS = LOSS_REASONS + ("foot_slip",)
+"""The events whose first time the monitor keeps (the columns of ``BalanceMonitors.first``)."""
 
-    def __post_init__(self) -> None:
-        f = np.asarray(self.initial_feet, dtype=float)
-        self._f0 = (float(f[0, 0]), float(f[0, 2]), float(f[1, 0]), float(f[1, 2]))
-        self._r0 = tuple(float(r) for r in self.initial_roll)
 
-    def update(self, t: float, feet: tuple[float, float, float, float], roll: tuple[float, float], dcm_x: float,
-               angle: float, normal_force: tuple[float, float]) -> None:
-        """One tick. ``feet`` = (left x, left z, right x, right z) of the foot centres (m), ``roll`` the
-        feet's rotation about y (rad), ``dcm_x`` (m), ``angle`` the trunk angle (rad), ``normal_force`` (N)."""
-        th = self.thresholds
-        f0, r0, rad = self._f0, self._r0, self.foot_radius
-        lx, lz, rx, rz = feet
-        lift = max(abs(lz - f0[1]), abs(rz - f0[3]))
-        slip = max(abs(lx - f0[0] - rad * (roll[0] - r0[0])), abs(rx - f0[2] - rad * (roll[1] - r0[1])))
-        if lift > self.max_lift:
-            self.max_lift = lift
-        if slip > self.max_slip:
-            self.max_slip = slip
-        if abs(angle) > self.max_angle:
-            self.max_angle = abs(angle)
-        f = self.first
-        if f["contact_loss"] is None and lift > th.contact_loss_height:
-            f["contact_loss"] = t
-        if f["foot_slip"] is None and slip > th.slip_distance:
-            f["foot_slip"] = t
-        if f["dcm_outside_support"] is None and not (min(lx, rx) <= dcm_x <= max(lx, rx)):
-            f["dcm_outside_support"] = t
-        if f["trunk_tilt"] is None and abs(angle) > th.trunk_tilt:
-            f["trunk_tilt"] = t
-        for i in range(2):
-            low = normal_force[i] < th.unloaded_force
-            since = self._unloaded_since[i]
-            if low and since is None:
-                self._unloaded_since[i] = t
-            elif not low and since is not None:
-                self.unloaded.append({"foot": ("left", "right")[i], "start_s": since, "duration_s": t - since})
-                self._unloaded_since[i] = None
+class BalanceMonitors:
+    """The balance monitors of B robots in lockstep: one :meth:`update` per tick with (B, ...) arrays, the
+    first time of each event per robot (NaN: not yet). :class:`BalanceMonitor` is one of them."""
 
-    def close(self, t: float) -> None:
-        """Close open unloaded intervals at the end of the episode."""
-        for i in range(2):
-            since = self._unloaded_since[i]
-            if since is not None:
-                self.unloaded.append({"foot": ("left", "right")[i], "start_s": since, "duration_s": t - since})
-                self._unloaded_since[i] = None
+    def __init__(self, initial_feet: np.ndarray, initial_roll: np.ndarray, foot_radius: float = ROBOT.foot_radius,
+                 thresholds: BalanceThresholds = THRESHOLDS):
+        f = np.asarray(initial_feet, dtype=float)  # (B, 2, 3)
+        self.f0 = f[:, :, [0, 2]].reshape(len(f), 4)  # left x, left z, right x, right z
+        self.r0 = np.asarray(initial_roll, dtype=float).reshape(len(f), 2)
+        self.radius, self.th = foot_radius, thresholds
+        n = len(f)
+        self.first = np.full((n, len(EVENTS)), np.nan)
+        self.max_lift, self.max_slip, self.max_angle = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.unloaded: list[list[dict]] = [[] for _ in range(n)]
+        self.since = np.full((n, 2), np.nan)
 
-    @property
-    def loss(self) -> tuple[str | None, float | None]:
-        """(reason, time) of the first balance-loss criterion met, or (None, None)."""
-        times = [(self.first[r], r) for r in LOSS_REASONS if self.first[r] is not None]
-        if not times:
-            return None, None
-        t, r = min(times)
-        return r, t
+    def keep(self, idx: np.ndarray) -> None:
+        self.unloaded = [self.unloaded[i] for i in idx]
+        take(self, idx, ("f0", "r0", "first", "max_lift", "max_slip", "max_angle", "since"))
 
-    def summary(self) -> dict:
-        """The balance part of ``summary.json``. Times carry their unit, ``_s``, like every other key; the
-        unit-less names (``loss_time``, ``slip_time``, ``<event>_time``) are kept as aliases for existing
-        readers."""
-        reason, t = self.loss
-        times = {"loss_time": t, "slip_time": self.first["foot_slip"],
-                 **{f"{e}_time": self.first[e] for e in ("contact_loss", "dcm_outside_support", "trunk_tilt")}}
+    def update(self, t: float, feet: np.ndarray, roll: np.ndarray, dcm_x: np.ndarray, angle: np.ndarray,
+               normal_force: np.ndarray) -> None:
+        """One tick: ``feet`` (B, 4) = (left x, left z, right x, right z) of the foot centres (m), ``roll`` (B, 2)
+        the feet's rotation about y (rad), ``dcm_x`` (B,) (m), ``angle`` (B,) the trunk angle (rad),
+        ``normal_force`` (B, 2) (N)."""
+        th, f0, r0, rad = self.th, self.f0, self.r0, self.radius
+        lx, lz, rx, rz = feet.T
+        lift = np.maximum(np.abs(lz - f0[:, 1]), np.abs(rz - f0[:, 3]))
+        slip = np.maximum(np.abs(lx - f0[:, 0] - rad * (roll[:, 0] - r0[:, 0])),
+                          np.abs(rx - f0[:, 2] - rad * (roll[:, 1] - r0[:, 1])))
+        np.maximum(self.max_lift, lift, out=self.max_lift)
+        np.maximum(self.max_slip, slip, out=self.max_slip)
+        np.maximum(self.max_angle, np.abs(angle), out=self.max_angle)
+        outside = ~((np.minimum(lx, rx) <= dcm_x) & (dcm_x <= np.maximum(lx, rx)))
+        hit = np.stack((lift > th.contact_loss_height, outside, np.abs(angle) > th.trunk_tilt,
+                        slip > th.slip_distance), axis=1)
+        first = self.first
+        first[hit & np.isnan(first)] = t
+        low = normal_force < th.unloaded_force
+        open_ = ~np.isnan(self.since)
+        self.since[low & ~open_] = t
+        for i, side in zip(*np.nonzero(~low & open_), strict=True):
+            self._close(i, side, t)
+
+    def _close(self, i: int, side: int, t: float) -> None:
+        since = float(self.since[i, side])
+        self.unloaded[i].append({"foot": ("left", "right")[side], "start_s": since, "duration_s": t - since})
+        self.since[i, side] = np.nan
+
+    def close(self, t: float, i: int) -> None:
+        """Close robot ``i``'s open unloaded intervals at the end of its episode."""
+        for side in range(2):
+            if not np.isnan(self.since[i, side]):
+                self._close(i, side, t)
+
+    def events(self, i: int) -> dict[str, float | None]:
+        return {e: (None if np.isnan(v) else float(v)) for e, v in zip(EVENTS, self.first[i], strict=True)}
+
+    def summary(self, i: int) -> dict:
+        """The balance part of robot ``i``'s ``summary.json``. Times carry their unit, ``_s``, like every other
+        key; the unit-less names (``loss_time``, ``slip_time``, ``<event>_time``) are kept as aliases for
+        existing readers."""
+        first = self.events(i)
+        reason, t = loss_of(first)
+        times = {"loss_time": t, "slip_time": first["foot_slip"],
+                 **{f"{e}_time": first[e] for e in LOSS_REASONS}}
         return {
             "balance_lost": reason is not None,
             "loss_reason": reason,
-            "foot_slip": self.first["foot_slip"] is not None,
+            "foot_slip": first["foot_slip"] is not None,
             **{f"{k}_s": v for k, v in times.items()},
             **times,
-            "max_trunk_angle_deg": float(np.degrees(self.max_angle)),
-            "max_foot_lift_m": self.max_lift,
-            "max_foot_slip_m": self.max_slip,
-            "unloaded_intervals": self.unloaded,
+            "max_trunk_angle_deg": float(np.degrees(self.max_angle[i])),
+            "max_foot_lift_m": float(self.max_lift[i]),
+            "max_foot_slip_m": float(self.max_slip[i]),
+            "unloaded_intervals": self.unloaded[i],
         }
+
+
+def loss_of(first: dict[str, float | None]) -> tuple[str | None, float | None]:
+    """(reason, time) of the first balance-loss criterion met, or (None, None)."""
+    times = [(first[r], r) for r in LOSS_REASONS if first[r] is not None]
+    if not times:
+        return None, None
+    t, r = min(times)
+    return r, t
+
+
+class BalanceMonitor:
+    """One robot's balance monitor (a :class:`BalanceMonitors` of one), updated with plain numbers."""
+
+    def __init__(self, initial_feet, initial_roll, foot_radius: float = ROBOT.foot_radius,
+                 thresholds: BalanceThresholds = THRESHOLDS):
+        self.all = BalanceMonitors(np.asarray(initial_feet, dtype=float)[None], np.asarray(initial_roll)[None],
+                                   foot_radius, thresholds)
+
+    def update(self, t: float, feet, roll, dcm_x: float, angle: float, normal_force) -> None:
+        self.all.update(t, np.array([feet], dtype=float), np.array([roll], dtype=float), np.array([dcm_x]),
+                        np.array([angle]), np.array([normal_force], dtype=float))
+
+    def close(self, t: float) -> None:
+        self.all.close(t, 0)
+
+    @property
+    def first(self) -> dict[str, float | None]:
+        return self.all.events(0)
+
+    @property
+    def max_lift(self) -> float:
+        return float(self.all.max_lift[0])
+
+    @property
+    def max_slip(self) -> float:
+        return float(self.all.max_slip[0])
+
+    @property
+    def max_angle(self) -> float:
+        return float(self.all.max_angle[0])
+
+    @property
+    def unloaded(self) -> list[dict]:
+        return self.all.unloaded[0]
+
+    @property
+    def loss(self) -> tuple[str | None, float | None]:
+        return loss_of(self.first)
+
+    def summary(self) -> dict:
+        return self.all.summary(0)

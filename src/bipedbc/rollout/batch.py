@@ -1,55 +1,214 @@
-"""Many independent episodes advanced together, tick by tick, with one network call per tick.
+"""Many independent episodes advanced together, tick by tick: the batched rollout engine.
 
-An evaluation runs hundreds of short, independent episodes. For the learned controller, most of a
-tick's cost outside the physics is the fixed overhead of one inference call; advancing ``batch``
-simulations in lockstep and evaluating the networks once per tick on the stacked windows (B, 100, 9)
-pays it once for the whole batch. Each robot keeps its own simulator, sensors, estimator, ring
-buffer, coupling and QP: the batched episode computes what :func:`~bipedbc.rollout.episode.run_episode`
-computes for it alone (``record=False``), up to the rounding of a batched matrix product
-(``tests/test_evaluate.py`` checks that outcomes and motion agree for every controller).
+An evaluation runs hundreds of short, independent episodes. Run one at a time, most of a tick's cost is
+Python around the physics: sensors, estimator, controller, QP, balance checks, each a few dozen floats.
+Here B episodes advance in lockstep and each of those stages runs once per tick on (B, ...) arrays: the
+sensors (:class:`~bipedbc.sim.sensing.SensorArray`), the controller built for B robots (its
+``batched(B)`` form: estimator, FRC, equation 4, one network call, the GRF QP for all B at once), the
+actuator limits and the balance monitors (:class:`~bipedbc.rollout.balance.BalanceMonitors`). Only the
+physics stays per robot: each episode has its own ``MjData`` (one ``MjModel`` shared) and ``mj_step``
+runs in a pool of native threads (MuJoCo releases the GIL while it steps).
+
+A controller without a batched form (the teleoperated loop and its synthetic operator) is stepped one
+instance per robot inside the same engine. Each robot computes what
+:func:`~bipedbc.rollout.episode.run_episode` computes for it alone (``record=False``): the same sensor
+draws and the same arithmetic, except the GRF QP's exact batched solver (it agrees with DAQP to 1e-9 of the
+force scale) and a batched network product's rounding; ``tests/test_batch.py`` checks that outcomes and
+motion agree for every controller, and that a batch of any size gives the same answers.
 """
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from bipedbc.core.errors import ConfigError
+from bipedbc.core.types import Measurement
+from bipedbc.robot.model import load_model
+from bipedbc.rollout.balance import EVENTS, BalanceMonitors
 from bipedbc.rollout.controllers import make_controller
-from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, EpisodeRun
+from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, episode_summary
+from bipedbc.rollout.jerk import jerk_costs
+from bipedbc.sim.sensing import SensorArray
+from bipedbc.sim.simulator import Simulator, balance_readings, saturate_batch
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A persistent pool of ``threads`` threads for the physics (started once per process)."""
+    if threads not in _POOLS:
+        _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="bipedbc-physics")
+    return _POOLS[threads]
+
+
+def default_threads() -> int:
+    """Physics threads per process: 1 unless ``BIPEDBC_PHYSICS_THREADS`` says otherwise. Measured on the 2-core
+    machine of docs/scaling.md, a thread pool around ``mj_step`` (or ``mujoco.rollout``) is at best 1.3x faster
+    than one thread for 64 episodes and slower for a few (waking a thread costs more than a step), while two
+    worker processes are 1.7x faster: parallelism comes from processes, the batch from lockstep."""
+    env = os.environ.get("BIPEDBC_PHYSICS_THREADS", "1")
+    try:
+        return max(1, int(env))
+    except ValueError:
+        raise ConfigError(f"BIPEDBC_PHYSICS_THREADS must be an integer, not {env!r}") from None
+
+
+class Lockstep:
+    """B episodes' simulators, sensors and balance monitors, advanced one tick at a time together."""
+
+    def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
+                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool, threads: int):
+        robot = load_model("planar")
+        self.sims = [Simulator(p, d, robot) for p, d in zip(pushes, durations, strict=True)]
+        n = len(self.sims)
+        self.ids = np.arange(n)  # each live row's episode
+        self.pushes, self.durations, self.seeds, self.sensing = pushes, durations, seeds, sensing
+        self.sensors = SensorArray(sensing, seeds)
+        self.monitors = BalanceMonitors(np.stack([s.foot_positions() for s in self.sims]),
+                                        np.array([s.foot_roll_angles() for s in self.sims]))
+        self.n_ticks = np.array([s.n_ticks for s in self.sims])
+        self.stop_tick = self.n_ticks.copy()
+        self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
+        self._stop_cols = [EVENTS.index(e) for e in stop_on]
+        self.k = 0
+        r = robot
+        self._jq, self._jd, self._rot = r.joint_qpos, r.joint_dofs, r.base_dofs[2]
+        self.planar = r.base == "planar"
+        self.qpos = np.empty((n, r.model.nq))
+        self.qvel = np.empty((n, r.model.nv))
+        self._bal = r.balance_sensors
+        self.balance = np.empty((n, self._bal.stop - self._bal.start))  # the balance sensors' rows
+        self.jerk = [np.zeros((s.n_ticks, 4)) for s in self.sims] if record_jerk else None
+        self.threads = max(1, min(threads, n))
+        for i in range(n):
+            self._read(i)
+
+    def _read(self, i: int) -> None:
+        """Robot i's state after its last step: what the sensors see next tick (and the jerk cost's velocities)."""
+        sim = self.sims[i]
+        self.qpos[i] = sim.data.qpos
+        self.qvel[i] = sim.data.qvel
+        if self.jerk is not None and sim.tick < sim.n_ticks:
+            f = sim.true_features()
+            self.jerk[self.ids[i]][sim.tick] = (sim.time, f[2], f[3], f[5])
+
+    def _advance(self, rows: range, tau: np.ndarray) -> None:
+        for i in rows:
+            sim = self.sims[i]
+            sim.advance(tau[i])
+            self.balance[i] = sim.data.sensordata[self._bal]
+            self._read(i)
+
+    def truth(self) -> tuple:
+        """(angle (B,), rate (B,), q (B, 6), qd (B, 6)): the ground truth the sensors sample."""
+        if self.planar:
+            return self.qpos[:, self._rot], self.qvel[:, self._rot], self.qpos[:, self._jq], self.qvel[:, self._jd]
+        imu = np.array([s.imu_truth() for s in self.sims])
+        return imu[:, 0], imu[:, 1], self.qpos[:, self._jq], self.qvel[:, self._jd]
+
+    def step(self, tau: np.ndarray) -> None:
+        """Apply (B, 6) torques for one control period, check balance, apply the stop rule."""
+        tau = saturate_batch(np.asarray(tau, dtype=float), self.qvel[:, self._jd])
+        n = len(self.sims)
+        if self.threads == 1:
+            self._advance(range(n), tau)
+        else:
+            cuts = np.linspace(0, n, self.threads + 1).astype(int)
+            futures = [_pool(self.threads).submit(self._advance, range(a, b), tau)
+                       for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
+            for f in futures:
+                f.result()
+        self.k += 1
+        angle = self.truth()[0]
+        self.monitors.update(self.k * self.sims[0].dt, *balance_readings(self.balance, angle))
+        if self.stop_after_loss is not None and self._stop_cols:
+            lost = ~np.isnan(self.monitors.first[:, self._stop_cols]).all(axis=1)
+            newly = lost & (self.stop_tick == self.n_ticks)
+            self.stop_tick[newly] = self.k + int(round(self.stop_after_loss / self.sims[0].dt))
+
+    def finished(self) -> np.ndarray:
+        """Rows whose episode has ended."""
+        return np.flatnonzero(self.k >= np.minimum(self.n_ticks, self.stop_tick))
+
+    def summary(self, i: int, name: str, stats: dict, wall: float) -> dict:
+        e, sim = int(self.ids[i]), self.sims[i]
+        self.monitors.close(sim.time, i)
+        s = episode_summary(name, sim, self.monitors.summary(i), stats, self.pushes[e], self.durations[e],
+                            self.seeds[e], self.sensing, wall)
+        if self.jerk is not None:
+            j = self.jerk[e][:sim.tick]
+            log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
+            s["jerk"] = jerk_costs(log, self.pushes[e][0].start if self.pushes[e] else 0.0)
+        return s
+
+    def keep(self, idx: np.ndarray) -> None:
+        self.sims = [self.sims[i] for i in idx]
+        for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance"):
+            setattr(self, name, getattr(self, name)[idx])
+        self.sensors.keep(idx)
+        self.monitors.keep(idx)
+
+
+def _controllers(controller, n: int, seeds: list[int], model_dir):
+    """(batched controller, None) when the controller has a batched form, else (None, n instances)."""
+    build = (lambda s: make_controller(controller, model_dir=model_dir, seed=s)) if isinstance(controller, str) \
+        else (lambda s: controller())
+    first = build(seeds[0])
+    batched = first.batched(n)
+    if batched is not None:
+        batched.reset()
+        return batched, None
+    ctls = [first] + [build(s) for s in seeds[1:]]
+    for c in ctls:
+        c.reset()
+    return None, ctls
 
 
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
               sensing: str = "realistic", model_dir=None, batch: int = 64,
               stop_after_loss: float | None = STOP_AFTER_LOSS, stop_on: tuple[str, ...] = STOP_ON,
-              record_jerk: bool = False) -> list[dict]:
+              record_jerk: bool = False, threads: int | None = None) -> list[dict]:
     """Episode summaries for ``pushes[i]`` (a list of pushes per episode) with ``seeds[i]``, run
-    ``batch`` at a time. ``controller`` is a name or a zero-argument factory. ``record_jerk`` adds
-    ``summary["jerk"]`` (J_L, J_A from the first push's start, evaluation.jerk)."""
+    ``batch`` at a time, the physics on ``threads`` threads (default: :func:`default_threads`).
+    ``controller`` is a name or a zero-argument factory of one controller (its ``batched`` form runs the
+    batch). ``record_jerk`` adds ``summary["jerk"]`` (J_L, J_A from the first push's start)."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
-    out: list[dict] = []
+    threads = default_threads() if threads is None else threads
+    out: list[dict | None] = [None] * len(pushes)
     for lo in range(0, len(pushes), batch):
-        idx = range(lo, min(lo + batch, len(pushes)))
-        envs = [EpisodeRun(make_controller(controller, model_dir=model_dir, seed=seeds[i])
-                           if isinstance(controller, str) else controller(),
-                           pushes[i], durations[i], seeds[i], sensing, stop_after_loss, stop_on, record_jerk)
-                for i in idx]
+        idx = list(range(lo, min(lo + batch, len(pushes))))
         t0 = time.perf_counter()
-        bc = [e for e in envs if hasattr(e.ctl, "observe")]
-        nets = bc[0].ctl.nets if bc else None
-        while True:
-            live = [e for e in envs if e.running]
-            if not live:
-                break
-            live_bc = [e for e in live if hasattr(e.ctl, "observe")]
-            if live_bc:
-                windows = np.stack([e.ctl.observe(e.measure()) for e in live_bc])
-                xi, w = nets.batch(windows)
-                for j, e in enumerate(live_bc):
-                    e.advance(e.ctl.act(xi[j], w[j]))
-            for e in live:
-                if not hasattr(e.ctl, "observe"):
-                    e.advance(e.ctl.step(e.measure()))
-        wall = (time.perf_counter() - t0) / len(envs)
-        out += [e.summary(wall) for e in envs]
+        ctl, ctls = _controllers(controller, len(idx), [seeds[i] for i in idx], model_dir)
+        run = Lockstep([pushes[i] for i in idx], [durations[i] for i in idx], [seeds[i] for i in idx], sensing,
+                       stop_after_loss, stop_on, record_jerk, threads)
+        while len(run.sims):
+            angle, rate, q, qd = run.truth()
+            meas = run.sensors.measure(angle, rate, q, qd)
+            if ctl is not None:
+                tau = ctl.step(meas)
+            else:
+                tau = np.array([c.step(Measurement(float(meas.imu_angle[i]), float(meas.gyro[i]), meas.q[i],
+                                                   meas.qd[i])) for i, c in enumerate(ctls)])
+            run.step(tau)
+            ended = run.finished()
+            if len(ended):
+                for i in ended:
+                    stats = ctl.episode_stats(int(i)) if ctl is not None else ctls[i].episode_stats()
+                    name = ctl.name if ctl is not None else ctls[i].name
+                    out[idx[run.ids[i]]] = run.summary(int(i), name, stats, 0.0)
+                keep = np.setdiff1d(np.arange(len(run.sims)), ended)
+                run.keep(keep)
+                if ctl is not None:
+                    ctl.keep(keep)
+                else:
+                    ctls = [ctls[i] for i in keep]
+        wall = (time.perf_counter() - t0) / len(idx)
+        for i in idx:
+            s = out[i]
+            s["wall_time_s"] = wall
+            s["real_time_factor"] = s["simulated_s"] / wall if wall > 0 else None
     return out

@@ -109,8 +109,9 @@ class EpisodeRun:
                 self.stop_tick = self.k + int(round(self.stop_after_loss / sim.dt))
 
     def summary(self, wall: float) -> dict:
-        s = episode_summary(self.ctl, self.sim, self.monitor, self.pushes, self.duration, self.seed,
-                            self.sensing, wall)
+        self.monitor.close(self.sim.time)
+        s = episode_summary(self.ctl.name, self.sim, self.monitor.summary(), self.ctl.episode_stats(), self.pushes,
+                            self.duration, self.seed, self.sensing, wall)
         if self.jerk_log is not None:
             j = self.jerk_log[:self.k]
             log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
@@ -174,21 +175,20 @@ def run_episode(
     return Episode(summary, log, qpos[:k] if record else None)
 
 
-def episode_summary(ctl: BalanceController, sim: Simulator, monitor: BalanceMonitor, pushes, duration: float,
+def episode_summary(controller: str, sim: Simulator, balance: dict, stats: dict, pushes, duration: float,
                     seed: int, sensing: str, wall: float) -> dict:
-    """``summary.json`` of a finished episode (closes the monitor)."""
-    monitor.close(sim.time)
+    """``summary.json`` of a finished episode: its balance monitor's summary, the controller's ``stats``."""
     summary = {
-        "controller": ctl.name,
+        "controller": controller,
         "pushes": [format_push(p) for p in pushes],
         "duration_s": duration,
         "simulated_s": sim.time,
         "seed": seed,
         "sensing": sensing,
-        **monitor.summary(),
+        **balance,
         "wall_time_s": wall,
         "real_time_factor": sim.time / wall if wall > 0 else None,
         "bipedbc_version": __version__,
     }
-    summary.update(ctl.episode_stats())
+    summary.update(stats)
     return summary

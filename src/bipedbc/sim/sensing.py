@@ -17,73 +17,104 @@ import numpy as np
 
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.filters import lowpass_gain
+from bipedbc.core.ops import take
 from bipedbc.core.params import SENSING, SIM, SensingParams
 from bipedbc.core.types import Measurement
 
 SENSING_CONDITIONS = ("realistic", "ideal")
 
 
-class SensorModel:
-    """Turns simulator ground truth into a :class:`Measurement`, with one tick of latency if realistic."""
-
-    def __init__(self, condition: str = "realistic", seed: int = 0, params: SensingParams = SENSING):
-        if condition not in SENSING_CONDITIONS:
-            raise ConfigError(f"sensing must be one of {SENSING_CONDITIONS}, not {condition!r}")
-        self.condition = condition
-        self.p = params
-        self.rng = np.random.default_rng(seed)
-        realistic = condition == "realistic"
-        self.realistic = realistic
-        p = params
-        self.encoder_quantum = 2 * np.pi / (p.encoder_counts_per_rev * 6.0)
-        self.encoder_offset = self.rng.normal(0.0, p.encoder_offset_std, 6) if realistic else np.zeros(6)
-        self.angle_bias = float(self.rng.normal(0.0, p.imu_angle_bias_std)) if realistic else 0.0
-        self.gyro_bias = float(self.rng.normal(0.0, p.gyro_bias_std)) if realistic else 0.0
-        self.alpha = lowpass_gain(p.velocity_filter_hz, SIM.control_period)
-        self._q_prev: list[float] | None = None
-        self._qd_filt = [0.0] * 6
-        self._queue: deque[Measurement] = deque()
-        self.latency = p.latency_ticks if realistic else 0
-        self._i = self._CHUNK
+class SensorArray:
+    """The sensors of B robots, one seeded generator each, sampled together: angle and rate (B,), joint angles
+    and velocities (B, 6) in, a :class:`Measurement` of (B,) and (B, 6) arrays out. Robot i's readings are
+    those of a :class:`SensorModel` with ``seeds[i]`` (the same draws, the same arithmetic)."""
 
     _CHUNK = 4096
 
+    def __init__(self, condition: str = "realistic", seeds=(0,), params: SensingParams = SENSING):
+        if condition not in SENSING_CONDITIONS:
+            raise ConfigError(f"sensing must be one of {SENSING_CONDITIONS}, not {condition!r}")
+        self.condition = condition
+        self.p = p = params
+        realistic = condition == "realistic"
+        self.realistic = realistic
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        n = len(self.rngs)
+        self.encoder_quantum = 2 * np.pi / (p.encoder_counts_per_rev * 6.0)
+        if realistic:  # per robot, in this order: encoder offsets (6), IMU angle bias, gyro bias
+            bias = [(r.normal(0.0, p.encoder_offset_std, 6), float(r.normal(0.0, p.imu_angle_bias_std)),
+                     float(r.normal(0.0, p.gyro_bias_std))) for r in self.rngs]
+            self.encoder_offset = np.array([b[0] for b in bias])
+            self.angle_bias = np.array([b[1] for b in bias])
+            self.gyro_bias = np.array([b[2] for b in bias])
+        else:
+            self.encoder_offset, self.angle_bias, self.gyro_bias = np.zeros((n, 6)), np.zeros(n), np.zeros(n)
+        self.alpha = lowpass_gain(p.velocity_filter_hz, SIM.control_period)
+        self._q_prev: np.ndarray | None = None
+        self._qd_filt = np.zeros((n, 6))
+        self._queue: deque[tuple] = deque()
+        self.latency = p.latency_ticks if realistic else 0
+        self._i = self._CHUNK
+        self._offset_noise = self._gyro_noise = self._angle_noise = None
+
     def _draw(self) -> None:
-        """Draw the white noise of the next _CHUNK samples at once (same stream for a given seed)."""
-        p, rng = self.p, self.rng
-        self._offset_noise = (rng.normal(0.0, p.encoder_noise_std, (self._CHUNK, 6)) + self.encoder_offset).tolist()
-        self._gyro_noise = rng.normal(0.0, p.gyro_noise_std, self._CHUNK).tolist()
-        self._angle_noise = (rng.normal(0.0, p.imu_angle_noise_std, self._CHUNK) + self.angle_bias).tolist()
+        """The white noise of the next _CHUNK samples of every robot at once (per robot: encoders, gyro, angle)."""
+        p, c = self.p, self._CHUNK
+        draws = [(r.normal(0.0, p.encoder_noise_std, (c, 6)), r.normal(0.0, p.gyro_noise_std, c),
+                  r.normal(0.0, p.imu_angle_noise_std, c)) for r in self.rngs]
+        self._offset_noise = np.stack([d[0] for d in draws]) + self.encoder_offset[:, None, :]
+        self._gyro_noise = np.stack([d[1] for d in draws])
+        self._angle_noise = np.stack([d[2] for d in draws]) + self.angle_bias[:, None]
         self._i = 0
 
-    def _sample(self, angle: float, rate: float, q: np.ndarray, qd: np.ndarray) -> Measurement:
+    def keep(self, idx: np.ndarray) -> None:
+        """Keep robots ``idx`` (the episodes still running)."""
+        self.rngs = [self.rngs[i] for i in idx]
+        take(self, idx, ("encoder_offset", "angle_bias", "gyro_bias", "_q_prev", "_qd_filt", "_offset_noise",
+                         "_gyro_noise", "_angle_noise"))
+        self._queue = deque(tuple(a[idx] for a in m) for m in self._queue)
+
+    def _sample(self, angle, rate, q, qd) -> tuple:
         if not self.realistic:
-            return Measurement(float(angle), float(rate), q.copy(), qd.copy())
+            return np.array(angle, dtype=float), np.array(rate, dtype=float), np.array(q, dtype=float), \
+                np.array(qd, dtype=float)
         if self._i >= self._CHUNK:
             self._draw()
         i = self._i
         self._i += 1
-        # plain floats: for six numbers several times faster than NumPy (same operations, same results)
         dq = self.encoder_quantum
         inv = 1.0 / dq
-        q_meas = [round((a + b) * inv) * dq for a, b in zip(q.tolist(), self._offset_noise[i], strict=True)]
+        q_meas = np.round((q + self._offset_noise[:, i]) * inv) * dq
         prev = self._q_prev
         if prev is not None:
             k, al = 1.0 / SIM.control_period, self.alpha
-            self._qd_filt = [f + al * ((m - p) * k - f) for f, m, p in zip(self._qd_filt, q_meas, prev, strict=True)]
+            f = self._qd_filt
+            self._qd_filt = f + al * ((q_meas - prev) * k - f)
         self._q_prev = q_meas
         gq = self.p.gyro_quantum
-        gyro = round((rate + self.gyro_bias + self._gyro_noise[i]) / gq) * gq
-        return Measurement(angle + self._angle_noise[i], gyro, np.array(q_meas), np.array(self._qd_filt))
+        gyro = np.round((rate + self.gyro_bias + self._gyro_noise[:, i]) / gq) * gq
+        return angle + self._angle_noise[:, i], gyro, q_meas, self._qd_filt
+
+    def measure(self, angle, rate, q, qd) -> Measurement:
+        """Sample the sensors now; the measurement the controllers get this tick is the one sampled ``latency``
+        ticks ago (at start-up the first sample is repeated)."""
+        m = self._sample(angle, rate, q, qd)
+        if self.latency:
+            if not self._queue:
+                self._queue.extend([m] * self.latency)
+            self._queue.append(m)
+            m = self._queue.popleft()
+        return Measurement(*m)
+
+
+class SensorModel:
+    """One robot's sensors (a :class:`SensorArray` of one): floats and (6,) arrays in and out."""
+
+    def __init__(self, condition: str = "realistic", seed: int = 0, params: SensingParams = SENSING):
+        self.array = SensorArray(condition, (seed,), params)
+        self.condition = condition
+        self.latency = self.array.latency
 
     def measure(self, angle: float, rate: float, q: np.ndarray, qd: np.ndarray) -> Measurement:
-        """Sample the sensors now and return the measurement the controller gets this tick (the one
-        sampled ``latency`` ticks ago; at start-up the first sample is repeated)."""
-        m = self._sample(angle, rate, q, qd)
-        if self.latency == 0:
-            return m
-        if not self._queue:
-            for _ in range(self.latency):
-                self._queue.append(m)
-        self._queue.append(m)
-        return self._queue.popleft()
+        m = self.array.measure(np.array([angle]), np.array([rate]), q[None], qd[None])
+        return Measurement(float(m.imu_angle[0]), float(m.gyro[0]), m.q[0].copy(), m.qd[0].copy())

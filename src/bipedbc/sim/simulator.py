@@ -35,6 +35,22 @@ def trunk_angle_from_xmat(xmat: np.ndarray) -> float:
     return float(np.arctan2(xmat[2], xmat[8]))
 
 
+def saturate_batch(tau: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """:meth:`Simulator.saturate` for (B, 6) torques and joint velocities at once (the same expressions)."""
+    act = ROBOT.actuator
+    peak, slope = act.peak_torque, act.peak_torque / act.max_speed
+    lim = np.where(tau * qvel > 0.0, peak - np.abs(qvel) * slope, peak)
+    lim = np.where(lim > 0.0, lim, 0.0)
+    return np.where((-lim <= tau) & (tau <= lim), tau, np.where(tau > 0, lim, -lim))
+
+
+def balance_readings(raw: np.ndarray, angle: np.ndarray) -> tuple:
+    """:meth:`Simulator.balance_reading` of B simulators from their (B, 20) balance sensor rows and trunk angles:
+    feet (B, 4), roll (B, 2), dcm_x (B,), angle (B,), normal forces (B, 2) (the same expressions)."""
+    roll = np.stack((np.arctan2(raw[:, 6], raw[:, 8]), np.arctan2(raw[:, 9], raw[:, 11])), axis=1)
+    return raw[:, [0, 2, 3, 5]], roll, raw[:, 12] + DCM_TIME_CONSTANT * raw[:, 15], angle, raw[:, 18:20]
+
+
 class Simulator:
     """Advance the robot by one control period at a time with zero-order-hold torques."""
 
@@ -80,6 +96,7 @@ class Simulator:
         self._act = self.robot.actuators
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._dcm_T = DCM_TIME_CONSTANT
+        self._bal = self.robot.balance_sensors
         self.push_force_now = 0.0
 
     @property
@@ -99,8 +116,12 @@ class Simulator:
 
     def step(self, tau) -> None:
         """Apply joint torques ``tau`` (N·m, JOINT_NAMES order) for one control period."""
+        self.advance(self.saturate(tau))
+
+    def advance(self, tau) -> None:
+        """One control period with torques ``tau`` already within the actuator limits (:meth:`saturate`, or
+        :func:`saturate_batch` for many simulators at once)."""
         d, m = self.data, self.model
-        tau = self.saturate(tau)
         self.applied_torque = tau
         d.ctrl[self._act] = tau
         trunk = self.robot.trunk_body
@@ -133,7 +154,7 @@ class Simulator:
         self.tick += 1
         # MuJoCo resets the state itself on a non-finite or huge qpos/qvel/qacc and counts a warning:
         # any warning at all is treated as a failed simulation
-        if self._warnings.any():
+        if np.count_nonzero(self._warnings):
             names = [n for n, i in WARNINGS.items() if self._warnings[i]]
             text = _LAST_WARNING[0] if _LAST_WARNING else "non-finite or huge state"
             raise SimulationError(f"simulation failed at t={self.time:.4f} s: {', '.join(names)}: {text}")
@@ -174,35 +195,22 @@ class Simulator:
         return grf.copy()
 
     def normal_forces(self) -> tuple[float, float]:
-        """Normal contact force on each foot (N), read straight from the constraint solver."""
-        d = self.data
-        left = right = 0.0
-        if d.ncon:
-            con = d.contact
-            fn = d.efc_force[con.efc_address].tolist()
-            gl, gr = self._foot_geoms
-            for g1, g2, f in zip(con.geom1.tolist(), con.geom2.tolist(), fn, strict=False):
-                if g1 == gl or g2 == gl:
-                    left += f
-                elif g1 == gr or g2 == gr:
-                    right += f
-        return left, right
+        """Normal contact force on each foot (N): the feet's touch sensors, computed in the last physics step."""
+        s = self.data.sensordata[self._bal]
+        return float(s[18]), float(s[19])
 
     def balance_reading(self) -> tuple:
         """What the balance monitor needs, as plain floats: ((foot_l_x, foot_l_z, foot_r_x, foot_r_z),
-        (roll_l, roll_r), dcm_x, trunk_angle, (normal_l, normal_r))."""
+        (roll_l, roll_r), dcm_x, trunk_angle, (normal_l, normal_r)). :func:`balance_readings` is the same
+        for many simulators at once."""
+        s = self.data.sensordata[self._bal].tolist()
+        feet = (s[0], s[2], s[3], s[5])
+        roll = (math.atan2(s[6], s[8]), math.atan2(s[9], s[11]))
+        dcm_x = s[12] + self._dcm_T * s[15]
         d = self.data
-        bl, br = self._foot_bodies
-        xp = d.xpos
-        xm = d.xmat
-        feet = (float(xp[bl, 0]), float(xp[bl, 2]), float(xp[br, 0]), float(xp[br, 2]))
-        roll = (math.atan2(xm[bl, 2], xm[bl, 8]), math.atan2(xm[br, 2], xm[br, 8]))
-        mujoco.mj_subtreeVel(self.model, d)
-        trunk = self.robot.trunk_body
-        dcm_x = float(d.subtree_com[trunk, 0] + self._dcm_T * d.subtree_linvel[trunk, 0])
         angle = float(d.qpos[self.robot.base_dofs[2]]) if self.robot.base == "planar" else \
-            math.atan2(xm[trunk, 2], xm[trunk, 8])
-        return feet, roll, dcm_x, angle, self.normal_forces()
+            math.atan2(d.xmat[self.robot.trunk_body, 2], d.xmat[self.robot.trunk_body, 8])
+        return feet, roll, dcm_x, angle, (s[18], s[19])
 
     def foot_positions(self) -> np.ndarray:
         """(2, 3) foot sphere centres (world, m)."""

@@ -15,6 +15,8 @@ tick; fallbacks are counted in the episode summary (a healthy model has none).
 
 The ring buffer stores every state twice (at i and i + 100), so the window is always one contiguous
 slice: no copy of 900 numbers per tick. Inference: :class:`~bipedbc.control.bc.nets.BCNets` (ONNX Runtime).
+Built with ``batch=B`` it runs B robots in lockstep: a (B, 200, F) ring, one network call per tick for
+the (B, 100, F) windows, the guard, filters and fallback per robot.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import json
 import numpy as np
 
 from bipedbc.control.base import BalanceController
-from bipedbc.control.bc.guard import prediction_is_physical
+from bipedbc.control.bc.guard import labels_are_physical, prediction_is_physical
 from bipedbc.control.bc.model_dir import ModelDir
 from bipedbc.control.bc.nets import BCNets
 from bipedbc.control.coupling import DCMCoupling, ExternalWrenchEstimator
@@ -64,9 +66,11 @@ class BCController(BalanceController):
     """Figure 6: the two cloned networks on a window of the estimated state, equation 4, the shared joint
     torque controller."""
     name = "bc"
+    batch_state = ("ring", "_x", "fallbacks", "produced", "last_xi_ref", "last_w_ref")
 
-    def __init__(self, model_dir):
-        super().__init__()
+    def __init__(self, model_dir, batch: int | None = None):
+        super().__init__(batch=batch)
+        self.model_dir = model_dir
         model = ModelDir(model_dir).require()
         self.nets = BCNets.load(model)
         self.coupling = DCMCoupling(TELEOP)
@@ -75,25 +79,38 @@ class BCController(BalanceController):
                            if a in self.settings["filter_axes"] else 1.0 for a in "xzy"]) for k in FILTER_KEYS]
         self._filters = (LowPass(gains[0]), LowPass(gains[1]))
         self._filtering = any(np.any(g < 1.0) for g in gains)
-        self.fallback = make_frc("frc")
-        self.ring = np.zeros((2 * WINDOW, len(self.nets.feature_names)), dtype=np.float32)
+        self.fallback = make_frc("frc", batch=batch)
+        rows = () if batch is None else (batch,)
+        self.ring = np.zeros(rows + (2 * WINDOW, len(self.nets.feature_names)), dtype=np.float32)
         # the robot's own external-wrench observer, as the BFI loop runs it
-        self.felt = ExternalWrenchEstimator(TELEOP) if self.nets.felt else None
-        self._x = np.zeros(len(self.nets.feature_names), dtype=np.float32)
-        self._bound = self.nets.bind_ring(self.ring)
+        self.felt = ExternalWrenchEstimator(TELEOP, self.ops) if self.nets.felt else None
+        self._x = np.zeros(rows + (len(self.nets.feature_names),), dtype=np.float32)
+        self._bound = self.nets.bind_ring(self.ring) if batch is None else None
         self.reset()
+
+    def batched(self, n: int) -> BCController:
+        return BCController(self.model_dir, batch=n)
+
+    def keep(self, idx) -> None:
+        super().keep(idx)
+        for f in self._filters:
+            f.keep(idx)
+        self.coupling.filter.keep(idx)
+        if self.felt is not None:
+            self.felt.keep(idx)
 
     def reset(self) -> None:
         self.fallback.reset()
         self.filled = False
         self.head = 0
-        self.fallbacks = 0
+        rows = () if self.batch is None else (self.batch,)
+        self.fallbacks = 0 if self.batch is None else np.zeros(self.batch, dtype=int)
         for f in self._filters:
             f.reset()
         self.coupling.reset()
-        self.last_xi_ref = np.zeros(3)
-        self.last_w_ref = np.zeros(3)
-        self.produced = np.zeros(3)
+        self.last_xi_ref = np.zeros(rows + (3,))
+        self.last_w_ref = np.zeros(rows + (3,))
+        self.produced = np.zeros(rows + (3,))
         if self.felt is not None:
             self.felt.reset()
 
@@ -103,27 +120,31 @@ class BCController(BalanceController):
         if self.felt is None:
             return f
         x = self._x
-        x[:9] = f
-        x[9], x[10] = self.felt.update(f[2], f[5], self.produced)
+        x[..., :9] = f
+        x[..., 9], x[..., 10] = self.felt.update(f[..., 2], f[..., 5], self.produced)
         return x
 
     def _push(self, f: np.ndarray) -> np.ndarray:
+        ring = self.ring if self.batch is None else self.ring.swapaxes(0, 1)  # (200, [B,] F)
         if not self.filled:
-            self.ring[:] = f
+            ring[:] = f
             self.filled = True
         i = self.head
-        self.ring[i] = f
-        self.ring[i + WINDOW] = f
+        ring[i] = f
+        ring[i + WINDOW] = f
         self.head = (i + 1) % WINDOW
         # rows head .. head + WINDOW - 1 hold the last WINDOW states, oldest first
-        return self.ring[self.head:self.head + WINDOW]
+        return self.ring[..., self.head:self.head + WINDOW, :]
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
-        xi_ref, w_ref = self.nets(self._push(self._inputs(est)))
+        window = self._push(self._inputs(est))
+        xi_ref, w_ref = self.nets(window) if self.batch is None else self.nets.batch(window)
         return self._combine(est, xi_ref, w_ref)
 
     def _combine(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
         """The guard on the predictions, the output low-pass (if any), equation 4."""
+        if self.batch is not None:
+            return self._combine_batch(est, xi_ref, w_ref)
         ok = prediction_is_physical(xi_ref, w_ref)
         if ok and self._filtering:  # a rejected prediction never enters the filter
             xi_ref, w_ref = self._filters[0](xi_ref), self._filters[1](w_ref)
@@ -131,6 +152,20 @@ class BCController(BalanceController):
         if not (ok and np.all(np.isfinite(w))):
             self.fallbacks += 1
             w = self.fallback.wrench(est)  # plain FRC: no internal state, so computed only when needed
+        self.last_xi_ref, self.last_w_ref = xi_ref, w_ref
+        return w
+
+    def _combine_batch(self, est: StateEstimate, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
+        """:meth:`_combine` for B robots: the same rule per robot (a rejected prediction never enters the
+        filter; FRC's wrench where the prediction or W_D is not usable)."""
+        ok = labels_are_physical(xi_ref, w_ref)
+        if self._filtering:
+            xi_ref, w_ref = self._filters[0].masked(xi_ref, ok), self._filters[1].masked(w_ref, ok)
+        w = self.coupling(w_ref, xi_ref, est.features[:, 6:9])
+        bad = ~(ok & np.isfinite(w).all(axis=1))
+        if bad.any():
+            self.fallbacks += bad
+            w = np.where(bad[:, None], self.fallback.wrench(est), w)
         self.last_xi_ref, self.last_w_ref = xi_ref, w_ref
         return w
 
@@ -153,6 +188,8 @@ class BCController(BalanceController):
 
     def step(self, meas) -> np.ndarray:
         window = self.observe(meas)
+        if self.batch is not None:
+            return self.act(*self.nets.batch(window))
         if self._bound is not None:  # the same graph on the same rows, bound in place (bind_ring)
             bindings, xi, w = self._bound
             self.nets.session.run_with_iobinding(bindings[self.head])
@@ -160,8 +197,8 @@ class BCController(BalanceController):
         xi_ref, w_ref = self.nets(window)
         return self.act(xi_ref, w_ref)
 
-    def episode_stats(self) -> dict:
-        return {"bc_fallbacks": self.fallbacks}
+    def episode_stats(self, i: int | None = None) -> dict:
+        return {"bc_fallbacks": int(self.fallbacks if i is None else self.fallbacks[i])}
 
     def log_signals(self) -> dict[str, float]:
         out = {f"xi_ref_{a}": float(self.last_xi_ref[i]) for i, a in enumerate("xzy")} | \

@@ -39,6 +39,7 @@
             <inertial pos="0 0 0" mass="0.03" diaginertia="2.7e-06 2.7e-06 2.7e-06"/>
             <geom name="left_foot" class="foot" size="0.015"/>
             <site name="left_foot" size="0.004"/>
+            <site name="left_foot_zone" size="0.0225" group="5" rgba="0 0 0 0"/>
           </body>
         </body>
       </body>
@@ -57,6 +58,7 @@
             <inertial pos="0 0 0" mass="0.03" diaginertia="2.7e-06 2.7e-06 2.7e-06"/>
             <geom name="right_foot" class="foot" size="0.015"/>
             <site name="right_foot" size="0.004"/>
+            <site name="right_foot_zone" size="0.0225" group="5" rgba="0 0 0 0"/>
           </body>
         </body>
       </body>
@@ -73,6 +75,15 @@
   <sensor>
     <framequat name="imu_quat" objtype="site" objname="imu"/>
     <gyro name="imu_gyro" site="imu"/>
+    <!-- ground truth for the balance monitor, read in one slice (robot/model.py BALANCE_SENSORS) -->
+    <framepos name="left_foot_pos" objtype="xbody" objname="left_foot"/>
+    <framepos name="right_foot_pos" objtype="xbody" objname="right_foot"/>
+    <framezaxis name="left_foot_zaxis" objtype="xbody" objname="left_foot"/>
+    <framezaxis name="right_foot_zaxis" objtype="xbody" objname="right_foot"/>
+    <subtreecom name="com" body="trunk"/>
+    <subtreelinvel name="com_vel" body="trunk"/>
+    <touch name="left_foot_normal" site="left_foot_zone"/>
+    <touch name="right_foot_normal" site="right_foot_zone"/>
   </sensor>
   <keyframe>
     <key name="stance" qpos="0 0 0.432219 1 0 0 0 0.0559296 0.463604 0.927208 -0.0559296 0.463604 0.927208"/>

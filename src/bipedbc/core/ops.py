@@ -1,0 +1,85 @@
+"""The arithmetic of one robot or of a batch of robots, written once.
+
+The robot-side computations (kinematics, state estimate, FRC, the joint torque controller, equation 4)
+are sums and products of a few dozen numbers. For one robot (the real-time tick) plain Python floats are
+several times faster than NumPy; for B robots advanced in lockstep (the batched evaluation) the same
+expressions on (B,) arrays cost about as much as for one. So each computation is written once over
+"columns" - a float each, or a (B,) array each - with the few operations that differ taken from one of
+the two namespaces below. IEEE arithmetic is the same either way (and ``math.cos`` and ``np.cos`` agree
+bit for bit on this platform, a test checks), so a robot of a batch computes what it computes alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class ScalarOps:
+    """One robot: floats."""
+    batched = False
+    cos = staticmethod(math.cos)
+    sin = staticmethod(math.sin)
+    atan2 = staticmethod(math.atan2)
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return min(max(x, lo), hi)
+
+    @staticmethod
+    def maximum(a, b):
+        return b if b > a else a
+
+    @staticmethod
+    def pack(columns) -> np.ndarray:
+        """Columns -> one (n,) array."""
+        return np.array(columns)
+
+    @staticmethod
+    def columns(a: np.ndarray) -> list:
+        """One (n,) array -> its n floats."""
+        return a.tolist()
+
+
+class ArrayOps:
+    """B robots: (B,) arrays."""
+    batched = True
+    cos = staticmethod(np.cos)
+    sin = staticmethod(np.sin)
+    atan2 = staticmethod(np.arctan2)
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return np.minimum(np.maximum(x, lo), hi)
+
+    @staticmethod
+    def maximum(a, b):
+        return np.maximum(a, b)
+
+    @staticmethod
+    def pack(columns) -> np.ndarray:
+        """Columns -> one (B, n) array."""
+        return np.stack(columns, axis=-1)
+
+    @staticmethod
+    def columns(a: np.ndarray) -> list:
+        """One (B, n) array -> its n columns, each (B,)."""
+        return list(a.T)
+
+
+SCALAR = ScalarOps()
+ARRAY = ArrayOps()
+
+
+def ops_for(batch: int | None):
+    """SCALAR for one robot (``batch`` None), ARRAY for a batch."""
+    return SCALAR if batch is None else ARRAY
+
+
+def take(obj, idx, names: tuple[str, ...]) -> None:
+    """Keep rows ``idx`` of the per-robot arrays ``names`` of ``obj`` (the robots of a batch still running)."""
+    for n in names:
+        v = getattr(obj, n)
+        if v is not None:
+            setattr(obj, n, v[idx])
