@@ -27,36 +27,28 @@ from bipedbc.control.scaling import scale_factors
 from bipedbc.data.collect import collect_episode
 from bipedbc.teleop import human as human_mod
 
-
-class _Zero:
-    """An rng whose draws are all zero: the operator without this tick's noise."""
-
-    def normal(self, loc=0.0, scale=1.0, size=None):
-        return np.zeros(size) if size is not None else 0.0
-
-
 RECORD: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-_step = human_mod.SyntheticHuman.step
+_step = human_mod.SyntheticHumans.step
 
 
-def _clone(op):
-    """The operator in the same state, stepping independently (its history and its filters copied)."""
+def _clone(op, sway: bool):
+    """The operators in the same state, stepping independently (history copied), with no noise this tick (and
+    no sway if not ``sway``): their draws are zeros, so they never touch the real operators' generators."""
     c = copy.copy(op)
-    c._hist = copy.copy(op._hist)
-    for name in ("_sway", "_force_lp", "_force_lp2", "_force_fast"):
-        setattr(c, name, copy.copy(getattr(op, name)))
+    c._hist = op._hist.copy()
+    c._noise = np.zeros((len(op.seeds), op._CHUNK, 2))
+    c._i = 0
+    if not sway:
+        c._sway = np.zeros_like(op._sway)
     return c
 
 
-def _recording_step(self, feedback):
-    quiet = _clone(self)
-    quiet.rng = _Zero()
-    no_sway = _clone(quiet)
-    no_sway._sway.y = 0.0
-    a = _step(quiet, feedback).wrench
-    b = _step(no_sway, feedback).wrench
-    out = _step(self, feedback)
-    RECORD.append((out.wrench.copy(), a, b))
+def _recording_step(self, force_x, moment_y):
+    quiet, no_sway = _clone(self, True), _clone(self, False)
+    out = _step(self, force_x, moment_y)
+    a = _step(quiet, force_x, moment_y)[0]
+    b = _step(no_sway, force_x, moment_y)[0]
+    RECORD.append((out[0][0].copy(), a[0], b[0]))  # one episode at a time: operator 0
     return out
 
 
@@ -66,7 +58,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true", help="also print the floors as one JSON line")
     args = ap.parse_args()
-    human_mod.SyntheticHuman.step = _recording_step
+    human_mod.SyntheticHumans.step = _recording_step
     alpha = np.asarray(scale_factors().alpha)
     w_ref, d_white, d_all = [], [], []
     for i in range(args.episodes):

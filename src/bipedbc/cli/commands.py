@@ -18,6 +18,7 @@ from bipedbc.evaluation.results_table import write_results
 from bipedbc.evaluation.suite import SuiteConfig, evaluate
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
 from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
+from bipedbc.rollout.cluster import cluster_from
 from bipedbc.rollout.controllers import controller_names, entry
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.limit import reference_limit
@@ -122,7 +123,8 @@ def cmd_collect(args) -> int:
     if args.dagger_model is not None:
         BCController(args.dagger_model)  # a missing or mismatched model fails here, before any episode runs
     stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
-                    dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise)
+                    dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise,
+                    cluster=cluster_from(args.cluster))
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)
@@ -258,7 +260,7 @@ def cmd_evaluate(args) -> int:
     command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
         f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
     try:
-        res = evaluate(cfg, args.out, args.workers, command, batch=args.batch)
+        res = evaluate(cfg, args.out, args.workers, command, batch=args.batch, cluster=cluster_from(args.cluster))
     except KeyboardInterrupt:
         return _interrupted("evaluate", args.out / "episodes")
     for g in res["goals"]:

@@ -64,6 +64,13 @@ def _workers(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes. Default: 2")
 
 
+def _cluster(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cluster", default=None, metavar="ray|auto|ray://HOST:PORT|HOST:PORT",
+                   help="run the jobs as Ray tasks (docs/scaling.md): 'ray' starts a local Ray (or joins "
+                        "RAY_ADDRESS), 'auto' joins the cluster running here, an address joins that one. Default: "
+                        "the local process pool (--workers), or 'ray' if RAY_ADDRESS is set")
+
+
 def _episode_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="frc", choices=CONTROLLERS,
                    help="balance controller: frc (PD to the fixed upright reference), frc_i (with integral "
@@ -147,6 +154,7 @@ def _add_collect(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="dataset file (.h5); refused if it exists without --resume")
     p.add_argument("--seed", type=int, default=0, help="dataset seed (pushes, operator variation, noise). Default: 0")
     _workers(p)
+    _cluster(p)
     p.add_argument("--pushes", choices=("paper", "mixed"), default="mixed",
                    help="paper: 180 ms square waves at the CoM; mixed: squares 50-600 ms, series, ramp-and-hold, "
                         "irregular pushes at random trunk points. Default: mixed")
@@ -178,10 +186,11 @@ def _add_evaluate(sub) -> None:
     _sensing(p)
     p.add_argument("--seed", type=int, default=0, help="seed of sensors, operator and irregular pushes. Default: 0")
     _workers(p)
+    _cluster(p)
     p.add_argument("--quick", action="store_true", help="reduced suite (fewer widths and cases, same code paths)")
-    p.add_argument("--batch", type=positive_int, default=8,
-                   help="bc episodes advanced together per worker (one network call per tick for all); 1: one "
-                        "at a time. Default: 8")
+    p.add_argument("--batch", type=positive_int, default=64,
+                   help="episodes advanced together per worker (the batched engine: one controller and network "
+                        "call per tick for all of them); 1: one at a time, the same answers. Default: 64")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
 

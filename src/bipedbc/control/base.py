@@ -42,9 +42,10 @@ class BalanceController:
     def reset(self) -> None:
         """Forget internal state (integrators, buffers) before a new episode."""
 
-    def batched(self, n: int) -> BalanceController | None:
-        """A controller of the same configuration for ``n`` robots in lockstep, or None if this kind has no
-        batched form (the batched runner then steps one instance per robot)."""
+    def batch_of(self, ctls: list[BalanceController]) -> BalanceController | None:
+        """One controller for the robots of ``ctls`` (this one among them) in lockstep, computing what each of
+        them computes alone; None if they have no batched form together (the batched runner then steps each
+        instance itself)."""
         return None
 
     def keep(self, idx: np.ndarray) -> None:

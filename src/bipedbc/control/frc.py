@@ -39,8 +39,10 @@ class FRCController(BalanceController):
     def reset(self) -> None:
         self.integral = 0.0 if self.batch is None else np.zeros(self.batch)
 
-    def batched(self, n: int) -> FRCController:
-        return FRCController(self.gains, self.name, batch=n)
+    def batch_of(self, ctls: list) -> FRCController | None:
+        if not all(type(c) is FRCController and c.gains == self.gains and c.name == self.name for c in ctls):
+            return None
+        return FRCController(self.gains, self.name, batch=len(ctls))
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
         f = est.features.T  # the nine features, each a float or a (B,) column

@@ -3,7 +3,8 @@
 Episode i (seed s) is fully determined by ``s * 1000003 + i``: its push schedule, the operator's
 trial-to-trial variation and the sensor noise. Data acquisition halts at balance loss (the three
 conditions of section 2.3.1) and only the successful part is kept: the samples before the start of
-the push that led to the loss. Episodes run in a process pool and are written in index order.
+the push that led to the loss. Episodes run in lockstep batches (the batched engine), the batches in a
+process pool or on a Ray cluster, and are written in index order.
 """
 
 from __future__ import annotations
@@ -21,37 +22,61 @@ from bipedbc.core.params import ROBOT, SIM, TELEOP, human_params
 from bipedbc.data.dagger import DAggerController
 from bipedbc.data.dataset import DatasetWriter
 from bipedbc.data.schedule import episode_schedule
+from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
-from bipedbc.rollout.episode import run_episode
 from bipedbc.rollout.pool import CtrlC, run_jobs
 from bipedbc.sim.pushes import format_push
+
+BATCH = 32
+"""Demonstration episodes advanced together in one job."""
 
 
 def episode_seed(seed: int, index: int) -> int:
     return seed * 1_000_003 + index
 
 
-def collect_episode(job: tuple) -> tuple[int, dict, dict]:
-    """Run one demonstration episode; return (index, arrays, attrs).
+LOG = ("t", "push_fx", *(f"est_{f}" for f in FEATURE_NAMES), "wrench_fx", "wrench_fz", "wrench_my",
+       "xi_H_x", "xi_H_z", "xi_H_y", "W_H_x", "W_H_z", "W_H_y", "xi_ref_x", "xi_ref_z", "xi_ref_y",
+       "W_ref_x", "W_ref_z", "W_ref_y", "F_ext_est", "M_ext_est")
+"""The per-tick columns a demonstration keeps (run_batch's ``log``)."""
 
-    ``job`` = (index, seed, pushes_kind, sensing, dagger_model or None, beta, operator_noise). A
+
+def _episode_controller(s: int, dagger_model, beta: float, human):
+    if dagger_model is None:
+        return make_controller("teleop", seed=s, human=human)
+    return DAggerController(dagger_model, beta, seed=s, human=human)
+
+
+def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
+    """Run demonstration episodes in lockstep (the batched engine); return (index, arrays, attrs) for each.
+
+    ``job`` = (indices, seed, pushes_kind, sensing, dagger_model or None, beta, operator_noise). A
     teleoperated episode keeps the samples before the push that led to a loss; a DAgger episode (BC in
     the loop, the operator as shadow labeller, :mod:`bipedbc.data.dagger`) keeps every sample up to
     the loss, since the states on the way to a loss are the ones the networks must learn to answer."""
-    index, seed, pushes_kind, sensing, dagger_model, beta, operator_noise = job
+    indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise = job
     human = human_params(operator_noise)
-    s = episode_seed(seed, index)
-    pushes, duration = episode_schedule(s, pushes_kind)
-    if dagger_model is None:
-        controller = make_controller("teleop", seed=s, human=human)
-    else:
-        controller = DAggerController(dagger_model, beta, seed=s, human=human)
-    ep = run_episode(controller, pushes, duration, seed=s, sensing=sensing, record=True, stop_after_loss=0.0)
-    log = ep.log
+    seeds = [episode_seed(seed, i) for i in indices]
+    schedules = [episode_schedule(s, pushes_kind) for s in seeds]
+    ctls = [_episode_controller(s, dagger_model, beta, human) for s in seeds]
+    summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
+                          batch=len(indices), stop_after_loss=0.0, log=LOG)
+    return [_demonstration(i, s, pushes, summary, dagger_model, beta)
+            for i, s, (pushes, _), summary in zip(indices, seeds, schedules, summaries, strict=True)]
+
+
+def collect_episode(job: tuple) -> tuple[int, dict, dict]:
+    """One demonstration episode (``job`` with one index instead of a list): :func:`collect_episodes` of one."""
+    index, *rest = job
+    return collect_episodes(([index], *rest))[0]
+
+
+def _demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta: float) -> tuple[int, dict, dict]:
+    log = summary["log"]
     t = log["t"]
     kept_until = float(t[-1]) + SIM.control_period
-    if ep.summary["balance_lost"]:
-        t_loss = ep.summary["loss_time_s"]
+    if summary["balance_lost"]:
+        t_loss = summary["loss_time_s"]
         kept_until = (t_loss if dagger_model is not None
                       else max([p.start for p in pushes if p.start <= t_loss] or [0.0]))
     n = int(np.searchsorted(t, kept_until - 1e-9))
@@ -82,8 +107,8 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
         "felt_wrench": cols(["F_ext_est", "M_ext_est"]),
     }
     attrs = {
-        "seed": s, "pushes": [format_push(p) for p in pushes], "balance_lost": bool(ep.summary["balance_lost"]),
-        "loss_reason": ep.summary["loss_reason"], "loss_time_s": ep.summary["loss_time_s"],
+        "seed": s, "pushes": [format_push(p) for p in pushes], "balance_lost": bool(summary["balance_lost"]),
+        "loss_reason": summary["loss_reason"], "loss_time_s": summary["loss_time_s"],
         "kept_until_s": kept_until, "num_samples": n,
         "executor": "teleop" if dagger_model is None else f"dagger beta={beta} model={dagger_model}",
         "labels_cut_at_s": labels_cut,
@@ -106,25 +131,28 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
 
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
             workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
-            beta: float = 0.5, operator_noise: str = "literature") -> dict:
+            beta: float = 0.5, operator_noise: str = "literature", cluster: str | None = None) -> dict:
     writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise), resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
-    jobs = [(i, seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta, operator_noise)
-            for i in todo]
+    # batches of up to BATCH episodes, at least one per worker (written in index order as they arrive)
+    size = max(1, min(BATCH, -(-len(todo) // max(1, workers))))
+    jobs = [(todo[i:i + size], seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta,
+             operator_noise) for i in range(0, len(todo), size)]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
     bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
     interrupted = False
     ctrl_c = CtrlC()  # a Ctrl-C while an episode is being written waits for the write: the file stays valid
     try:
-        for index, arrays, attrs in run_jobs(collect_episode, jobs, workers, ordered=True, ctrl_c=ctrl_c):
-            with ctrl_c.deferred():
-                writer.write_episode(index, arrays, attrs)
-            stats["episodes"] += 1
-            stats["samples"] += attrs["num_samples"]
-            stats["losses"] += int(attrs["balance_lost"])
-            bar.update(1)
-            bar.set_postfix(samples=stats["samples"], losses=stats["losses"])
+        for episodes_done in run_jobs(collect_episodes, jobs, workers, ordered=True, ctrl_c=ctrl_c, cluster=cluster):
+            for index, arrays, attrs in episodes_done:
+                with ctrl_c.deferred():
+                    writer.write_episode(index, arrays, attrs)
+                stats["episodes"] += 1
+                stats["samples"] += attrs["num_samples"]
+                stats["losses"] += int(attrs["balance_lost"])
+                bar.update(1)
+                bar.set_postfix(samples=stats["samples"], losses=stats["losses"])
     except KeyboardInterrupt:
         interrupted = True
     finally:

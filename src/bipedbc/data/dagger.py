@@ -33,15 +33,32 @@ class DAggerController(BalanceController):
 
     name = "dagger"
 
-    def __init__(self, model_dir, beta: float, seed: int = 0, human: HumanParams = HUMAN):
-        super().__init__()
-
+    def __init__(self, model_dir, beta: float, seed: int = 0, human: HumanParams = HUMAN,
+                 parts: tuple[BCController, TeleopController] | None = None):
+        super().__init__(batch=None if parts is None else parts[0].batch)
         if not 0.0 <= beta <= 1.0:
             raise ConfigError(f"beta must lie in [0, 1], not {beta}")
-        self.beta = beta
-        self.bc = BCController(model_dir)
-        self.expert = TeleopController(make_operator(None, seed, human))
+        self.beta, self.model_dir, self.human = beta, model_dir, human
+        if parts is None:
+            parts = (BCController(model_dir), TeleopController(make_operator(None, seed, human)))
+        self.bc, self.expert = parts
         self.reset()
+
+    def batch_of(self, ctls: list) -> DAggerController | None:
+        """The blend for many robots: the batched cloned controller beside the batched teleoperated loop."""
+        if not all(type(c) is DAggerController and c.beta == self.beta and c.model_dir == self.model_dir
+                   for c in ctls):
+            return None
+        bc = self.bc.batch_of([c.bc for c in ctls])
+        expert = self.expert.batch_of([c.expert for c in ctls])
+        if bc is None or expert is None:
+            return None
+        return DAggerController(self.model_dir, self.beta, parts=(bc, expert))
+
+    def keep(self, idx) -> None:
+        super().keep(idx)
+        self.bc.keep(idx)
+        self.expert.keep(idx)
 
     def reset(self) -> None:
         self.bc.reset()

@@ -9,7 +9,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bipedbc.evaluation.protocol import IMPULSE_GRID, Case, build_controller, episode_duration, spec_key
-from bipedbc.evaluation.threshold import FAILURE_EVENTS, drive, failed, search_bounds, threshold_search
+from bipedbc.evaluation.threshold import (
+    FAILURE_EVENTS,
+    SUITE_SEARCH_WIDTH,
+    drive,
+    failed,
+    search_bounds,
+    threshold_search,
+)
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.cache import EpisodeCache, read_json, write_json
 from bipedbc.rollout.episode import run_episode
@@ -90,7 +97,7 @@ def _plan(case: Case) -> _Plan:
                     "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values())),
                     "bc_fallbacks_survived": int(sum(x["bc_fallbacks"] for x in runs.values() if not x["failed"]))}
 
-        return _Plan(threshold_search(*search_bounds(limit)),
+        return _Plan(threshold_search(*search_bounds(limit), width=SUITE_SEARCH_WIDTH),
                      lambda a: push.scaled(float(a)), False, finish)
     if case.kind == "impulse":
         unit = parse_push(case.push)
@@ -107,9 +114,21 @@ def _plan(case: Case) -> _Plan:
                                      for a, x in sorted(runs.items()) if not x["failed"] and "J_A" in x],
                     "episodes": len(runs)}
 
-        return _Plan(threshold_search(*search_bounds(g), slip=False),
+        return _Plan(threshold_search(*search_bounds(g), slip=False, width=SUITE_SEARCH_WIDTH),
                      lambda a: irregular_push(sign * a * IMPULSE_GRID, unit.width, unit.start, unit.seed, unit.point),
                      True, finish)
+    if case.kind == "jerk":  # one episode at the case's own amplitude
+        push = parse_push(case.push)
+
+        def one_round():
+            (r,) = yield [push.amplitude]
+            return r
+
+        def finish(r: dict, runs: dict) -> dict:
+            return {"amplitude_N": push.amplitude, "lost": r["failed"], "J_L": r.get("J_L"), "J_A": r.get("J_A"),
+                    "max_trunk_angle_deg": r["max_trunk_angle_deg"]}
+
+        return _Plan(one_round(), lambda a: push, True, finish)
     raise ValueError(case.kind)
 
 
@@ -130,21 +149,15 @@ def run_case(job: tuple[Case, str, int, str]) -> tuple[str, dict]:
         return case.key, done
     cache = out / "episodes"
     t0 = time.perf_counter()
-    if case.kind == "jerk":
-        push = parse_push(case.push)
-        r = run_push(cache, case.spec, push, sensing, seed, jerk=True)
-        result = {"amplitude_N": push.amplitude, "lost": r["failed"], "J_L": r.get("J_L"), "J_A": r.get("J_A"),
-                  "max_trunk_angle_deg": r["max_trunk_angle_deg"]}
-    else:
-        plan = _plan(case)
-        runs: dict[int, dict] = {}
+    plan = _plan(case)
+    runs: dict = {}
 
-        def run(a: int) -> dict:
-            if a not in runs:
-                runs[a] = run_push(cache, case.spec, plan.push_at(a), sensing, seed, jerk=plan.jerk)
-            return runs[a]
+    def run(a) -> dict:
+        if a not in runs:
+            runs[a] = run_push(cache, case.spec, plan.push_at(a), sensing, seed, jerk=plan.jerk)
+        return runs[a]
 
-        result = plan.finish(drive(plan.search, run), runs)
+    result = plan.finish(drive(plan.search, run), runs)
     result["wall_s"] = time.perf_counter() - t0
     _save_case(out, case, result)
     return case.key, result
@@ -152,7 +165,7 @@ def run_case(job: tuple[Case, str, int, str]) -> tuple[str, dict]:
 
 def run_group(job: tuple[list[Case], str, int, str, int]) -> list[tuple[str, dict]]:
     """Searches of one controller in lockstep: each round, every unfinished search asks for its next
-    amplitude and the round's uncached episodes run as one batch (one network call per tick for all
+    amplitudes and the round's uncached episodes run as one batch (one network call per tick for all
     of them). The same answers as :func:`run_case`: the same searches over the same episodes."""
     cases, sensing, seed, out_dir, batch = job
     out = Path(out_dir)
@@ -166,23 +179,24 @@ def run_group(job: tuple[list[Case], str, int, str, int]) -> list[tuple[str, dic
             results.append((c.key, done))
             continue
         plan = _plan(c)
-        live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitude asked for
+        live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitudes asked for
     while live:
         spec = live[0][0].spec
-        answers: dict[int, dict] = {}
+        answers: dict[tuple[int, int], dict] = {}
         for jerk in (False, True):
-            items = [it for it in live if it[1].jerk == jerk]
-            if items:
-                pushes = [it[1].push_at(it[3]) for it in items]
-                for it, o in zip(items, run_pushes_batched(cache, spec, pushes, sensing, seed, jerk, batch),
-                                 strict=True):
-                    answers[id(it)] = o
+            asks = [(id(it), a) for it in live if it[1].jerk == jerk for a in it[3]]
+            if asks:
+                by_id = {id(it): it for it in live}
+                pushes = [by_id[i][1].push_at(a) for i, a in asks]
+                answers.update(zip(asks, run_pushes_batched(cache, spec, pushes, sensing, seed, jerk, batch),
+                                   strict=True))
         still = []
         for it in live:
-            c, plan, runs, a = it
-            runs[a] = answers[id(it)]
+            c, plan, runs, asked = it
+            got = [answers[(id(it), a)] for a in asked]
+            runs.update(zip(asked, got, strict=True))
             try:
-                it[3] = plan.search.send(runs[a])
+                it[3] = plan.search.send(got)
                 still.append(it)
             except StopIteration as stop:
                 result = plan.finish(stop.value, runs)
@@ -191,5 +205,3 @@ def run_group(job: tuple[list[Case], str, int, str, int]) -> list[tuple[str, dic
                 results.append((c.key, result))
         live = still
     return results
-
-

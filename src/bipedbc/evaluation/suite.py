@@ -27,6 +27,7 @@ instant; the searches are deterministic, so the cache never changes an answer.
 from __future__ import annotations
 
 import json
+import tempfile
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -50,49 +51,94 @@ from bipedbc.evaluation.protocol import (
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.report import write_report
 from bipedbc.evaluation.searches import run_case, run_group
-from bipedbc.evaluation.threshold import RECOVERY_TIME
-from bipedbc.rollout.cache import code_key
-from bipedbc.rollout.controllers import entry
-from bipedbc.rollout.pool import run_jobs
+from bipedbc.evaluation.threshold import RECOVERY_TIME, SUITE_SEARCH_WIDTH
+from bipedbc.rollout.cache import code_key, read_json, write_json
+from bipedbc.rollout.pool import CtrlC, run_jobs
 
 
 def _run_job(job) -> list[tuple[str, dict]]:
     return run_group(job[1]) if job[0] == "group" else [run_case(job[1])]
 
 
+def _run_job_detached(job) -> tuple[list[tuple[str, dict]], dict[str, dict]]:
+    """A job on a cluster node: run in a scratch directory of its own (no shared disk), return the case results
+    and the episodes it ran (file name -> outcome) for the driver to write."""
+    kind, args = job
+    with tempfile.TemporaryDirectory(prefix="bipedbc-job-") as tmp:
+        results = _run_job((kind, (*args[:3], tmp, *args[4:])))
+        episodes = {f.name: read_json(f) for f in (Path(tmp) / "episodes").glob("*.json")}
+    return results, episodes
+
+
+DEFAULT_BATCH = 64
+"""Episodes advanced together per worker (the batched engine, rollout.batch)."""
+
+
 def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True,
-              batch: int = 8) -> dict:
-    """Run every case; returns key -> result. With ``batch`` > 1 the searches of a learned controller run in
-    lockstep groups of up to ``batch`` (one batched episode round at a time); the process pool spreads
-    groups and single cases over ``workers``. Ctrl-C stops cleanly: finished episodes and cases stay on
-    disk for the rerun."""
+              batch: int = DEFAULT_BATCH, cluster: str | None = None) -> dict:
+    """Run every case; returns key -> result. With ``batch`` > 1 the cases of one controller run in lockstep
+    groups: each round, every search of a group asks for its next amplitudes (SUITE_SEARCH_WIDTH each) and the
+    round's episodes run as batches of up to ``batch``; the process pool spreads the groups over ``workers``.
+    With ``batch`` 1 every case runs alone, episode by episode: the same answers. With ``cluster`` the jobs are
+    Ray tasks that write nothing; the driver writes their cases and episodes. Ctrl-C stops cleanly: finished
+    episodes and cases stay on disk for the rerun (on a cluster, finished cases)."""
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     jobs: list[tuple] = []
-    # lockstep groups only pay for a learned controller (one network call per tick for the group); for
-    # FRC and teleop, many simulations at once only thrash the cache (bipedbc bench: 6.6 -> 3.8 episodes/s)
-    singles = [c for c in cases if c.kind == "jerk" or batch <= 1 or not entry(c.spec["name"]).needs_model]
-    searches = [c for c in cases if c not in singles]
-    groups: dict[str, list[Case]] = {}
-    for c in sorted(searches, key=lambda c: c.key):
-        groups.setdefault(json.dumps(spec_key(c.spec), sort_keys=True), []).append(c)
-    for members in groups.values():
-        # split a controller's searches so that both workers get some, each group at most ``batch``
-        n = max(1, min(batch, -(-len(members) // max(1, workers))))
-        jobs += [("group", (members[i:i + n], cfg.sensing, cfg.seed, str(out), batch))
-                 for i in range(0, len(members), n)]
-    jobs.sort(key=lambda j: -len(j[1][0]))  # big groups first, so the pool's tail is short
-    jobs += [("case", (c, cfg.sensing, cfg.seed, str(out))) for c in singles]
+    if batch <= 1:
+        jobs = [("case", (c, cfg.sensing, cfg.seed, str(out))) for c in cases]
+    else:
+        groups: dict[str, list[Case]] = {}
+        for c in sorted(cases, key=lambda c: c.key):
+            groups.setdefault(json.dumps(spec_key(c.spec), sort_keys=True), []).append(c)
+        per_group = max(1, batch // SUITE_SEARCH_WIDTH)
+        for members in groups.values():
+            # split a controller's cases so that every worker gets some, each group filling about one batch
+            n = max(1, min(per_group, -(-len(members) // max(1, workers))))
+            jobs += [("group", (members[i:i + n], cfg.sensing, cfg.seed, str(out), batch))
+                     for i in range(0, len(members), n)]
+        jobs.sort(key=lambda j: -len(j[1][0]))  # big groups first, so the pool's tail is short
     results: dict[str, dict] = {}
-    bar = tqdm(total=len(cases), unit="case", desc="evaluate", disable=not progress)
+    if cluster is not None:  # what is already on disk is not sent out again
+        for c in cases:
+            done = read_json(out / "cases" / f"{c.key}.json")
+            if done is not None:
+                results[c.key] = done
+        jobs = _unfinished(jobs, results)
+    bar = tqdm(total=len(cases), initial=len(results), unit="case", desc="evaluate", disable=not progress)
     try:
-        for done in run_jobs(_run_job, jobs, workers):
-            for key, r in done:
-                results[key] = r
-            bar.update(len(done))
+        if cluster is None:
+            for done in run_jobs(_run_job, jobs, workers):
+                for key, r in done:
+                    results[key] = r
+                bar.update(len(done))
+        else:
+            ctrl_c = CtrlC()
+            for done, episodes in run_jobs(_run_job_detached, jobs, workers, ctrl_c=ctrl_c, cluster=cluster):
+                with ctrl_c.deferred():
+                    for name, outcome in episodes.items():
+                        if outcome is not None:
+                            write_json(out / "episodes" / name, outcome)
+                    for key, r in done:
+                        write_json(out / "cases" / f"{key}.json", r)
+                        results[key] = r
+                bar.update(len(done))
     finally:
         bar.close()
     return results
+
+
+def _unfinished(jobs: list[tuple], results: dict) -> list[tuple]:
+    """The jobs with the cases not in ``results``."""
+    out = []
+    for kind, args in jobs:
+        if kind == "group":
+            members = [c for c in args[0] if c.key not in results]
+            if members:
+                out.append((kind, (members, *args[1:])))
+        elif args[0].key not in results:
+            out.append((kind, args))
+    return out
 
 
 def config_dict(cfg: SuiteConfig) -> dict:
@@ -100,17 +146,17 @@ def config_dict(cfg: SuiteConfig) -> dict:
 
 
 def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True,
-             batch: int = 8) -> dict:
+             batch: int = DEFAULT_BATCH, cluster: str | None = None) -> dict:
     """Run the suite and write OUT/results.json, OUT/report.md and the figures."""
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     if "bc" in cfg.controllers:
         BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
     cases = build_cases(cfg)
-    results = run_cases(cases, cfg, out, workers, progress, batch)
+    results = run_cases(cases, cfg, out, workers, progress, batch, cluster)
     meta = {"command": command, "seed": cfg.seed, "sensing": cfg.sensing, "controllers": list(cfg.controllers),
             "model": cfg.model, "model_id": model_id(cfg.model) if cfg.model else None, "workers": workers,
-            "batch": batch,
+            "batch": batch, "cluster": cluster,
             **provenance(), "code_key": code_key(),
             "config": {**config_dict(cfg), "series_count": SERIES_COUNT, "series_gap_s": SERIES_GAP,
                        "push_start_s": PUSH_START, "recovery_time_s": RECOVERY_TIME,

@@ -6,6 +6,11 @@ is slow, so :func:`first_failing_amplitude` brackets the answer by doubling and 
 integer grid. It returns the same answer as the linear scan whenever the outcome is monotone in the
 amplitude (survives below, fails above); :func:`linear_scan` is the reference, and a test checks
 that both agree.
+
+With ``width`` k > 1 the search is k-ary: each round asks for k amplitudes at once (k doublings, then k
+points splitting the bracket into k + 1 parts), so a batched runner advances them together and the answer
+(the same, for a monotone outcome) takes about log(k + 1)/log 2 times fewer sequential rounds. The width is
+part of the search, not of how it is run: a serial run asks for the same amplitudes.
 """
 
 from __future__ import annotations
@@ -32,6 +37,12 @@ SEARCH_CAP_FACTOR = 4.0
 SEARCH_CAP_MARGIN = 20
 """...and gives up (no failure: threshold None) at SEARCH_CAP_FACTOR x the limit + SEARCH_CAP_MARGIN grid
 steps, far beyond what a robot with planted feet can resist."""
+
+
+SUITE_SEARCH_WIDTH = 4
+"""Amplitudes per round of the evaluation suite's searches (batched or not, the same rounds): 4-ary
+bracketing takes about half the sequential rounds of bisection and fills the batches. The single searches
+(``bipedbc threshold``, FRC tuning) bisect (width 1): run one episode at a time, fewer episodes are faster."""
 
 
 def search_bounds(limit: float) -> tuple[int, int]:
@@ -64,67 +75,89 @@ def linear_scan(fails: Callable[[int], bool], max_amp: int) -> int | None:
     return None
 
 
-def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_amp: int = 2000) -> int | None:
+def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_amp: int = 2000,
+                            width: int = 1) -> int | None:
     """Same answer as :func:`linear_scan` for a monotone outcome, in O(log) evaluations.
 
     ``fails(a)`` runs the episode at integer amplitude ``a``; each amplitude is run at most once."""
-    return drive(_bracket_bisect(bool, start, max_amp, {}), fails)
+    return drive(_bracket(bool, start, max_amp, {}, width), fails)
 
 
-def _bracket_bisect(test, start: int, top: int, outcomes: dict):
-    """Generator of the search: double from ``start`` until ``test(outcome)`` holds (or ``top`` is
-    reached: None), then bisect on the integer grid. Yields amplitudes, is sent their outcomes (kept
-    in ``outcomes``, so a second search over the same episodes asks only for new amplitudes)."""
+def _bracket(test, start: int, top: int, outcomes: dict, width: int = 1):
+    """Generator of the search: double from ``start`` until ``test(outcome)`` holds (or ``top`` is reached:
+    None), then narrow the bracket on the integer grid, ``width`` amplitudes per round. Yields a round (a list
+    of amplitudes), is sent their outcomes (a list, kept in ``outcomes``, so a second search over the same
+    episodes asks only for new amplitudes)."""
+    k = max(1, int(width))
     lo, hi = 0, max(1, min(start, top))  # lo: largest amplitude known to survive (0 always does)
-    while True:
-        if hi not in outcomes:
-            outcomes[hi] = yield hi
-        if test(outcomes[hi]):
+    while True:  # bracketing: hi, 2 hi, 4 hi, ... (k of them per round)
+        ladder = []
+        a = hi
+        while len(ladder) < k:
+            ladder.append(a)
+            if a >= top:
+                break
+            a = min(2 * a, top)
+        yield from _ask(ladder, outcomes)
+        first = next((a for a in ladder if test(outcomes[a])), None)
+        if first is not None:
+            lo = max([lo] + [a for a in ladder if a < first])
+            hi = first
             break
-        lo = hi
-        if hi >= top:
+        lo = ladder[-1]
+        if lo >= top:
             return None
-        hi = min(2 * hi, top)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if mid not in outcomes:
-            outcomes[mid] = yield mid
-        if test(outcomes[mid]):
-            hi = mid
-        else:
-            lo = mid
+        hi = min(2 * lo, top)
+    while hi - lo > 1:  # k points splitting (lo, hi) into k + 1 parts
+        n = min(k, hi - lo - 1)
+        points = sorted({lo + (i * (hi - lo)) // (n + 1) for i in range(1, n + 1)} - {lo, hi})
+        yield from _ask(points, outcomes)
+        for a in points:
+            if test(outcomes[a]):
+                hi = a
+                break
+            lo = a
     return hi
 
 
-def threshold_search(start: int = 8, max_amp: int = 2000, slip: bool = True):
+def _ask(amplitudes: list[int], outcomes: dict):
+    """Yield the amplitudes of a round not yet run; store the outcomes sent back."""
+    new = [a for a in amplitudes if a not in outcomes]
+    if new:
+        got = yield new
+        outcomes.update(zip(new, got, strict=True))
+
+
+def threshold_search(start: int = 8, max_amp: int = 2000, slip: bool = True, width: int = 1):
     """The searches of :func:`search_thresholds` as a generator, so that many of them can advance in
-    lockstep (the batched evaluation): it yields the next integer amplitude to run, is sent that
-    episode's outcome (a summary, or ``{"failed", "foot_slip"}``), and returns the thresholds. Each
-    amplitude is asked for at most once; the order of requests is :func:`first_failing_amplitude`'s."""
+    lockstep (the batched evaluation): it yields the next round of integer amplitudes to run (a list), is sent
+    those episodes' outcomes (a list of summaries, or of ``{"failed", "foot_slip"}``), and returns the
+    thresholds. Each amplitude is asked for at most once."""
     outcomes: dict[int, dict] = {}
-    contact = yield from _bracket_bisect(failed, start, max_amp, outcomes)
+    contact = yield from _bracket(failed, start, max_amp, outcomes, width)
     out = {"contact_loss": contact, "foot_slip": None}
     if slip:
         bound = contact if contact is not None else max_amp
-        out["foot_slip"] = yield from _bracket_bisect(lambda o: o["foot_slip"], max(1, min(start, bound)), bound,
-                                                      outcomes)
+        out["foot_slip"] = yield from _bracket(lambda o: o["foot_slip"], max(1, min(start, bound)), bound,
+                                               outcomes, width)
     return out
 
 
 def drive(search, run: Callable[[int], dict]):
-    """Run a :func:`threshold_search` generator to its end with ``run(a)`` -> outcome."""
+    """Run a :func:`threshold_search` generator to its end with ``run(a)`` -> outcome, amplitude by amplitude."""
     try:
-        a = next(search)
+        rnd = next(search)
         while True:
-            a = search.send(run(a))
+            rnd = search.send([run(a) for a in rnd])
     except StopIteration as stop:
         return stop.value
 
 
-def search_thresholds(run: Callable[[int], dict], start: int = 8, max_amp: int = 2000, slip: bool = True) -> dict:
+def search_thresholds(run: Callable[[int], dict], start: int = 8, max_amp: int = 2000, slip: bool = True,
+                      width: int = 1) -> dict:
     """First failing grid amplitude (contact loss or fall) and, if ``slip``, first with foot slip, from
     ``run(a)`` -> episode summary."""
-    return drive(threshold_search(start, max_amp, slip), run)
+    return drive(threshold_search(start, max_amp, slip, width), run)
 
 
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",

@@ -4,7 +4,7 @@ An evaluation runs hundreds of short, independent episodes. Run one at a time, m
 Python around the physics: sensors, estimator, controller, QP, balance checks, each a few dozen floats.
 Here B episodes advance in lockstep and each of those stages runs once per tick on (B, ...) arrays: the
 sensors (:class:`~bipedbc.sim.sensing.SensorArray`), the controller built for B robots (its
-``batched(B)`` form: estimator, FRC, equation 4, one network call, the GRF QP for all B at once), the
+``batch_of`` form: estimator, FRC, equation 4, one network call, the GRF QP for all B at once), the
 actuator limits and the balance monitors (:class:`~bipedbc.rollout.balance.BalanceMonitors`). Only the
 physics stays per robot: each episode has its own ``MjData`` (one ``MjModel`` shared) and ``mj_step``
 runs in a pool of native threads (MuJoCo releases the GIL while it steps).
@@ -26,6 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from bipedbc.core.errors import ConfigError
+from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.types import Measurement
 from bipedbc.robot.model import load_model
 from bipedbc.rollout.balance import EVENTS, BalanceMonitors
@@ -83,6 +84,7 @@ class Lockstep:
         self._bal = r.balance_sensors
         self.balance = np.empty((n, self._bal.stop - self._bal.start))  # the balance sensors' rows
         self.jerk = [np.zeros((s.n_ticks, 4)) for s in self.sims] if record_jerk else None
+        self.push_now = np.zeros(n)
         self.threads = max(1, min(threads, n))
         for i in range(n):
             self._read(i)
@@ -100,6 +102,7 @@ class Lockstep:
         for i in rows:
             sim = self.sims[i]
             sim.advance(tau[i])
+            self.push_now[i] = sim.push_force_now
             self.balance[i] = sim.data.sensordata[self._bal]
             self._read(i)
 
@@ -147,44 +150,75 @@ class Lockstep:
 
     def keep(self, idx: np.ndarray) -> None:
         self.sims = [self.sims[i] for i in idx]
-        for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance"):
+        for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance", "push_now"):
             setattr(self, name, getattr(self, name)[idx])
         self.sensors.keep(idx)
         self.monitors.keep(idx)
 
 
-def _controllers(controller, n: int, seeds: list[int], model_dir):
-    """(batched controller, None) when the controller has a batched form, else (None, n instances)."""
-    build = (lambda s: make_controller(controller, model_dir=model_dir, seed=s)) if isinstance(controller, str) \
-        else (lambda s: controller())
-    first = build(seeds[0])
-    batched = first.batched(n)
-    if batched is not None:
-        batched.reset()
-        return batched, None
-    ctls = [first] + [build(s) for s in seeds[1:]]
-    for c in ctls:
+def _controllers(controller, seeds: list[int], model_dir, given: list | None = None):
+    """(batched controller, None) when the episodes' controllers have a batched form together, else (None, one
+    instance per episode)."""
+    if given is not None:
+        ctls = given
+    elif isinstance(controller, str):
+        ctls = [make_controller(controller, model_dir=model_dir, seed=s) for s in seeds]
+    else:
+        ctls = [controller() for _ in seeds]
+    batched = ctls[0].batch_of(ctls)
+    for c in [batched] if batched is not None else ctls:
         c.reset()
-    return None, ctls
+    return (batched, None) if batched is not None else (None, ctls)
+
+
+def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
+    """(B, len(names)) of this tick's named values (see :func:`run_batch`'s ``log``), before the push column."""
+    if ctl is not None:
+        est, wrench, signals = ctl.last_estimate.features, ctl.last_wrench, ctl.log_signals()
+    else:
+        est = np.stack([c.last_estimate.features for c in ctls])
+        wrench = np.stack([c.last_wrench for c in ctls])
+        per = [c.log_signals() for c in ctls]
+        signals = {k: np.array([p[k] for p in per]) for k in per[0]}
+    n = len(est)
+    cols = []
+    for name in names:
+        if name == "t":
+            cols.append(np.full(n, t))
+        elif name == "push_fx":
+            cols.append(np.zeros(n))  # filled after the step
+        elif name.startswith("est_"):
+            cols.append(est[:, FEATURE_NAMES.index(name[4:])])
+        elif name.startswith("wrench_"):
+            cols.append(wrench[:, ("wrench_fx", "wrench_fz", "wrench_my").index(name)])
+        else:
+            cols.append(np.broadcast_to(np.asarray(signals[name], dtype=float), (n,)))
+    return np.stack(cols, axis=1)
 
 
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
               sensing: str = "realistic", model_dir=None, batch: int = 64,
               stop_after_loss: float | None = STOP_AFTER_LOSS, stop_on: tuple[str, ...] = STOP_ON,
-              record_jerk: bool = False, threads: int | None = None) -> list[dict]:
+              record_jerk: bool = False, threads: int | None = None, log: tuple[str, ...] = ()) -> list[dict]:
     """Episode summaries for ``pushes[i]`` (a list of pushes per episode) with ``seeds[i]``, run
     ``batch`` at a time, the physics on ``threads`` threads (default: :func:`default_threads`).
-    ``controller`` is a name or a zero-argument factory of one controller (its ``batched`` form runs the
-    batch). ``record_jerk`` adds ``summary["jerk"]`` (J_L, J_A from the first push's start)."""
+    ``controller`` is a name, a zero-argument factory of one controller, or a list of controllers (one per
+    episode); their ``batch_of`` form runs the batch. ``record_jerk`` adds ``summary["jerk"]`` (J_L, J_A from
+    the first push's start). ``log`` names per-tick columns to keep, as in ``timeseries.csv`` (``t``,
+    ``push_fx``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``), returned in
+    ``summary["log"]`` (name -> array)."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
+    push_col = log.index("push_fx") if "push_fx" in log else None
     for lo in range(0, len(pushes), batch):
         idx = list(range(lo, min(lo + batch, len(pushes))))
         t0 = time.perf_counter()
-        ctl, ctls = _controllers(controller, len(idx), [seeds[i] for i in idx], model_dir)
+        given = [controller[i] for i in idx] if isinstance(controller, list) else None
+        ctl, ctls = _controllers(controller, [seeds[i] for i in idx], model_dir, given)
         run = Lockstep([pushes[i] for i in idx], [durations[i] for i in idx], [seeds[i] for i in idx], sensing,
                        stop_after_loss, stop_on, record_jerk, threads)
+        logs = [np.zeros((s.n_ticks, len(log))) for s in run.sims] if log else None
         while len(run.sims):
             angle, rate, q, qd = run.truth()
             meas = run.sensors.measure(angle, rate, q, qd)
@@ -193,13 +227,24 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
             else:
                 tau = np.array([c.step(Measurement(float(meas.imu_angle[i]), float(meas.gyro[i]), meas.q[i],
                                                    meas.qd[i])) for i, c in enumerate(ctls)])
+            k = run.k
+            rows = _tick_log(ctl, ctls, log, k * run.sims[0].dt) if log else None
             run.step(tau)
+            if log:
+                if push_col is not None:
+                    rows[:, push_col] = run.push_now
+                for j, e in enumerate(run.ids):
+                    logs[e][k] = rows[j]
             ended = run.finished()
             if len(ended):
                 for i in ended:
                     stats = ctl.episode_stats(int(i)) if ctl is not None else ctls[i].episode_stats()
                     name = ctl.name if ctl is not None else ctls[i].name
-                    out[idx[run.ids[i]]] = run.summary(int(i), name, stats, 0.0)
+                    e = int(run.ids[i])
+                    s = run.summary(int(i), name, stats, 0.0)
+                    if log:
+                        s["log"] = {c: logs[e][:run.k, j] for j, c in enumerate(log)}
+                    out[idx[e]] = s
                 keep = np.setdiff1d(np.arange(len(run.sims)), ended)
                 run.keep(keep)
                 if ctl is not None:

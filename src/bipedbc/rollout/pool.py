@@ -84,11 +84,20 @@ class WorkerPool:
 
 
 def run_jobs(fn: Callable, jobs: Iterable, workers: int, ordered: bool = False,
-             ctrl_c: CtrlC | None = None) -> Iterator:
-    """``fn(job)`` for every job, on ``workers`` processes (1: in this process), yielding results as they
-    finish (``ordered``: in the jobs' order). ``fn`` must be a module-level function (it is pickled). Pass
-    ``ctrl_c`` to write results inside its :meth:`CtrlC.deferred`."""
+             ctrl_c: CtrlC | None = None, cluster: str | None = None) -> Iterator:
+    """``fn(job)`` for every job, on ``workers`` processes (1: in this process) or, with ``cluster``, as tasks
+    of a Ray cluster (:mod:`bipedbc.rollout.cluster`), yielding results as they finish (``ordered``: in the
+    jobs' order). ``fn`` must be a module-level function (it is pickled). Pass ``ctrl_c`` to write results
+    inside its :meth:`CtrlC.deferred`."""
     jobs = list(jobs)
+    if cluster is not None:
+        from bipedbc.rollout.cluster import run_on_ray  # Ray is optional and slow to import
+
+        with ctrl_c or CtrlC() as ctrl_c:
+            for r in run_on_ray(fn, jobs, cluster, ordered):
+                yield r
+                ctrl_c.check()
+        return
     with WorkerPool(workers if len(jobs) > 1 else 1) as pool, ctrl_c or CtrlC() as ctrl_c:
         for r in pool.imap(fn, jobs, ordered):
             yield r

@@ -67,14 +67,17 @@ def _survives(model: PendulumModel, force: np.ndarray, gain: float = 30.0) -> bo
     """Integrate the DCM under the force samples (one per ``model.dt``) with the reference policy."""
     w, m, b = model.omega, model.mass, model.half_support
     e = math.exp(w * model.dt)
+    u_all = force / (m * w * w)  # the force as an equivalent CoP offset
+    target_all = np.where(force != 0.0, -np.copysign(model.lean, force), 0.0)
     xi = 0.0
-    for f in force:
-        u = f / (m * w * w)  # the force as an equivalent CoP offset
-        target = -math.copysign(model.lean, f) if f != 0.0 else 0.0
+    for u, target in zip(u_all.tolist(), target_all.tolist(), strict=True):
         p = xi + u + gain * (xi - target)
-        p = min(max(p, -b), b)
+        if p > b:
+            p = b
+        elif p < -b:
+            p = -b
         xi = (xi - p + u) * e + (p - u)
-        if abs(xi) > b:
+        if xi > b or xi < -b:
             return False
     return True
 
@@ -85,9 +88,11 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
     t_end = push.end + LIMIT.horizon_after_push
     t = np.arange(0.0, t_end, model.dt) + 0.5 * model.dt
     shape = push.shape(t)
-    # only the shape after the onset matters: start the integration there (at rest, upright)
-    onset = np.argmax(shape != 0.0) if np.any(shape != 0.0) else len(shape)
-    shape = shape[onset:]
+    # only the shape after the onset matters: start the integration there (at rest, upright); and it can end at
+    # the force's last sample: with no force, the policy (CoP at xi (1 + gain), or at the support's edge on the
+    # side of xi) moves the DCM monotonically back to 0, so a DCM on the support line then stays on it
+    nonzero = np.flatnonzero(shape != 0.0)
+    shape = shape[nonzero[0]:nonzero[-1] + 1] if len(nonzero) else shape[:0]
     lo, hi = 0.0, 4.0 * model.static_lean / max(float(np.max(np.abs(shape))) if len(shape) else 1.0, 1e-9)
     while _survives(model, hi * shape):
         hi *= 2.0

@@ -27,7 +27,7 @@ from bipedbc.control.registry import register
 from bipedbc.control.scaling import scale_factors
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.params import HUMAN, ROBOT, TELEOP, TeleopParams
-from bipedbc.teleop.human import SyntheticHuman
+from bipedbc.teleop.human import SyntheticHuman, SyntheticHumans
 from bipedbc.teleop.operator import BFIFeedback, Operator, OperatorOutput, ReplayOperator
 
 TELEOP_SIGNALS = ("W_H_x", "W_H_z", "W_H_y", "xi_H_x", "xi_H_z", "xi_H_y", "xi_ref_x", "xi_ref_z", "xi_ref_y",
@@ -51,51 +51,67 @@ def make_teleop(seed: int = 0, operator: str | None = None, human=None, **_) -> 
 
 
 class TeleopController(BalanceController):
-    """The robot under teleoperation: equation 4 with an operator in the loop."""
-
+    """The robot under teleoperation: equation 4 with an operator in the loop. For a batch (``batch=B``) the
+    operator is a :class:`SyntheticHumans` of B."""
     name = "teleop"
+    batch_state = ("produced",)
 
-    def __init__(self, operator: Operator, params: TeleopParams = TELEOP):
-        super().__init__()
+    def __init__(self, operator, params: TeleopParams = TELEOP, batch: int | None = None):
+        super().__init__(batch=batch)
         self.operator = operator
         self.params = params
         sf = scale_factors(HUMAN, ROBOT)
         self.alpha, self.beta = sf.alpha, sf.beta
         self.coupling = DCMCoupling(params)
         self.K, self.gamma = self.coupling.K, self.coupling.gamma
-        self.ext = ExternalWrenchEstimator(params)
+        self.ext = ExternalWrenchEstimator(params, self.ops)
         self.reset()
+
+    def batch_of(self, ctls: list) -> TeleopController | None:
+        ops = [c.operator for c in ctls]
+        if not all(type(c) is TeleopController and c.params == self.params for c in ctls) or \
+                not all(isinstance(o, SyntheticHuman) and o.p == ops[0].p for o in ops):
+            return None  # a recorded operator: one instance per robot
+        return TeleopController(SyntheticHumans(ops[0].p, [o.seed for o in ops]), self.params, batch=len(ctls))
+
+    def keep(self, idx) -> None:
+        super().keep(idx)
+        self.coupling.filter.keep(idx)
+        self.ext.keep(idx)
+        self.operator.keep(idx)
 
     def reset(self) -> None:
         self.coupling.reset()
         self.ext.reset()
-        self.out: OperatorOutput = self.operator.reset()
-        self.produced = np.zeros(3)
+        self.produced = np.zeros(3) if self.batch is None else np.zeros((self.batch, 3))
+        if self.batch is None:
+            self.out: OperatorOutput = self.operator.reset()
+        else:
+            self.operator.reset()
         self.signals = dict.fromkeys(TELEOP_SIGNALS, 0.0)
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
         f = est.features
-        f_ext, m_ext = self.ext.update(f[2], f[5], self.produced)
-        out = self.out
-        fb = BFIFeedback(
-            force_x=f_ext / self.alpha[0],
-            moment_y=m_ext / self.alpha[2],
-        )
-        out = self.operator.step(fb)
-        self.out = out
-        w_ref = self.alpha * out.wrench
-        xi_ref = self.beta * out.dcm
-        w = self.coupling(w_ref, xi_ref, f[6:9])
+        f_ext, m_ext = self.ext.update(f[..., 2], f[..., 5], self.produced)
+        if self.batch is None:
+            out = self.operator.step(BFIFeedback(force_x=f_ext / self.alpha[0], moment_y=m_ext / self.alpha[2]))
+            self.out = out
+            w_h, xi_h, human = out.wrench, out.dcm, out.signals
+        else:
+            w_h, xi_h, human = self.operator.step(f_ext / self.alpha[0], m_ext / self.alpha[2])
+        w_ref = self.alpha * w_h
+        xi_ref = self.beta * xi_h
+        w = self.coupling(w_ref, xi_ref, f[..., 6:9])
         xi_r = self.coupling.xi_used
         s = self.signals
         for i, ax in enumerate("xzy"):
-            s[f"W_H_{ax}"] = float(out.wrench[i])
-            s[f"xi_H_{ax}"] = float(out.dcm[i])
-            s[f"xi_ref_{ax}"] = float(xi_ref[i])
-            s[f"W_ref_{ax}"] = float(w_ref[i])
-            s[f"xi_R_used_{ax}"] = float(xi_r[i])
+            s[f"W_H_{ax}"] = w_h[..., i]
+            s[f"xi_H_{ax}"] = xi_h[..., i]
+            s[f"xi_ref_{ax}"] = xi_ref[..., i]
+            s[f"W_ref_{ax}"] = w_ref[..., i]
+            s[f"xi_R_used_{ax}"] = xi_r[..., i]
         s["F_ext_est"], s["M_ext_est"] = f_ext, m_ext
-        s.update(out.signals)
+        s.update(human)
         return w
 
     def step(self, meas):

@@ -29,22 +29,25 @@ Balance behaviour, after the motor-control literature the paper cites (parameter
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
 from bipedbc.control.scaling import moment_at_com
-from bipedbc.core.filters import LowPass, lowpass_gain
+from bipedbc.core.filters import lowpass_gain
 from bipedbc.core.params import GRAVITY, HUMAN, SIM, HumanParams
 from bipedbc.teleop.operator import BFIFeedback, OperatorOutput
 
 
-class SyntheticHuman:
-    name = "human"
+class SyntheticHumans:
+    """B synthetic operators in lockstep, one seeded generator each (the trial-to-trial spread and the noise):
+    feedback force and moment (B,) in, W_H (B, 3), xi_H (B, 3) and the logged signals ((B,) each) out. Operator
+    i behaves exactly as a :class:`SyntheticHuman` with ``seeds[i]`` (the same draws, the same arithmetic)."""
 
-    def __init__(self, params: HumanParams = HUMAN, seed: int = 0):
+    _CHUNK = 4096
+
+    def __init__(self, params: HumanParams = HUMAN, seeds=(0,)):
         self.p = params
-        self.seed = seed
+        self.seeds = list(seeds)
         self.dt = SIM.control_period
         self.h = params.com_height
         self.m = params.mass
@@ -53,77 +56,136 @@ class SyntheticHuman:
         self.half = params.foot_distance / 2
         self.lean_max = self.half - params.lean_margin
         # slow sway: white noise through a first-order low-pass, scaled to sway_noise (1 sigma)
-        a = lowpass_gain(params.sway_filter_hz, self.dt)
+        self._sway_gain = lowpass_gain(params.sway_filter_hz, self.dt)
+        a = self._sway_gain
         self._sway_input = params.sway_noise / math.sqrt(a / (2 - a))
         # the felt force, smoothed twice for the lean (impacts barely count), once for the fast reflex: first-order
         # low-passes with time constants (gain dt / tau per tick)
-        self._sway = LowPass(a, initial=0.0)
-        self._force_lp = LowPass(self.dt / params.lean_time_constant, initial=0.0)
-        self._force_lp2 = LowPass(self.dt / params.lean_time_constant, initial=0.0)
-        self._force_fast = LowPass(self.dt / params.resist_time_constant, initial=0.0)
+        self._lean_gain_lp = self.dt / params.lean_time_constant
+        self._fast_gain_lp = self.dt / params.resist_time_constant
         self.reset()
 
-    def reset(self) -> OperatorOutput:
-        p = self.p
-        self.rng = np.random.default_rng(self.seed)
-        self.delay = max(0.08, float(self.rng.normal(p.delay, p.delay_spread)))
-        self.lean_gain = max(0.0, float(self.rng.normal(p.lean_gain, p.lean_gain_spread)))
-        n = max(1, int(round(self.delay / self.dt)))
-        self._n_reflex = min(n, max(1, int(round(p.reflex_delay / self.dt))))
-        self.x, self.vx, self.z, self.vz, self.th, self.om = 0.0, 0.0, self.h, 0.0, 0.0, 0.0
-        self._hist: deque[tuple[float, float, float]] = deque([(0.0, 0.0, 0.0)] * n, maxlen=n)
-        for f in (self._sway, self._force_lp, self._force_lp2, self._force_fast):
-            f.reset()
-        self.x_ref = 0.0
-        self.cop = 0.0
-        self.fx, self.fz, self.my = 0.0, self.m * GRAVITY, 0.0
-        return self._output(BFIFeedback())
+    def reset(self) -> tuple:
+        p, n = self.p, len(self.seeds)
+        self.rngs = [np.random.default_rng(s) for s in self.seeds]
+        draws = [(r.normal(p.delay, p.delay_spread), r.normal(p.lean_gain, p.lean_gain_spread)) for r in self.rngs]
+        self.delay = np.maximum(0.08, np.array([d[0] for d in draws]))
+        self.lean_gain = np.maximum(0.0, np.array([d[1] for d in draws]))
+        self._n = np.maximum(1, np.round(self.delay / self.dt).astype(int))
+        self._n_reflex = np.minimum(self._n, max(1, int(round(p.reflex_delay / self.dt))))
+        self._L = int(self._n.max()) + 1
+        self._hist = np.zeros((n, self._L, 3))  # (x, vx, felt force) of tick t at t mod L
+        self._k = 0
+        self._rows = np.arange(n)
+        z = np.zeros(n)
+        self.x, self.vx, self.z, self.vz, self.th, self.om = z, z, z + self.h, z, z, z
+        self._sway = self._force_lp = self._force_lp2 = self._force_fast = z
+        self.x_ref = self.cop = z
+        self.fx, self.fz, self.my = z, z + self.m * GRAVITY, z
+        self._noise = None
+        self._i = self._CHUNK
+        return self.output(z, z)
 
-    def _output(self, fb: BFIFeedback) -> OperatorOutput:
+    def keep(self, idx) -> None:
+        """Keep operators ``idx`` (the episodes still running)."""
+        self.seeds = [self.seeds[i] for i in idx]
+        self.rngs = [self.rngs[i] for i in idx]
+        names = ("delay", "lean_gain", "_n", "_n_reflex", "_hist", "x", "vx", "z", "vz", "th", "om", "_sway",
+                 "_force_lp", "_force_lp2", "_force_fast", "x_ref", "cop", "fx", "fz", "my", "_noise")
+        for name in names:
+            v = getattr(self, name)
+            if v is not None:
+                setattr(self, name, v[idx])
+        self._rows = np.arange(len(idx))
+
+    def output(self, force_x, moment_y) -> tuple:
+        """(W_H (B, 3), xi_H (B, 3), signals) now, with the feedback that acted (for the log)."""
         T = self.T
-        wrench = np.array([self.fx, self.fz, self.my])
-        dcm = np.array([self.x + T * self.vx, self.z + T * self.vz, self.th + T * self.om])
+        wrench = np.stack((self.fx, self.fz, self.my), axis=1)
+        dcm = np.stack((self.x + T * self.vx, self.z + T * self.vz, self.th + T * self.om), axis=1)
         signals = {"human_com_x": self.x, "human_com_z": self.z, "human_angle": self.th, "human_cop_x": self.cop,
-                   "human_x_ref": self.x_ref, "bfi_force_x": fb.force_x, "bfi_moment_y": fb.moment_y}
-        return OperatorOutput(wrench, dcm, self.vx, self.om, signals)
+                   "human_x_ref": self.x_ref, "bfi_force_x": force_x, "bfi_moment_y": moment_y}
+        return wrench, dcm, signals
 
-    def step(self, feedback: BFIFeedback) -> OperatorOutput:
+    def _draw(self) -> None:
+        """Standard normal draws for the next _CHUNK ticks of every operator (per tick: sway, then CoP noise)."""
+        self._noise = np.stack([r.standard_normal((self._CHUNK, 2)) for r in self.rngs])
+        self._i = 0
+
+    def step(self, force_x: np.ndarray, moment_y: np.ndarray) -> tuple:
         p, m, h, dt = self.p, self.m, self.h, self.dt
         g = GRAVITY
+        if self._i >= self._CHUNK:
+            self._draw()
+        noise = self._noise[:, self._i]
+        self._i += 1
         # delayed perception: own state and the force the arms apply, tau seconds ago (the felt force
         # also along the faster reflex path)
-        x_d, vx_d, f_d = self._hist[0]
-        f_reflex = self._hist[-self._n_reflex][2]
-        self._hist.append((self.x, self.vx, feedback.force_x))
+        k, L, rows = self._k, self._L, self._rows
+        old = self._hist[rows, (k - self._n) % L]
+        x_d, vx_d, f_d = old[:, 0], old[:, 1], old[:, 2]
+        f_reflex = self._hist[rows, (k - self._n_reflex) % L, 2]
+        self._hist[:, k % L] = np.stack((self.x, self.vx, force_x), axis=1)
+        self._k = k + 1
         # pre-programmed lean into a sustained perceived force (low-passed: impacts barely count)
-        force_lp = self._force_lp(f_d)
-        force_lp2 = self._force_lp2(force_lp)
-        force_fast = self._force_fast(f_reflex)
-        sway = self._sway(self.rng.normal(0.0, self._sway_input))
+        self._force_lp = force_lp = self._force_lp + self._lean_gain_lp * (f_d - self._force_lp)
+        self._force_lp2 = force_lp2 = self._force_lp2 + self._lean_gain_lp * (force_lp - self._force_lp2)
+        self._force_fast = force_fast = self._force_fast + self._fast_gain_lp * (f_reflex - self._force_fast)
+        self._sway = sway = self._sway + self._sway_gain * ((0.0 + self._sway_input * noise[:, 0]) - self._sway)
         rate = (force_lp - force_lp2) / p.lean_time_constant  # smooth d/dt of the felt force
         lean = -self.lean_gain * (force_lp + p.lean_anticipation * rate) * h / (m * g)
-        self.x_ref = min(max(lean + sway, -self.lean_max), self.lean_max)
-        xr = self.x_ref
+        self.x_ref = xr = np.minimum(np.maximum(lean + sway, -self.lean_max), self.lean_max)
         # CoP: delayed neural DCM law + instant intrinsic resistance to change + felt-force balance + noise
         xi_d = x_d + self.T * vx_d
         cop = (xi_d + p.dcm_gain * (xi_d - xr) + force_fast * h / (m * g)
                + p.intrinsic_stiffness * (self.x - x_d) + p.intrinsic_damping * (self.vx - vx_d)
-               + self.rng.normal(0.0, p.cop_noise))
-        cop = min(max(cop, -self.half), self.half)
+               + (0.0 + p.cop_noise * noise[:, 1]))
+        cop = np.minimum(np.maximum(cop, -self.half), self.half)
         fz = m * g - p.height_stiffness * (self.z - h) - p.height_damping * self.vz
-        fz = max(fz, 0.0)
+        fz = np.where(fz >= 0.0, fz, 0.0)
         # hip strategy: a moment about the CoM, realised by tilting the GRF (equation 2)
         m_hip = -p.trunk_stiffness * self.th - p.trunk_damping * self.om
         fx = (fz * (self.x - cop) - m_hip) / self.z
         lim = p.friction * fz
-        fx = min(max(fx, -lim), lim)
+        fx = np.minimum(np.maximum(fx, -lim), lim)
         my = moment_at_com(fx, fz, cop, self.x, self.z)
         # integrate (semi-implicit Euler; the body's time scales are >> 1.8 ms)
-        self.vx += dt * (fx + feedback.force_x) / m
-        self.x += dt * self.vx
-        self.vz += dt * (fz - m * g) / m
-        self.z += dt * self.vz
-        self.om += dt * (my + feedback.moment_y) / self.I
-        self.th += dt * self.om
+        self.vx = self.vx + dt * (fx + force_x) / m
+        self.x = self.x + dt * self.vx
+        self.vz = self.vz + dt * (fz - m * g) / m
+        self.z = self.z + dt * self.vz
+        self.om = self.om + dt * (my + moment_y) / self.I
+        self.th = self.th + dt * self.om
         self.cop, self.fx, self.fz, self.my = cop, fx, fz, my
-        return self._output(feedback)
+        return self.output(force_x, moment_y)
+
+
+class SyntheticHuman:
+    """One synthetic operator (a :class:`SyntheticHumans` of one) behind the :class:`Operator` interface."""
+    name = "human"
+
+    def __init__(self, params: HumanParams = HUMAN, seed: int = 0):
+        self.p = params
+        self.seed = seed
+        self.T = math.sqrt(params.com_height / GRAVITY)
+        self.all = SyntheticHumans(params, (seed,))
+
+    STATE = ("x", "vx", "z", "vz", "th", "om", "cop", "x_ref", "fx", "fz", "my", "delay", "lean_gain")
+    """The operator's state and trial parameters, read as floats (``human.x``, ``human.delay``, ...)."""
+
+    def __getattr__(self, name: str):
+        if name in SyntheticHuman.STATE:
+            return float(getattr(self.all, name)[0])
+        raise AttributeError(name)
+
+    def _one(self, out: tuple) -> OperatorOutput:
+        wrench, dcm, signals = out
+        a = self.all
+        return OperatorOutput(wrench[0], dcm[0], float(a.vx[0]), float(a.om[0]),
+                              {k: float(np.asarray(v).reshape(-1)[0]) for k, v in signals.items()})
+
+    def reset(self) -> OperatorOutput:
+        return self._one(self.all.reset())
+
+    def step(self, feedback: BFIFeedback) -> OperatorOutput:
+        return self._one(self.all.step(np.array([feedback.force_x]), np.array([feedback.moment_y])))

@@ -88,8 +88,10 @@ class BCController(BalanceController):
         self._bound = self.nets.bind_ring(self.ring) if batch is None else None
         self.reset()
 
-    def batched(self, n: int) -> BCController:
-        return BCController(self.model_dir, batch=n)
+    def batch_of(self, ctls: list) -> BCController | None:
+        if not all(type(c) is BCController and c.model_dir == self.model_dir for c in ctls):
+            return None
+        return BCController(self.model_dir, batch=len(ctls))
 
     def keep(self, idx) -> None:
         super().keep(idx)

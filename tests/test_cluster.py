@@ -1,0 +1,132 @@
+"""Studies on a real Ray cluster on loopback (a head and a second node, started with ``ray start``): the same
+results as the local pool, a killed worker's tasks retried with nothing lost or counted twice, an
+interrupted driver resumed."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow
+
+BIN = Path(sys.executable).parent
+RAY = BIN / "ray"
+ENV = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+"""The environment of the cluster's nodes and of every bipedbc run (the cluster fixture sets HOME)."""
+EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses,ramps"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    if not RAY.exists():
+        pytest.skip("Ray is not installed (pip install 'bipedbc[cluster]'; make .venv installs it)")
+    port = _free_port()
+    tmp = tmp_path_factory.mktemp("ray")
+    # Ray's token authentication, with a token of this cluster's own (HOME/.ray/auth_token) for every node and driver
+    ENV.update(HOME=str(tmp), RAY_USAGE_STATS_ENABLED="0")
+    env = dict(ENV)
+    subprocess.run([str(RAY), "get-auth-token", "--generate"], check=True, env=env, capture_output=True, timeout=120)
+    common = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--disable-usage-stats"]
+    head = [str(RAY), "start", "--head", f"--port={port}", "--include-dashboard=false",
+            f"--temp-dir={tmp}", *common]
+    subprocess.run(head, check=True, env=env, capture_output=True, timeout=180)
+    try:
+        subprocess.run([str(RAY), "start", f"--address=127.0.0.1:{port}", *common], check=True, env=env,
+                       capture_output=True, timeout=180)
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([str(RAY), "stop", "--force"], env=env, capture_output=True, timeout=120)
+
+
+def _bipedbc(*args, **kw) -> subprocess.Popen:
+    env = dict(ENV)
+    return subprocess.Popen([str(BIN / "bipedbc"), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, **kw)
+
+
+def _cases(out: Path) -> dict:
+    """Every threshold of the run (the pulses and ramps of results.json), and the case files on disk."""
+    res = json.loads((out / "results.json").read_text())
+    key = lambda r: json.dumps(r, sort_keys=True)  # noqa: E731
+    return {"pulses": sorted(res["pulses"], key=key), "ramps": sorted(res["ramps"], key=key),
+            "case_files": len(list((out / "cases").glob("*.json")))}
+
+
+@pytest.fixture(scope="module")
+def local_eval(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local") / "eval"
+    p = _bipedbc(*EVAL, "--out", str(out), "--workers", "2")
+    assert p.wait(timeout=600) == 0, p.stderr.read()
+    return _cases(out)
+
+
+def _worker_pids(task: str) -> list[int]:
+    ps = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout.splitlines()
+    return [int(line.split()[0]) for line in ps if f"ray::{task}" in line and "grep" not in line]
+
+
+def test_evaluate_on_ray_equals_local_and_survives_a_killed_worker(cluster, local_eval, tmp_path):
+    """The suite's jobs as Ray tasks over two nodes: a worker process is killed while it runs a job; the
+    task is retried, every case is written once, and the results are those of the local process pool."""
+    out = tmp_path / "ray"
+    p = _bipedbc(*EVAL, "--out", str(out), "--cluster", cluster)
+    deadline = time.time() + 300
+    killed = False
+    while time.time() < deadline and p.poll() is None and not killed:
+        pids = _worker_pids("_run_job_detached")
+        if pids:
+            time.sleep(1.0)  # in the middle of the job
+            os.kill(pids[0], signal.SIGKILL)
+            killed = True
+        time.sleep(0.2)
+    assert killed, "no Ray worker ran a job"
+    assert p.wait(timeout=600) == 0, p.stderr.read()
+    assert _cases(out) == local_eval
+    res = json.loads((out / "results.json").read_text())
+    assert res["cluster"] == cluster
+
+
+def test_an_interrupted_ray_driver_resumes_from_the_finished_cases(cluster, local_eval, tmp_path):
+    out = tmp_path / "ray"
+    p = _bipedbc(*EVAL, "--out", str(out), "--cluster", cluster)
+    deadline = time.time() + 300
+    while time.time() < deadline and p.poll() is None and not list((out / "cases").glob("*.json")):
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=120) == 130, p.stderr.read()
+    finished = {f.name for f in (out / "cases").glob("*.json")}
+    assert 0 < len(finished) < local_eval["case_files"]
+    p = _bipedbc(*EVAL, "--out", str(out), "--cluster", cluster)
+    assert p.wait(timeout=600) == 0, p.stderr.read()
+    assert _cases(out) == local_eval
+    assert finished <= {f.name for f in (out / "cases").glob("*.json")}
+
+
+def test_collect_on_ray_writes_the_local_dataset(cluster, tmp_path):
+    import h5py
+
+    outs = {}
+    for name, extra in (("local", ["--workers", "2"]), ("ray", ["--cluster", cluster])):
+        outs[name] = tmp_path / f"{name}.h5"
+        p = _bipedbc("collect", "--episodes", "4", "--seed", "3", "--out", str(outs[name]), *extra)
+        assert p.wait(timeout=600) == 0, p.stderr.read()
+    with h5py.File(outs["local"]) as a, h5py.File(outs["ray"]) as b:
+        assert sorted(a["data"]) == sorted(b["data"]) and len(a["data"]) == 4
+        for ep in a["data"]:
+            for col in a["data"][ep]:
+                assert np.array_equal(a["data"][ep][col][()], b["data"][ep][col][()]), (ep, col)
