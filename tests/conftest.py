@@ -43,3 +43,63 @@ def wait_for_progress(proc, done: int, timeout: float = 180.0) -> str:
         if counts and int(counts[-1]) >= done:
             return buf.decode(errors="replace")
     raise AssertionError(f"no progress to {done} within {timeout} s: {buf[-1000:].decode(errors='replace')}")
+
+
+@pytest.fixture(scope="session")
+def postgres_url():
+    """A real PostgreSQL server for the test session: ``initdb`` into a fresh directory, run as an unprivileged
+    user (``postgres`` when the tests run as root), listening on 127.0.0.1 only; stopped at the end. Skips,
+    saying why, where PostgreSQL is not installed (``.ci/run`` installs Debian's ``postgresql``)."""
+    import glob
+    import os
+    import shutil
+    import socket
+    import subprocess
+    import tempfile
+    import time
+
+    bindirs = sorted(glob.glob("/usr/lib/postgresql/*/bin"))
+    initdb = shutil.which("initdb") or (os.path.join(bindirs[-1], "initdb") if bindirs else None)
+    if initdb is None or not os.path.exists(initdb):
+        pytest.skip("PostgreSQL is not installed (apt-get install postgresql)")
+    bindir = os.path.dirname(os.path.realpath(initdb))
+    try:
+        import psycopg
+    except ImportError:
+        pytest.skip("psycopg is not installed (pip install 'bipedbc[cluster]')")
+    as_user: list[str] = []
+    root = tempfile.mkdtemp(prefix="bipedbc-pg-", dir="/tmp")
+    if os.geteuid() == 0:  # PostgreSQL refuses to run as root
+        import pwd
+
+        try:
+            pw = pwd.getpwnam("postgres")
+        except KeyError:
+            pytest.skip("running as root and there is no 'postgres' user to run PostgreSQL as")
+        os.chown(root, pw.pw_uid, pw.pw_gid)
+        as_user = ["runuser", "-u", "postgres", "--"]
+    data = os.path.join(root, "data")
+    subprocess.run([*as_user, os.path.join(bindir, "initdb"), "-D", data, "-U", "bipedbc", "--auth=trust",
+                    "-E", "UTF8", "--no-instructions"], check=True, capture_output=True, timeout=120)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen([*as_user, os.path.join(bindir, "postgres"), "-D", data, "-p", str(port),
+                               "-h", "127.0.0.1", "-k", root], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with psycopg.connect(f"host=127.0.0.1 port={port} user=bipedbc dbname=postgres",
+                                     autocommit=True) as conn:
+                    conn.execute("CREATE DATABASE tune")
+                break
+            except psycopg.OperationalError:
+                if time.monotonic() > deadline or server.poll() is not None:
+                    raise
+                time.sleep(0.2)
+        yield f"postgresql+psycopg://bipedbc@127.0.0.1:{port}/tune"
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
+        shutil.rmtree(root, ignore_errors=True)

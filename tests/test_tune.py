@@ -1,5 +1,5 @@
-"""Hyperparameter search: a small real search, the Pareto pick, two workers sharing one study,
-and resuming."""
+"""Hyperparameter search: a small real search, the Pareto pick, two workers sharing one study on a
+PostgreSQL server, and resuming."""
 
 from __future__ import annotations
 
@@ -29,8 +29,9 @@ def _tune(dataset, out, trials, storage=None):
 
 
 @pytest.mark.slow
-def test_two_workers_share_one_study_and_a_rerun_resumes(dataset, tmp_path):
-    storage = f"sqlite:///{tmp_path / 'shared.db'}"
+def test_two_workers_share_one_study_on_postgresql_and_a_rerun_resumes(dataset, tmp_path, postgres_url):
+    """The search across machines: two ``bipedbc tune`` processes on one study in a real PostgreSQL server."""
+    storage = postgres_url
     a = _tune(dataset, tmp_path / "a", 4, storage)
     b = _tune(dataset, tmp_path / "b", 4, storage)
     outs = [p.communicate(timeout=600) for p in (a, b)]

@@ -73,6 +73,76 @@ def physics_only(seed: int = 0, repeats: int = 3) -> dict:
             "final_qpos_error": float(np.max(np.abs(replay.qpos - d.qpos)))}
 
 
+def physics_parallel(episodes: int = 64, threads: int = 2, repeats: int = 2) -> dict:
+    """Per-episode tick time (us) of the physics alone for ``episodes`` episodes stepped together, three ways:
+    one thread (``serial``), a persistent pool of ``threads`` threads around ``mj_step`` (``thread_pool``, the
+    engine's BIPEDBC_PHYSICS_THREADS), and ``mujoco.rollout`` with ``threads`` native threads, called once per
+    control tick as a closed loop must (``rollout``). The same recorded frc inputs drive every episode."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mujoco import rollout as mj_rollout
+
+    sim = Simulator([], THROUGHPUT_EPISODE_S)
+    sensors = SensorModel("realistic", seed=0)
+    ctl = make_controller("frc")
+    ctl.reset()
+    m = sim.model
+    ticks = sim.n_ticks
+    ctrl = np.empty((ticks, m.nu))
+    for k in range(ticks):
+        q, qd = sim.joint_state()
+        angle, rate = sim.imu_truth()
+        sim.step(ctl.step(sensors.measure(angle, rate, q, qd)))
+        ctrl[k] = sim.data.ctrl
+    datas = [mujoco.MjData(m) for _ in range(episodes)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+    def fresh():
+        for d in datas:
+            sim.robot.reset(d)
+
+    def serial():
+        for k in range(ticks):
+            for d in datas:
+                d.ctrl[:] = ctrl[k]
+                mujoco.mj_step(m, d, sim.substeps)
+
+    chunks = [datas[i::threads] for i in range(threads)]
+
+    def step_chunk(ds, k):
+        for d in ds:
+            d.ctrl[:] = ctrl[k]
+            mujoco.mj_step(m, d, sim.substeps)
+
+    def pooled(pool):
+        for k in range(ticks):
+            for f in [pool.submit(step_chunk, c, k) for c in chunks]:
+                f.result()
+
+    def rolled(runner):
+        state = np.empty((episodes, mujoco.mj_stateSize(m, spec)))
+        for i, d in enumerate(datas):
+            mujoco.mj_getState(m, d, state[i], spec)
+        scratch = [mujoco.MjData(m) for _ in range(threads)]
+        for k in range(ticks):
+            out, _ = runner.rollout([m] * episodes, scratch, state, np.tile(ctrl[k], (episodes, sim.substeps, 1)))
+            state = out[:, -1]
+
+    def best(run) -> float:
+        t = np.inf
+        for _ in range(repeats):
+            fresh()
+            t0 = time.perf_counter()
+            run()
+            t = min(t, time.perf_counter() - t0)
+        return 1e6 * t / (ticks * episodes)
+
+    with ThreadPoolExecutor(threads) as pool, mj_rollout.Rollout(nthread=threads) as runner:
+        out = {"episodes": episodes, "threads": threads, "serial": best(serial),
+               "thread_pool": best(lambda: pooled(pool)), "rollout": best(lambda: rolled(runner))}
+    return out
+
+
 def _one_thread() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
@@ -135,6 +205,7 @@ def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64), workers=(1, 2)
         result["real_time_factor"][c] = r["real_time_factor"]
     phys = physics_only()
     result["physics_only"] = phys
+    result["physics_parallel_tick_us"] = physics_parallel()
     result["physics_only_episodes_per_s"] = phys["episodes_per_s"]
     one_worker: dict[str, float] = {}
     if throughput_runs:
@@ -156,6 +227,11 @@ def format_table(r: dict) -> str:
     lines = ["| controller | tick median (ms) | tick p99 (ms) | real-time factor |", "|---|---|---|---|"]
     for c, t in r["tick_ms"].items():
         lines.append(f"| {c} | {t['median']:.4f} | {t['p99']:.4f} | {r['real_time_factor'][c]:.1f}x |")
+    par = r.get("physics_parallel_tick_us")
+    if par:
+        lines += ["", f"physics of {par['episodes']} episodes stepped together, us per episode-tick: one thread "
+                      f"{par['serial']:.1f}, {par['threads']}-thread pool around mj_step {par['thread_pool']:.1f}, "
+                      f"mujoco.rollout ({par['threads']} threads, one call per tick) {par['rollout']:.1f}"]
     lines += ["", f"physics only (mj_step on recorded inputs): {r['physics_only']['tick_us']:.1f} us per tick, "
                   f"{r['physics_only_episodes_per_s']:.1f} episodes/s on one core",
               "ratio to it, best batch on one worker: "
