@@ -42,7 +42,7 @@ test-without-torch:
 		--out $(CURDIR)/runs/notorch/evaluate
 
 bench: .venv
-	$(VENV)/bin/bipedbc bench
+	$(VENV)/bin/bipedbc bench --studies --out runs/bench.json
 
 clean:
 	rm -rf $(VENV) $(NOTORCH) runs

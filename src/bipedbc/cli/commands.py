@@ -14,6 +14,7 @@ from bipedbc.control.bc.model_dir import NETS, ModelDir, net_dirs, resolve_model
 from bipedbc.core.errors import BipedbcError, ConfigError, DataError
 from bipedbc.data.collect import collect
 from bipedbc.data.dataset import info, validate
+from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import write_results
 from bipedbc.evaluation.suite import SuiteConfig, evaluate
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
@@ -273,10 +274,15 @@ def cmd_bench(args) -> int:
     model = resolve_model(args.model)
 
     BCController(model)
-    r = run_bench(model, episodes=max(2, args.episodes), throughput_runs=not args.no_throughput)
+    r = run_bench(model, episodes=max(2, args.episodes), throughput_runs=not args.no_throughput,
+                  with_studies=args.studies)
+    r = {**provenance(), "command": "bipedbc " + " ".join(sys.argv[1:]), **r}
     if not args.json:
         print(format_table(r))
     print(json.dumps(r, indent=2))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(r, indent=2) + "\n")
     return 0
 
 
@@ -295,7 +301,7 @@ def cmd_reproduce(args) -> int:
             raise ConfigError(f"--xi-ref-filters: cut-offs must be >= 0 Hz, not {args.xi_ref_filters!r}")
     try:
         r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
-                      xi_ref_filters=filters)
+                      xi_ref_filters=filters, cluster=cluster_from(args.cluster))
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     for g in r["goals"]:
@@ -312,7 +318,8 @@ def cmd_demo(args) -> int:
 
 
 def cmd_tune_frc(args) -> int:
-    run_tune_frc(args.controller, args.trials, args.out, args.storage, args.study, args.seed, args.workers)
+    run_tune_frc(args.controller, args.trials, args.out, args.storage, args.study, args.seed, args.workers,
+                 cluster_from(args.cluster))
     return 0
 
 

@@ -207,6 +207,12 @@ def _add_bench(sub) -> None:
     p.add_argument("--json", action="store_true", help="print only the JSON")
     p.add_argument("--no-throughput", action="store_true", help="only the tick times and real-time factors")
     p.add_argument("--episodes", type=positive_int, default=64, help="episodes per throughput point. Default: 64")
+    p.add_argument("--studies", action="store_true",
+                   help="also time, in the same run, the full evaluation suite of frc, frc_i, teleop and bc on the "
+                        "model (bipedbc evaluate, 2 workers) and the collection of 100 demonstrations (bipedbc "
+                        "collect, 2 workers), each from scratch in a temporary directory (about 2 minutes more)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="also write the JSON to this file (docs/results/bench.json feeds bipedbc results)")
 
 
 def _add_reproduce(sub) -> None:
@@ -224,6 +230,7 @@ def _add_reproduce(sub) -> None:
     size.add_argument("--tiny", action="store_true", help="a minutes-long smoke run of every step")
     p.add_argument("--seed", type=int, default=0, help="Default: 0")
     _workers(p)
+    _cluster(p)
     _sensing(p)
     p.add_argument("--inputs", choices=("robot", "robot+felt"), default="robot+felt",
                    help="network inputs of the main pipeline: robot+felt (the nine features plus the felt external "
@@ -346,6 +353,7 @@ def _add_tune_frc(sub) -> None:
     p.add_argument("--study", default=None, help="study name. Default: tune_<controller>")
     p.add_argument("--seed", type=int, default=0, help="sampler and sensor seed. Default: 0")
     p.add_argument("--workers", type=positive_int, default=2, help="processes evaluating the tuning pushes. Default: 2")
+    _cluster(p)
     p.add_argument("--out", type=Path, default=Path("runs/tune_frc"),
                    help="output directory. Default: runs/tune_frc")
 

@@ -39,10 +39,11 @@ SEARCH_CAP_MARGIN = 20
 steps, far beyond what a robot with planted feet can resist."""
 
 
-SUITE_SEARCH_WIDTH = 4
-"""Amplitudes per round of the evaluation suite's searches (batched or not, the same rounds): 4-ary
-bracketing takes about half the sequential rounds of bisection and fills the batches. The single searches
-(``bipedbc threshold``, FRC tuning) bisect (width 1): run one episode at a time, fewer episodes are faster."""
+SUITE_SEARCH_WIDTH = 1
+"""Amplitudes per round of the evaluation suite's searches (batched or not, the same rounds). The full suite
+has hundreds of searches, enough to fill every batch with one amplitude each, so the fewest episodes win:
+measured on 2 workers (the shipped model, all four controllers), bisection 2235 episodes in 163 s, 4-ary
+bracketing 3834 episodes in 230 s. Wider searches pay where few searches run at once."""
 
 
 def search_bounds(limit: float) -> tuple[int, int]:

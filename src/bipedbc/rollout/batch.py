@@ -31,7 +31,7 @@ from bipedbc.core.types import Measurement
 from bipedbc.robot.model import load_model
 from bipedbc.rollout.balance import EVENTS, BalanceMonitors
 from bipedbc.rollout.controllers import make_controller
-from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, episode_summary
+from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, episode_summary, run_episode
 from bipedbc.rollout.jerk import jerk_costs
 from bipedbc.sim.sensing import SensorArray
 from bipedbc.sim.simulator import Simulator, balance_readings, saturate_batch
@@ -86,14 +86,17 @@ class Lockstep:
         self.jerk = [np.zeros((s.n_ticks, 4)) for s in self.sims] if record_jerk else None
         self.push_now = np.zeros(n)
         self.threads = max(1, min(threads, n))
+        # live views of each episode's MjData arrays (reading them through the attributes costs more)
+        self._views = [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in self.sims]
         for i in range(n):
             self._read(i)
 
     def _read(self, i: int) -> None:
         """Robot i's state after its last step: what the sensors see next tick (and the jerk cost's velocities)."""
+        qpos, qvel, _ = self._views[i]
+        self.qpos[i] = qpos
+        self.qvel[i] = qvel
         sim = self.sims[i]
-        self.qpos[i] = sim.data.qpos
-        self.qvel[i] = sim.data.qvel
         if self.jerk is not None and sim.tick < sim.n_ticks:
             f = sim.true_features()
             self.jerk[self.ids[i]][sim.tick] = (sim.time, f[2], f[3], f[5])
@@ -103,7 +106,7 @@ class Lockstep:
             sim = self.sims[i]
             sim.advance(tau[i])
             self.push_now[i] = sim.push_force_now
-            self.balance[i] = sim.data.sensordata[self._bal]
+            self.balance[i] = self._views[i][2]
             self._read(i)
 
     def truth(self) -> tuple:
@@ -150,6 +153,7 @@ class Lockstep:
 
     def keep(self, idx: np.ndarray) -> None:
         self.sims = [self.sims[i] for i in idx]
+        self._views = [self._views[i] for i in idx]
         for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance", "push_now"):
             setattr(self, name, getattr(self, name)[idx])
         self.sensors.keep(idx)
@@ -169,6 +173,22 @@ def _controllers(controller, seeds: list[int], model_dir, given: list | None = N
     for c in [batched] if batched is not None else ctls:
         c.reset()
     return (batched, None) if batched is not None else (None, ctls)
+
+
+def _alone(controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on, record_jerk,
+           log) -> dict:
+    """One episode of :func:`run_batch` through :func:`~bipedbc.rollout.episode.run_episode` (``controller``: a
+    name or a built controller)."""
+    ctl = controller
+    record = record_jerk or bool(log)
+    ep = run_episode(ctl, pushes, duration, seed=seed, sensing=sensing, record=record, stop_after_loss=stop_after_loss,
+                     stop_on=stop_on, model_dir=model_dir)
+    s = ep.summary
+    if record_jerk:
+        s["jerk"] = jerk_costs(ep.log, pushes[0].start if pushes else 0.0)
+    if log:
+        s["log"] = {c: ep.log[c] for c in log}
+    return s
 
 
 def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
@@ -213,6 +233,11 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     push_col = log.index("push_fx") if "push_fx" in log else None
     for lo in range(0, len(pushes), batch):
         idx = list(range(lo, min(lo + batch, len(pushes))))
+        if len(idx) == 1:  # one episode: the one-robot path (floats; the same numbers, several times faster)
+            one = controller[lo] if isinstance(controller, list) else controller
+            out[lo] = _alone(one() if callable(one) else one, pushes[lo], durations[lo], seeds[lo], sensing,
+                             model_dir, stop_after_loss, stop_on, record_jerk, log)
+            continue
         t0 = time.perf_counter()
         given = [controller[i] for i in idx] if isinstance(controller, list) else None
         ctl, ctls = _controllers(controller, [seeds[i] for i in idx], model_dir, given)

@@ -194,7 +194,29 @@ def throughput(controller: str, model: str | None, batch: int, workers: int, epi
     return done / (time.perf_counter() - t0)
 
 
-def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64), workers=(1, 2), throughput_runs: bool = True) -> dict:
+def studies(model: str, workers: int = 2) -> dict:
+    """Wall time (s) of the full evaluation suite of every controller on ``model`` and of collecting 100
+    demonstrations, each from scratch (a fresh temporary directory: no cached episode), on ``workers``."""
+    import tempfile
+    from pathlib import Path
+
+    from bipedbc.data.collect import collect
+    from bipedbc.evaluation.protocol import SuiteConfig
+    from bipedbc.evaluation.suite import evaluate
+
+    with tempfile.TemporaryDirectory(prefix="bipedbc-bench-") as tmp:
+        t0 = time.perf_counter()
+        collect(Path(tmp) / "demos.h5", 100, seed=0, workers=workers, progress=False)
+        t1 = time.perf_counter()
+        res = evaluate(SuiteConfig(controllers=CONTROLLERS, model=model), Path(tmp) / "eval", workers,
+                       command="bipedbc bench --studies", progress=False)
+        t2 = time.perf_counter()
+    return {"collect_100_demonstrations_s": t1 - t0, "evaluation_suite_s": t2 - t1,
+            "evaluation_episodes": res["timings"]["episodes_on_disk"], "workers": workers}
+
+
+def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64), workers=(1, 2), throughput_runs: bool = True,
+              with_studies: bool = False) -> dict:
     _one_thread()
     result: dict = {"control_period_ms": 1.8, "episode_s": DURATION, "pushes": list(PUSHES), "sensing": "realistic",
                     "model": model, "cpu_count": os.cpu_count(), "tick_ms": {}, "real_time_factor": {}}
@@ -205,7 +227,8 @@ def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64), workers=(1, 2)
         result["real_time_factor"][c] = r["real_time_factor"]
     phys = physics_only()
     result["physics_only"] = phys
-    result["physics_parallel_tick_us"] = physics_parallel()
+    if throughput_runs:
+        result["physics_parallel_tick_us"] = physics_parallel()
     result["physics_only_episodes_per_s"] = phys["episodes_per_s"]
     one_worker: dict[str, float] = {}
     if throughput_runs:
@@ -220,6 +243,8 @@ def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64), workers=(1, 2)
     else:  # one timed episode of the throughput kind per controller, one at a time
         one_worker = {c: throughput(c, model, 1, 1, max(2, min(episodes, 8))) for c in CONTROLLERS}
     result["ratio_to_physics"] = {c: v / phys["episodes_per_s"] for c, v in one_worker.items()}
+    if with_studies:
+        result["studies"] = studies(model)
     return result
 
 
@@ -236,6 +261,12 @@ def format_table(r: dict) -> str:
                   f"{r['physics_only_episodes_per_s']:.1f} episodes/s on one core",
               "ratio to it, best batch on one worker: "
               + ", ".join(f"{c} {v:.2f}" for c, v in r["ratio_to_physics"].items())]
+    if "studies" in r:
+        st = r["studies"]
+        lines += ["", f"from scratch on {st['workers']} workers: 100 demonstrations collected in "
+                      f"{st['collect_100_demonstrations_s']:.1f} s; the full evaluation suite of "
+                      f"{', '.join(CONTROLLERS)} ({st['evaluation_episodes']} episodes) in "
+                      f"{st['evaluation_suite_s']:.1f} s"]
     if "episodes_per_s" in r:
         eps = r["episodes_per_s"]
         batches = sorted({int(k.split("/")[1][5:]) for k in eps})

@@ -107,7 +107,8 @@ def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
     return dest
 
 
-def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool) -> dict:
+def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool,
+                 cluster: str | None = None) -> dict:
     """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
     limit survived on ``tune_frc.TUNING_PUSHES`` (widths and a rise time the evaluation never uses), so
     the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list."""
@@ -115,7 +116,7 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
     cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m)), p) for p in TUNING_PUSHES]
                       for m in candidates}
     all_cases = [c for cs in cases_by_model.values() for c in cs]
-    results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress)
+    results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress, cluster=cluster)
     for m, cs in cases_by_model.items():
         fr = []
         for c in cs:
@@ -130,7 +131,10 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
 
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
-              xi_ref_filters: tuple[float, ...] | None = None) -> dict:
+              xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None) -> dict:
+    """The whole study. With ``cluster`` the episodes (collection, DAgger rounds, model selection, evaluation)
+    run as Ray tasks and the training on this machine; the model directories must then be readable at the
+    same path on every node (docs/scaling.md)."""
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
@@ -149,7 +153,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     data = out / "demos.h5"
     log(f"[1/5] demonstrations: {size.demos} teleoperated episodes -> {data}")
     t = time.perf_counter()
-    s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress)
+    s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress,
+                cluster=cluster)
     if s["interrupted"]:
         raise KeyboardInterrupt
     step("collect", t)
@@ -167,7 +172,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         t = time.perf_counter()
         total += episodes
         s = collect(data, total, seed=seed, sensing=sensing, workers=workers, resume=True, progress=progress,
-                    dagger_model=str(models / f"round{r - 1}"), beta=beta)
+                    dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster)
         if s["interrupted"]:
             raise KeyboardInterrupt
         _train_round(data, models / f"round{r}", size, seed, log, inputs)
@@ -176,7 +181,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
-    selection = select_model(candidates, out / "selection", sensing, seed, workers, progress)
+    selection = select_model(candidates, out / "selection", sensing, seed, workers, progress, cluster)
     final = Path(selection["chosen"])
     for c in selection["candidates"]:
         log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
@@ -190,14 +195,15 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}"))
-    res = evaluate(cfg, out / "evaluation", workers, command, progress)
+    res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster)
     plain = {"round0": models / "round0"}
     if inputs != "robot":
         plain["paper"] = models / "paper"
     res0 = {}
     for name, model in plain.items():
         cfg0 = make(controllers=("bc",), model=str(model), sensing=sensing, seed=seed, parts=("pulses", "ramps"))
-        res0[name] = evaluate(cfg0, out / f"evaluation_{name}", workers, command + f" ({name} model)", progress)
+        res0[name] = evaluate(cfg0, out / f"evaluation_{name}", workers, command + f" ({name} model)", progress,
+                              cluster=cluster)
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,

@@ -29,7 +29,7 @@ from bipedbc.control.frc import FRCController
 from bipedbc.core.params import FRC_GAINS, FRC_I_GAINS, FRCGains
 from bipedbc.evaluation.calmness import standing_torque_jitter
 from bipedbc.evaluation.threshold import failed, first_failing_amplitude, push_outcome, search_bounds
-from bipedbc.rollout.pool import WorkerPool
+from bipedbc.rollout.pool import WorkerPool, run_jobs
 from bipedbc.sim.limit import reference_limit
 from bipedbc.sim.pushes import parse_push
 
@@ -92,6 +92,19 @@ def _threshold_job(job: tuple) -> float:
     return survived / limit
 
 
+class _RayPool:
+    """The tuning pushes of a trial as Ray tasks (``--cluster``): the interface of WorkerPool that score uses."""
+
+    def __init__(self, cluster: str):
+        self.cluster = cluster
+
+    def map(self, fn, jobs) -> list:
+        return list(run_jobs(fn, jobs, 1, ordered=True, cluster=self.cluster))
+
+    def close(self) -> None:
+        pass
+
+
 def score(gains: FRCGains, name: str, pool=None, sensing: str = "realistic", seed: int = 0) -> dict:
     jobs = [(gains, name, spec, sensing, seed) for spec in TUNING_PUSHES]
     fractions = (pool or WorkerPool(1)).map(_threshold_job, jobs)
@@ -114,7 +127,8 @@ def family_from_study(feasible: list, base: FRCGains, size: int = FAMILY_SIZE) -
 
 
 def run_tune_frc(controller: str = "frc", trials: int = 120, out: Path = Path("runs/tune_frc"),
-               storage: str | None = None, study_name: str | None = None, seed: int = 0, workers: int = 2) -> dict:
+               storage: str | None = None, study_name: str | None = None, seed: int = 0, workers: int = 2,
+               cluster: str | None = None) -> dict:
     """The gain search of ``bipedbc tune-frc``: ``trials`` in all (a rerun resumes the study in ``storage``,
     default ``sqlite:///OUT/<controller>.db``); writes OUT/<controller>_best.json and _family.json."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -134,7 +148,7 @@ def run_tune_frc(controller: str = "frc", trials: int = 120, out: Path = Path("r
     remaining = max(0, trials - len(done))
     print(f"study {study.study_name} in {storage}: {len(done)} trials done, {remaining} to go "
           f"({len(TUNING_PUSHES)} tuning pushes each, jitter bound {JITTER_BOUND} N·m)")
-    pool = WorkerPool(workers)
+    pool = WorkerPool(workers) if cluster is None else _RayPool(cluster)
 
     def objective(trial) -> float:
         t0 = time.perf_counter()
