@@ -38,7 +38,7 @@ test-without-torch:
 	! $(NOTORCH)/bin/python -c "import torch" 2>/dev/null
 	cd /tmp && $(CURDIR)/$(NOTORCH)/bin/bipedbc simulate --controller bc --model pretrained \
 		--push square:amp=20,width=0.1,start=1.0 --duration 2.5 --no-figure --out $(CURDIR)/runs/notorch/simulate
-	cd /tmp && $(CURDIR)/$(NOTORCH)/bin/bipedbc evaluate --controllers frc,frc_i,bc,teleop --model pretrained --quick \
+	cd /tmp && $(CURDIR)/$(NOTORCH)/bin/bipedbc evaluate --controllers frc,frc_i,bc,teleop --model pretrained --quick --eval-seeds 0 \
 		--out $(CURDIR)/runs/notorch/evaluate
 
 bench: .venv

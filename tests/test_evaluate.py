@@ -92,6 +92,9 @@ def test_pretrained_bc_needs_no_torch_and_no_mujoco():
     (["--controllers", "frc,walker"], "unknown walker"),
     (["--controllers", "bc"], "--model"),
     (["--controllers", "frc", "--parts", "pulses,dance"], "--parts"),
+    (["--controllers", "frc", "--eval-seeds", "4-1"], "--eval-seeds"),
+    (["--controllers", "frc", "--eval-seeds", "0,x"], "--eval-seeds"),
+    (["--controllers", "frc", "--eval-seeds", "1,1"], "--eval-seeds"),
 ])
 def test_evaluate_bad_arguments_are_one_line_errors(tmp_path, argv, needle):
     r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--out", str(tmp_path), *argv],
@@ -157,7 +160,7 @@ def test_an_interrupted_evaluation_keeps_its_episodes_and_resumes(tmp_path):
 
     out = tmp_path / "ev"
     argv = [sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc", "--quick", "--parts",
-            "pulses", "--workers", "1", "--out", str(out)]
+            "pulses", "--eval-seeds", "0", "--workers", "1", "--out", str(out)]
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     wait_for_progress(p, 1)  # a whole case (a threshold search of several episodes) finished
     p.send_signal(signal.SIGINT)
@@ -187,3 +190,38 @@ def test_a_ctrl_c_swallowed_by_a_finaliser_still_stops_the_evaluation():
         assert ctrl_c.pressed
         with pytest.raises(KeyboardInterrupt):
             ctrl_c.check()
+
+
+@pytest.mark.slow
+def test_thresholds_over_evaluation_seeds_have_intervals_and_goals_have_verdicts(tmp_path):
+    """Two evaluation seeds: every threshold row carries each seed's value, the median, a 95 % interval and the
+    pooled 50 % amplitude; every goal a verdict (met, not shown, missed) with its estimate and interval."""
+    out = tmp_path / "ev"
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc,bc", "--model",
+                        "pretrained", "--quick", "--parts", "pulses", "--eval-seeds", "3,5", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "results.json").read_text())
+    assert res["evaluation_seeds"] == [3, 5]
+    for row in res["pulses"]:
+        per = row["contact_loss_per_seed_N"]
+        assert row["evaluation_seeds"] == [3, 5] and len(per) == 2
+        assert row["contact_loss_N"] == float(np.median(per))
+        lo, hi = row["contact_loss_ci95_N"]
+        assert min(per) <= lo <= row["contact_loss_N"] <= hi <= max(per)
+        assert min(per) - 3 <= row["contact_loss_p50_N"] <= max(per) + 1
+    # each seed's value is that seed's own search: the single-seed run of seed 5 gives the same threshold
+    one = tmp_path / "one"
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc", "--quick",
+                        "--parts", "pulses", "--eval-seeds", "5", "--out", str(one)], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    single = {(p["width_ms"], p["series"]): p["contact_loss_N"] for p in json.loads((one / "results.json").read_text())
+              ["pulses"]}
+    for row in res["pulses"]:
+        if row["controller"] == "frc":
+            assert row["contact_loss_per_seed_N"][1] == single[(row["width_ms"], row["series"])]
+    goal = next(g for g in res["goals"] if "square-pulse" in g["goal"])
+    assert goal["verdict"] in ("met", "not shown", "missed") and len(goal["ci"]) == 2
+    assert goal["ci"][0] <= goal["estimate"] <= goal["ci"][1]
+    assert "verdict" in (out / "report.md").read_text()

@@ -35,7 +35,7 @@ def test_simulate_bc_with_the_shipped_model_without_torch(tmp_path):
 @pytest.mark.slow
 def test_the_quick_suite_runs_without_torch(tmp_path):
     r = _cli("evaluate", "--controllers", "frc,frc_i,bc,teleop", "--model", "pretrained", "--quick",
-             "--out", str(tmp_path))
+             "--eval-seeds", "0", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((tmp_path / "results.json").read_text())
     bc = [p for p in res["pulses"] if p["controller"] == "bc"]

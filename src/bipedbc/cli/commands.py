@@ -14,6 +14,7 @@ from bipedbc.control.bc.model_dir import NETS, ModelDir, net_dirs, resolve_model
 from bipedbc.core.errors import BipedbcError, ConfigError, DataError
 from bipedbc.data.collect import collect
 from bipedbc.data.dataset import info, validate
+from bipedbc.evaluation.protocol import FULL_SEEDS, QUICK_SEEDS
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import write_results
 from bipedbc.evaluation.suite import SuiteConfig, evaluate
@@ -32,7 +33,12 @@ from bipedbc.viz.render import render_video, view_episode
 
 
 def _verdict(goal: dict) -> str:
-    return {True: "met", False: "MISSED", None: "n/a"}[goal["met"]]
+    """The goal's verdict over the evaluation seeds (and the point estimate's, with one seed)."""
+    point = {True: "met", False: "MISSED", None: "n/a"}[goal["met"]]
+    v = goal.get("verdict", "not shown")
+    ci = goal.get("ci")
+    interval = "" if ci is None else f", 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}]"
+    return f"{v.upper() if v == 'missed' else v}{interval}; point estimate {point}"
 
 
 def _interrupted(command: str, kept: Path) -> int:
@@ -255,8 +261,9 @@ def cmd_evaluate(args) -> int:
         raise ConfigError(f"--parts: choose from {', '.join(known)}")
     if "bc" in controllers and args.model is None:
         raise ConfigError("--controllers includes bc: give --model DIR (or --model pretrained)")
+    seeds = args.eval_seeds or tuple(range(args.seed, args.seed + (QUICK_SEEDS if args.quick else FULL_SEEDS)))
     kw = {"controllers": controllers, "model": resolve_model(args.model), "sensing": args.sensing,
-          "seed": args.seed, "parts": parts}
+          "seed": args.seed, "parts": parts, "evaluation_seeds": seeds}
     cfg = SuiteConfig.quick(**kw) if args.quick else SuiteConfig(**kw)
     command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
         f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"

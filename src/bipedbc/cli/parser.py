@@ -44,6 +44,26 @@ def positive_float(text: str) -> float:
     return x
 
 
+def seed_list(text: str) -> tuple[int, ...]:
+    """``0-4`` (a range, both ends included), ``0,3,7`` (a list), or one seed: distinct non-negative integers."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                lo, hi = part.split("-", 1)
+                if int(hi) < int(lo):
+                    raise ValueError
+                seeds += range(int(lo), int(hi) + 1)
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds as 0-4, 0,3,7 or 5, got {text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds) or len(seeds) > 1000:
+        raise argparse.ArgumentTypeError(f"expected distinct non-negative seeds (at most 1000), got {text!r}")
+    return tuple(seeds)
+
+
 def positive_int(text: str) -> int:
     try:
         n = int(text)
@@ -184,7 +204,13 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--model", default=None, help="bc model directory, or 'pretrained' (shipped with the package)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     _sensing(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of sensors, operator and irregular pushes. Default: 0")
+    p.add_argument("--seed", type=int, default=0, help="seed of the irregular push set (impulse cases), and the first "
+                                                        "evaluation seed by default. Default: 0")
+    p.add_argument("--eval-seeds", type=seed_list, default=None, metavar="SEEDS",
+                   help="evaluation seeds (sensor noise and bias, the synthetic operator's randomness): every case "
+                        "runs once per seed, thresholds are reported as median, 95 %% interval and pooled 50 %% "
+                        "amplitude, goals get verdicts. 0-4, 0,3,7 or one seed. Default: 5 seeds from --seed with "
+                        "--quick, 10 for the full suite")
     _workers(p)
     _cluster(p)
     p.add_argument("--quick", action="store_true", help="reduced suite (fewer widths and cases, same code paths)")

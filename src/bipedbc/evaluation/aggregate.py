@@ -4,12 +4,14 @@ rows per part, the FRC family's front, the impulse statistics (Welch's t-test) a
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy import stats
 
 from bipedbc.evaluation.goals import goals
 from bipedbc.evaluation.protocol import IMPULSE_BINS, Case
+from bipedbc.evaluation.seeds import combine
 
 SCHEMA = "bipedbc.evaluate/1"
 UNITS = {"amplitude": "N", "impulse": "N·s", "J_L": "(m/s^3)^2 summed over 1.8 ms samples",
@@ -20,27 +22,46 @@ UNITS = {"amplitude": "N", "impulse": "N·s", "J_L": "(m/s^3)^2 summed over 1.8 
 def assemble(cases: list[Case], results: dict[str, dict], cfg, meta: dict) -> dict:
     out: dict = {"schema": SCHEMA, **meta, "units": UNITS}
     by_part: dict[str, list[tuple[Case, dict]]] = {}
+    seeds_of: dict[str, dict[int, dict]] = {}
+    first_of: dict[str, Case] = {}
     for c in cases:
-        if c.key in results:
+        if c.key not in results:
+            continue
+        if c.part == "impulse":  # every (evaluation seed, set) is a set of its own
             by_part.setdefault(c.part, []).append((c, results[c.key]))
+            continue
+        one = replace(c, seed=0).key  # the case, whatever its seed
+        first_of.setdefault(one, c)
+        seeds_of.setdefault(one, {})[c.seed] = results[c.key]
+    for one, c in first_of.items():
+        by_part.setdefault(c.part, []).append((c, combine(seeds_of[one], c.kind)))
     out["pulses"] = [{"controller": c.spec["label"], "width_ms": c.meta["width_ms"], "series": c.meta["series"],
                       "push": c.push, **{k: r[k] for k in ("reference_limit_N", "contact_loss_N", "foot_slip_N",
                                                            "contact_loss_fraction", "foot_slip_fraction",
                                                            "bc_fallbacks", "episodes")},
-                      "bc_fallbacks_survived": r["bc_fallbacks_survived"]}
+                      "bc_fallbacks_survived": r["bc_fallbacks_survived"], **_spread(r)}
                      for c, r in by_part.get("pulses", [])]
     out["jerk"] = [{"controller": c.spec["label"], "amplitude_N": r["amplitude_N"], "lost": r["lost"],
-                    "J_L": r["J_L"], "J_A": r["J_A"]} for c, r in by_part.get("jerk", [])]
+                    "J_L": r["J_L"], "J_A": r["J_A"],
+                    **{k: r[k] for k in ("lost_per_seed", "J_L_per_seed", "J_A_per_seed") if k in r}}
+                   for c, r in by_part.get("jerk", [])]
     out["ramps"] = [{"controller": c.spec["label"], "rise_s": c.meta["rise_s"], "hold_s": cfg.ramp_hold_s,
                      "push": c.push, **{k: r[k] for k in ("reference_limit_N", "static_lean_N", "contact_loss_N",
                                                           "foot_slip_N", "contact_loss_fraction",
                                                           "contact_loss_static_lean_fraction", "bc_fallbacks")},
-                     "bc_fallbacks_survived": r["bc_fallbacks_survived"]}
+                     "bc_fallbacks_survived": r["bc_fallbacks_survived"], **_spread(r)}
                     for c, r in by_part.get("ramps", [])]
     out["front"] = _front(by_part.get("front", []))
     out["impulse"] = _impulse(by_part.get("impulse", []))
     out["goals"] = goals(out)
     return out
+
+
+def _spread(r: dict) -> dict:
+    """A threshold row's distribution over evaluation seeds (seeds, per-seed values, interval, pooled 50 %)."""
+    keys = ("evaluation_seeds", "contact_loss_per_seed_N", "foot_slip_per_seed_N", "contact_loss_ci95_N",
+            "contact_loss_p50_N")
+    return {k: r[k] for k in keys if k in r}
 
 
 def _front(items) -> dict:
@@ -83,16 +104,17 @@ def _impulse(items) -> dict:
     samples: dict[str, list[dict]] = {}
     for c, r in items:
         label = c.spec["label"]
-        per_case.append({"controller": label, "set": c.meta["set"], "case": c.meta["case"], "push": c.push,
+        per_case.append({"controller": label, "set": c.meta["set"], "case": c.meta["case"], "seed": c.seed,
+                         "push": c.push,
                          "sign": c.meta["sign"], "reference_limit_Ns": r["reference_limit_Ns"],
                          "contact_loss_Ns": r["contact_loss_Ns"], "contact_loss_fraction": r["contact_loss_fraction"]})
         v = r["contact_loss_Ns"] if r["contact_loss_Ns"] is not None else math.inf
-        sets.setdefault(label, {}).setdefault(c.meta["set"], []).append(v)
+        sets.setdefault(label, {}).setdefault((c.seed, c.meta["set"]), []).append(v)
         samples.setdefault(label, []).extend(r["jerk_samples"])
     per_ctl = {}
     for label, s in sets.items():
         th = [min(v) for _, v in sorted(s.items())]
-        per_ctl[label] = {"set_thresholds_Ns": th, "mean_Ns": float(np.mean(th)),
+        per_ctl[label] = {"set_thresholds_Ns": th, "sets": [list(k) for k in sorted(s)], "mean_Ns": float(np.mean(th)),
                           "std_Ns": float(np.std(th, ddof=1)) if len(th) > 1 else 0.0}
     labels = sorted(per_ctl)
     tests = [{"a": a, "b": b, **welch(per_ctl[a]["set_thresholds_Ns"], per_ctl[b]["set_thresholds_Ns"])}

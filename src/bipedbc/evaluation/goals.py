@@ -1,12 +1,21 @@
 """The goals of the cloned controller, checked against an evaluation's numbers. What each goal asks (its
 baseline controller, tolerance or ratio) is data, in ``goals.json``; here is only how each kind of goal
-reads the results. A goal is met (True), missed (False), or not measurable with the chosen controllers
-(None), and says why in its detail."""
+reads the results.
+
+Each goal gets ``met`` (the point estimate - the median thresholds - clears the bar: True, False, or None
+when the chosen controllers cannot measure it) and, over the evaluation seeds, a ``verdict``: ``met`` (the
+95 % interval of the paired per-seed quantity clears the bar in every cell of the goal), ``missed`` (it falls
+short in some cell), ``not shown`` (it straddles the bar, or there is only one seed and so no interval),
+with ``estimate`` and ``ci`` of the worst cell (:mod:`bipedbc.evaluation.seeds`)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+import numpy as np
+
+from bipedbc.evaluation.seeds import combine_verdicts, interval, verdict
 
 GOALS_FILE = Path(__file__).with_name("goals.json")
 
@@ -28,75 +37,149 @@ def find_row(rows, **kw):
     return None
 
 
+def per_seed(row: dict, key: str = "contact_loss_N") -> dict:
+    """Seed -> value of a threshold row (one entry when the evaluation ran one seed)."""
+    per = row.get(key.replace("_N", "_per_seed_N"))
+    if per is None:
+        return {0: row[key]}
+    return dict(zip(row["evaluation_seeds"], per, strict=True))
+
+
+def paired(a: dict, b: dict, fn) -> list[float]:
+    """fn(a_s, b_s) over the seeds both have a value for (None: no failure up to the cap, left out)."""
+    return [fn(a[s], b[s]) for s in a if s in b and a[s] is not None and b[s] is not None]
+
+
+class Cells:
+    """The cells of one goal (widths, rises, amplitudes...): each a paired per-seed quantity against a bar; the
+    goal's estimate and interval are its worst cell's (the one whose interval reaches deepest past the bar)."""
+
+    def __init__(self, bar: float, at_least: bool = True):
+        self.bar, self.at_least, self.items = bar, at_least, []
+
+    def add(self, values: list[float]) -> None:
+        if values:
+            ci = interval(values)
+            self.items.append((float(np.mean(values)), ci, verdict(ci, self.bar, self.at_least)))
+
+    def summary(self) -> dict:
+        if not self.items:
+            return {"estimate": None, "ci": None, "verdict": "not shown"}
+
+        def depth(item):  # how far the interval (or the estimate, with none) reaches past the bar
+            est, ci, _ = item
+            edge = (ci[0] if self.at_least else ci[1]) if ci else est
+            return edge - self.bar if self.at_least else self.bar - edge
+
+        est, ci, _ = min(self.items, key=depth)
+        return {"estimate": est, "ci": None if ci is None else list(ci),
+                "verdict": combine_verdicts([v for _, _, v in self.items])}
+
+
 def _no_fallback(res, g) -> tuple[bool | None, str]:
     rows = [r for r in res["pulses"] + res["ramps"] if r["controller"] == "bc"]
     fb = sum(int(r.get("bc_fallbacks") or 0) for r in rows)
     surv = sum(int(r["bc_fallbacks_survived"]) for r in rows)
     where = "" if fb == 0 else f" ({surv} of them in episodes the robot survived, {fb - surv} in episodes it lost)"
-    return fb <= g["max_fallback_ticks"], f"{fb} fallback ticks over the pulse and ramp searches{where}"
+    ok = fb <= g["max_fallback_ticks"]
+    return ok, f"{fb} fallback ticks over the pulse and ramp searches{where}", \
+        {"estimate": float(fb), "ci": [float(fb), float(fb)], "verdict": "met" if ok else "missed"}
 
 
 def _pulses(res, g):
     worst, lines = None, []
+    cells = Cells(-g["tolerance_N"])
     for r in res["pulses"]:
         if r["controller"] != "bc":
             continue
         f = find_row(res["pulses"], controller=g["baseline"], width_ms=r["width_ms"], series=r["series"])
+        if f:
+            cells.add(paired(per_seed(r), per_seed(f), lambda a, b: a - b))
         if f and r["contact_loss_N"] is not None and f["contact_loss_N"] is not None:
             d = r["contact_loss_N"] - f["contact_loss_N"]
             worst = d if worst is None else min(worst, d)
             lines.append(f"{r['width_ms']} ms{' series' if r['series'] else ''}: bc {r['contact_loss_N']} N "
                          f"({r['contact_loss_fraction']:.2f}), {g['baseline']} {f['contact_loss_N']} N "
                          f"({f['contact_loss_fraction']:.2f})")
-    return (None if worst is None else worst >= -g["tolerance_N"]), "; ".join(lines)
+    return (None if worst is None else worst >= -g["tolerance_N"]), "; ".join(lines), cells.summary()
+
+
+def _ratio(a, b):
+    return survived(a) / max(survived(b), 1)
 
 
 def _ramps(res, g):
     lines, ok = [], []
+    cells = Cells(g["ratio"])
     for r in res["ramps"]:
         if r["controller"] != "bc" or r["rise_s"] not in g["rises_s"]:
             continue
         f = find_row(res["ramps"], controller=g["baseline"], rise_s=r["rise_s"])
+        if f:
+            cells.add(paired(per_seed(r), per_seed(f), _ratio))
         if f and r["contact_loss_N"] and f["contact_loss_N"]:
             ratio = survived(r["contact_loss_N"]) / max(survived(f["contact_loss_N"]), 1)
             ok.append(ratio >= g["ratio"])
             lines.append(f"{r['rise_s']:g} s rise: bc holds {survived(r['contact_loss_N'])} N, {g['baseline']} "
                          f"{survived(f['contact_loss_N'])} N ({ratio:.2f}x)")
-    return (all(ok) if ok else None), "; ".join(lines)
+    return (all(ok) if ok else None), "; ".join(lines), cells.summary()
+
+
+def _jerk_per_seed(row: dict, key: str) -> dict:
+    if f"{key}_per_seed" not in row:
+        return {0: None if row["lost"] else row[key]}
+    return {i: (None if lost else v) for i, (v, lost) in enumerate(zip(row[f"{key}_per_seed"], row["lost_per_seed"],
+                                                                       strict=True))}
 
 
 def _jerk(res, g):
     lines, ok_a, ok_l = [], [], []
+    angular, linear = Cells(1.0, at_least=False), Cells(g["linear_ratio"], at_least=False)
     for r in res["jerk"]:
-        if r["controller"] != "bc" or r["lost"]:
+        if r["controller"] != "bc":
             continue
         f = find_row(res["jerk"], controller=g["baseline"], amplitude_N=r["amplitude_N"])
+        if f:
+            angular.add(paired(_jerk_per_seed(r, "J_A"), _jerk_per_seed(f, "J_A"), lambda a, b: a / max(b, 1e-12)))
+            linear.add(paired(_jerk_per_seed(r, "J_L"), _jerk_per_seed(f, "J_L"), lambda a, b: a / max(b, 1e-12)))
+        if r["lost"]:
+            continue
         if f and not f["lost"]:
             ok_a.append(r["J_A"] < f["J_A"])
             ok_l.append(r["J_L"] <= g["linear_ratio"] * f["J_L"])
             lines.append(f"{r['amplitude_N']:g} N: J_A bc/{g['baseline']} {r['J_A'] / max(f['J_A'], 1e-12):.2f}, "
                          f"J_L bc/{g['baseline']} {r['J_L'] / max(f['J_L'], 1e-12):.2f}")
-    return ((all(ok_a) and all(ok_l)) if ok_a else None), "; ".join(lines)
+    a, lin = angular.summary(), linear.summary()
+    a["verdict"] = combine_verdicts([a["verdict"], lin["verdict"]])
+    return ((all(ok_a) and all(ok_l)) if ok_a else None), "; ".join(lines), a
 
 
 def _front(res, g):
-    return (res["front"]["on_or_beyond_front"].get("bc"),
-            f"front of {len(res['front']['family_front'])} family members at {res['front']['amplitude_N']} N")
+    on = res["front"]["on_or_beyond_front"].get("bc")
+    return (on, f"front of {len(res['front']['family_front'])} family members at {res['front']['amplitude_N']} N "
+                "(drawn from the seeds' median thresholds and jerk costs: no interval)",
+            {"estimate": None if on is None else float(on), "ci": None, "verdict": "not shown"})
 
 
 def _impulse(res, g):
     imp, b = res["impulse"]["per_controller"], g["baseline"]
     if "bc" not in imp or b not in imp:
-        return None, f"needs bc and {b}"
+        return None, f"needs bc and {b}", {"estimate": None, "ci": None, "verdict": "not shown"}
     t = next((x for x in res["impulse"]["welch"] if {x["a"], x["b"]} == {"bc", b}), {})
+    mine = dict(zip(map(tuple, imp["bc"]["sets"]), imp["bc"]["set_thresholds_Ns"], strict=True))
+    theirs = dict(zip(map(tuple, imp[b]["sets"]), imp[b]["set_thresholds_Ns"], strict=True))
+    cells = Cells(0.0)
+    cells.add([mine[k] - theirs[k] for k in mine if k in theirs and np.isfinite(mine[k]) and np.isfinite(theirs[k])])
     return (imp["bc"]["mean_Ns"] >= imp[b]["mean_Ns"],
             f"bc {imp['bc']['mean_Ns']:.2f} ± {imp['bc']['std_Ns']:.2f} N·s, {b} "
             f"{imp[b]['mean_Ns']:.2f} ± {imp[b]['std_Ns']:.2f} N·s, Welch p = "
-            f"{t.get('p') if t.get('p') is None else round(t['p'], 4)}")
+            f"{t.get('p') if t.get('p') is None else round(t['p'], 4)}; paired by push set and seed",
+            cells.summary())
 
 
 def _teacher(res, g):
     lines, ok, teacher, need = [], [], g["teacher"], g["ratio"]
+    cells = Cells(need)
     imp = res["impulse"]["per_controller"]
     for part in ("pulses", "ramps"):
         for r in res[part]:
@@ -104,6 +187,8 @@ def _teacher(res, g):
                 continue
             key = ({"width_ms": r["width_ms"], "series": r["series"]} if part == "pulses" else {"rise_s": r["rise_s"]})
             t = find_row(res[part], controller=teacher, **key)
+            if t:
+                cells.add(paired(per_seed(r), per_seed(t), _ratio))
             if t and t["contact_loss_N"]:
                 ratio = survived(r["contact_loss_N"]) / max(survived(t["contact_loss_N"]), 1)
                 ok.append(ratio >= need)
@@ -115,7 +200,7 @@ def _teacher(res, g):
         if ratio < need:
             lines.append(f"impulse: {ratio:.2f}")
     detail = f"all cases >= {need:g}" if not lines else f"below {need:g}: " + "; ".join(lines)
-    return (all(ok) if ok else None), detail
+    return (all(ok) if ok else None), detail, cells.summary()
 
 
 CHECKS = {"no_fallback": _no_fallback, "pulses": _pulses, "ramps": _ramps, "jerk": _jerk, "front": _front,
@@ -124,17 +209,20 @@ CHECKS = {"no_fallback": _no_fallback, "pulses": _pulses, "ramps": _ramps, "jerk
 
 
 def goals(res: dict, spec: list[dict] | None = None) -> list[dict]:
-    """Every goal of ``spec`` (default: goals.json) checked against ``res``: ``goal``, ``met``, ``detail``."""
+    """Every goal of ``spec`` (default: goals.json) checked against ``res``: ``goal``, ``met``, ``verdict``,
+    ``estimate``, ``ci``, ``detail``."""
     ctls = {r["controller"] for r in res["pulses"]} | {r["controller"] for r in res["ramps"]}
     if not {"bc", "frc"} <= ctls:
-        return [{"goal": "goals compare bc with frc, frc_i and teleop", "met": None,
-                 "detail": "not all of these controllers were evaluated"}]
+        return [{"goal": "goals compare bc with frc, frc_i and teleop", "met": None, "verdict": "not shown",
+                 "estimate": None, "ci": None, "detail": "not all of these controllers were evaluated"}]
     out = []
     for g in spec or load_goals():
         if g["id"] == "teacher" and g["teacher"] not in ctls:
             continue
         if g["id"] == "impulse" and not {"bc", g["baseline"]} <= set(res["impulse"]["per_controller"]):
             continue
-        met, detail = CHECKS[g["id"]](res, g)
-        out.append({"goal": g["goal"].format(**g), "met": met, "detail": detail})
+        met, detail, stat = CHECKS[g["id"]](res, g)
+        if met is None:
+            stat = {**stat, "verdict": "not shown"}
+        out.append({"goal": g["goal"].format(**g), "met": met, **stat, "detail": detail})
     return out

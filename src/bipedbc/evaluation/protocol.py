@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,11 @@ IMPULSE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 """Impulse ranges (N·s) over which figure 15's jerk costs are averaged."""
 
 
+QUICK_SEEDS = 5
+FULL_SEEDS = 10
+"""Evaluation seeds ``bipedbc evaluate`` uses by default for the quick and the full suite."""
+
+
 @dataclass
 class SuiteConfig:
     controllers: tuple[str, ...] = ("frc", "frc_i", "bc", "teleop")
@@ -54,6 +59,14 @@ class SuiteConfig:
     impulse_sets: int = 10
     impulse_cases: int = 5
     parts: tuple[str, ...] = ("pulses", "jerk", "ramps", "front", "impulse")
+    evaluation_seeds: tuple[int, ...] = ()
+    """Every case is measured once per evaluation seed (sensor noise and bias, the operator's randomness);
+    empty: the one seed ``seed``. ``seed`` also draws the irregular push set (impulse cases), a separate
+    source of variation."""
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return tuple(self.evaluation_seeds) or (self.seed,)
 
     @staticmethod
     def quick(**kw) -> SuiteConfig:
@@ -111,11 +124,13 @@ class Case:
     spec: dict
     push: str  # spec string (unit amplitude for searches, the amplitude itself for jerk)
     meta: dict = field(default_factory=dict)
+    seed: int = 0
+    """The evaluation seed: sensor noise and bias, the synthetic operator's randomness."""
 
     @property
     def key(self) -> str:
         """Names the case's result file: what it measures, and the code that measures it (rollout.cache)."""
-        return digest(self.part, self.kind, spec_key(self.spec), self.push, self.meta)
+        return digest(self.part, self.kind, spec_key(self.spec), self.push, self.meta, self.seed)
 
 
 
@@ -143,6 +158,12 @@ def family_members(size: int) -> list[dict]:
 
 
 def build_cases(cfg: SuiteConfig) -> list[Case]:
+    """Every case of the suite, once per evaluation seed."""
+    one = _cases_of_one_seed(cfg)
+    return [replace(c, seed=s) for s in cfg.seeds for c in one]
+
+
+def _cases_of_one_seed(cfg: SuiteConfig) -> list[Case]:
     specs = [controller_spec(c, cfg.model) for c in cfg.controllers]
     cases: list[Case] = []
     if "pulses" in cfg.parts:

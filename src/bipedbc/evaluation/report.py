@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from bipedbc.evaluation.goals import find_row
+from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, goals_note, verdict_cell
 from bipedbc.viz.figures import plt
 
 
@@ -30,9 +31,10 @@ def write_report(res: dict, out: Path) -> None:
          + f"; model `{res.get('model')}` (id {res.get('model_id')}); bipedbc {res['bipedbc_version']}.  ",
          f"Wall time {res['timings']['total_s']:.0f} s on {res['workers']} workers "
          f"({res['timings']['cases']} cases, {res['timings']['episodes_on_disk']} episodes on disk).", ""]
-    L += ["## Goals", "", "| goal | met | detail |", "|---|---|---|"]
+    L += ["## Goals", "", goals_note(res), "", *GOALS_HEADER]
     for g in res["goals"]:
-        L.append(f"| {g['goal']} | {'yes' if g['met'] else ('no' if g['met'] is False else 'n/a')} | {g['detail']} |")
+        point = "yes" if g["met"] else ("no" if g["met"] is False else "n/a")
+        L.append(f"| {g['goal']} | {verdict_cell(g)} | {estimate_cell(g)} | {point} | {g['detail']} |")
     if res["pulses"]:
         L += ["", "## 1. Resistance to balance loss (figure 13)", "",
               "First amplitude (1 N grid) with loss of foot contact or a fall, and with foot slip, as N "

@@ -52,17 +52,18 @@ def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk:
     return out
 
 
-def run_pushes_batched(cache: Path, spec: dict, pushes: list[Push], sensing: str, seed: int, jerk: bool,
+def run_pushes_batched(cache: Path, spec: dict, pushes: list[Push], sensing: str, seeds: list[int], jerk: bool,
                        batch: int) -> list[dict]:
-    """Outcomes of many push episodes of one controller, the uncached ones advanced together
-    (:func:`bipedbc.rollout.batch.run_batch`); same cache and same outcomes as :func:`run_push`."""
+    """Outcomes of many push episodes of one controller (episode i with evaluation seed ``seeds[i]``), the
+    uncached ones advanced together (:func:`bipedbc.rollout.batch.run_batch`); same cache and same outcomes as
+    :func:`run_push`."""
     store = EpisodeCache(cache)
-    keys = [_episode_key(spec, p, sensing, seed, jerk) for p in pushes]
+    keys = [_episode_key(spec, p, sensing, s, jerk) for p, s in zip(pushes, seeds, strict=True)]
     out = [store.get(*k) for k in keys]
     todo = [i for i, o in enumerate(out) if o is None]
     if todo:
-        summaries = run_batch(lambda: build_controller(spec, seed), [[pushes[i]] for i in todo],
-                              [episode_duration(pushes[i]) for i in todo], [seed] * len(todo), sensing=sensing,
+        summaries = run_batch([build_controller(spec, seeds[i]) for i in todo], [[pushes[i]] for i in todo],
+                              [episode_duration(pushes[i]) for i in todo], [seeds[i] for i in todo], sensing=sensing,
                               batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk)
         for i, s in zip(todo, summaries, strict=True):
             out[i] = _outcome(pushes[i], s, s.get("jerk"))
@@ -94,7 +95,8 @@ def _plan(case: Case) -> _Plan:
                     "contact_loss_fraction": None if c is None else c / limit,
                     "foot_slip_fraction": None if sl is None else sl / limit,
                     "contact_loss_static_lean_fraction": None if c is None else c / lim["static_lean_N"],
-                    "episodes": len(runs), "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values())),
+                    "episodes": len(runs), "outcomes": [[a, bool(x["failed"])] for a, x in sorted(runs.items())],
+                    "bc_fallbacks": int(sum(x["bc_fallbacks"] for x in runs.values())),
                     "bc_fallbacks_survived": int(sum(x["bc_fallbacks"] for x in runs.values() if not x["failed"]))}
 
         return _Plan(threshold_search(*search_bounds(limit), width=SUITE_SEARCH_WIDTH),
@@ -140,9 +142,10 @@ def _save_case(out: Path, case: Case, result: dict) -> None:
     write_json(out / "cases" / f"{case.key}.json", result)
 
 
-def run_case(job: tuple[Case, str, int, str]) -> tuple[str, dict]:
-    """One case, episode by episode."""
-    case, sensing, seed, out_dir = job
+def run_case(job: tuple[Case, str, str]) -> tuple[str, dict]:
+    """One case, episode by episode, with its evaluation seed."""
+    case, sensing, out_dir = job
+    seed = case.seed
     out = Path(out_dir)
     done = _case_done(out, case)
     if done is not None:
@@ -163,11 +166,11 @@ def run_case(job: tuple[Case, str, int, str]) -> tuple[str, dict]:
     return case.key, result
 
 
-def run_group(job: tuple[list[Case], str, int, str, int]) -> list[tuple[str, dict]]:
-    """Searches of one controller in lockstep: each round, every unfinished search asks for its next
-    amplitudes and the round's uncached episodes run as one batch (one network call per tick for all
-    of them). The same answers as :func:`run_case`: the same searches over the same episodes."""
-    cases, sensing, seed, out_dir, batch = job
+def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
+    """Searches of one controller in lockstep (any evaluation seeds): each round, every unfinished search asks
+    for its next amplitudes and the round's uncached episodes run as one batch (one network call per tick for
+    all of them). The same answers as :func:`run_case`: the same searches over the same episodes."""
+    cases, sensing, out_dir, batch = job
     out = Path(out_dir)
     cache = out / "episodes"
     results: list[tuple[str, dict]] = []
@@ -188,7 +191,8 @@ def run_group(job: tuple[list[Case], str, int, str, int]) -> list[tuple[str, dic
             if asks:
                 by_id = {id(it): it for it in live}
                 pushes = [by_id[i][1].push_at(a) for i, a in asks]
-                answers.update(zip(asks, run_pushes_batched(cache, spec, pushes, sensing, seed, jerk, batch),
+                seeds = [by_id[i][0].seed for i, _ in asks]
+                answers.update(zip(asks, run_pushes_batched(cache, spec, pushes, sensing, seeds, jerk, batch),
                                    strict=True))
         still = []
         for it in live:

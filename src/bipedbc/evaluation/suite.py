@@ -65,7 +65,7 @@ def _run_job_detached(job) -> tuple[list[tuple[str, dict]], dict[str, dict]]:
     and the episodes it ran (file name -> outcome) for the driver to write."""
     kind, args = job
     with tempfile.TemporaryDirectory(prefix="bipedbc-job-") as tmp:
-        results = _run_job((kind, (*args[:3], tmp, *args[4:])))
+        results = _run_job((kind, (*args[:2], tmp, *args[3:])))
         episodes = {f.name: read_json(f) for f in (Path(tmp) / "episodes").glob("*.json")}
     return results, episodes
 
@@ -86,7 +86,7 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
     (out / "cases").mkdir(parents=True, exist_ok=True)
     jobs: list[tuple] = []
     if batch <= 1:
-        jobs = [("case", (c, cfg.sensing, cfg.seed, str(out))) for c in cases]
+        jobs = [("case", (c, cfg.sensing, str(out))) for c in cases]
     else:
         groups: dict[str, list[Case]] = {}
         for c in sorted(cases, key=lambda c: c.key):
@@ -95,7 +95,7 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
         for members in groups.values():
             # split a controller's cases so that every worker gets some, each group filling about one batch
             n = max(1, min(per_group, -(-len(members) // max(1, workers))))
-            jobs += [("group", (members[i:i + n], cfg.sensing, cfg.seed, str(out), batch))
+            jobs += [("group", (members[i:i + n], cfg.sensing, str(out), batch))
                      for i in range(0, len(members), n)]
         jobs.sort(key=lambda j: -len(j[1][0]))  # big groups first, so the pool's tail is short
     results: dict[str, dict] = {}
@@ -154,7 +154,8 @@ def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", p
         BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
     cases = build_cases(cfg)
     results = run_cases(cases, cfg, out, workers, progress, batch, cluster)
-    meta = {"command": command, "seed": cfg.seed, "sensing": cfg.sensing, "controllers": list(cfg.controllers),
+    meta = {"command": command, "seed": cfg.seed, "evaluation_seeds": list(cfg.seeds), "push_set_seed": cfg.seed,
+            "sensing": cfg.sensing, "controllers": list(cfg.controllers),
             "model": cfg.model, "model_id": model_id(cfg.model) if cfg.model else None, "workers": workers,
             "batch": batch, "cluster": cluster,
             **provenance(), "code_key": code_key(),

@@ -43,6 +43,8 @@ class StudySize:
     """(episodes, beta) per DAgger round."""
     evaluation: str
     """Suite size: "tiny", "quick" or "full" (SuiteConfig)."""
+    evaluation_seeds: int = 5
+    """Evaluation seeds 0 .. n-1, the same for every training seed (the irregular push set: seed 0)."""
     xi_ref_filters: tuple[float, ...] = (0.0,)
     """Cut-offs (Hz; 0 = none) of the low-pass on DCM Net's xi_ref tried with every round in the model
     selection (``--xi-ref-filters``; docs/bc.md "Filtering the cloned DCM reference"): the cloned xi_ref
@@ -54,11 +56,11 @@ class StudySize:
 
 SIZES = {
     "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny",
-                      xi_ref_filters=(8.0, 0.0)),
+                      evaluation_seeds=2, xi_ref_filters=(8.0, 0.0)),
     "default": StudySize(demos=100, epochs=8, train_windows=100_000,
                          dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
     "full": StudySize(demos=400, epochs=15, train_windows=200_000,
-                      dagger_rounds=((150, 0.5), (150, 0.3), (150, 0.2)), evaluation="full"),
+                      dagger_rounds=((150, 0.5), (150, 0.3), (150, 0.2)), evaluation="full", evaluation_seeds=10),
 }
 
 
@@ -189,7 +191,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     step("select", t)
     log("[5/5] evaluation: frc, frc_i, teleop, bc (final model); plain-cloning models on pulses and ramps")
     t = time.perf_counter()
-    kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": seed}
+    kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": 0,
+          "evaluation_seeds": tuple(range(size.evaluation_seeds))}
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
     cfg = make(**kw)
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
@@ -201,7 +204,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         plain["paper"] = models / "paper"
     res0 = {}
     for name, model in plain.items():
-        cfg0 = make(controllers=("bc",), model=str(model), sensing=sensing, seed=seed, parts=("pulses", "ramps"))
+        cfg0 = make(controllers=("bc",), model=str(model), sensing=sensing, seed=0, parts=("pulses", "ramps"),
+                    evaluation_seeds=tuple(range(size.evaluation_seeds)))
         res0[name] = evaluate(cfg0, out / f"evaluation_{name}", workers, command + f" ({name} model)", progress,
                               cluster=cluster)
     step("evaluate", t)
