@@ -103,29 +103,50 @@ def test_evaluate_bad_arguments_are_one_line_errors(tmp_path, argv, needle):
 
 
 @pytest.mark.slow
-def test_reproduce_tiny_end_to_end(tmp_path):
+def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
+    """Two pipelines (training seeds 0 and 1) at the tiny size, every final model and the baselines on the same
+    suite and evaluation seeds; the goals judged over both; each seed's own report complete; a rerun resumes."""
     out = tmp_path / "rep"
-    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--out", str(out)],
-                       capture_output=True, text=True, timeout=900)
+    argv = [sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--seeds", "0,1", "--out", str(out)]
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=1500)
     assert r.returncode == 0, r.stderr[-2000:]
-    report = (out / "report.md").read_text()
-    for section in ("## Goals", "## 1. Resistance", "## 2. Jerk", "## 3. Sustained", "## 4. Resistance against",
-                    "## 5. Impulse", "The learned controllers step by step", "paper's design"):
-        assert section in report
-    res = json.loads((out / "evaluation" / "results.json").read_text())
-    assert res["schema"] == "bipedbc.evaluate/1" and res["goals"]
-    assert {r["controller"] for r in res["pulses"]} == {"frc", "frc_i", "bc", "teleop"}
-    # every round is also a candidate with a low-pass on DCM Net's xi_ref (its own model directory)
-    cands = [Path(c["model"]) for c in json.loads((out / "reproduce.json").read_text())["selection"]["candidates"]]
-    filtered = [c for c in cands if c.name.endswith("_xi8hz")]
-    assert len(filtered) == 2 and len(cands) == 4
-    assert json.loads((filtered[0] / "controller.json").read_text())["xi_ref_filter_hz"] == 8.0
+    study = json.loads((out / "results.json").read_text())
+    assert study["training_seeds"] == [0, 1] and study["finished_seeds"] == [0, 1] and not study["failed_seeds"]
+    assert study["evaluation_seeds"] == [0, 1]
+    assert study["goals"] and all(g["verdict"] in ("met", "not shown", "missed") for g in study["goals"])
+    for g in study["goals"]:
+        assert g["ci"] is None or (len(g["ci"]) == 2 and g["ci"][0] <= g["ci"][1])
+    assert "several training seeds" in (out / "report.md").read_text()
+    assert "training seeds [0, 1] of [0, 1]" in r.stdout
+    for k in (0, 1):
+        report = (out / f"seed_{k}" / "report.md").read_text()
+        for section in ("## Goals", "## 1. Resistance", "## 2. Jerk", "## 3. Sustained", "## 4. Resistance against",
+                        "## 5. Impulse", "The learned controllers step by step", "paper's design"):
+            assert section in report
+        res = json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text())
+        assert res["schema"] == "bipedbc.evaluate/1" and res["evaluation_seeds"] == [0, 1]
+        assert {r["controller"] for r in res["pulses"]} == {"frc", "frc_i", "bc", "teleop"}
+        cands = [Path(c["model"]) for c in json.loads((out / f"seed_{k}" / "reproduce.json").read_text())
+                 ["selection"]["candidates"]]
+        filtered = [c for c in cands if c.name.endswith("_xi8hz")]
+        assert len(filtered) == 2 and len(cands) == 4
+        assert json.loads((filtered[0] / "controller.json").read_text())["xi_ref_filter_hz"] == 8.0
     for fig in ("fig13_pulses.png", "ramps.png", "front.png", "fig14_impulse.png", "fig15_impulse_jerk.png"):
-        assert (out / "evaluation" / fig).stat().st_size > 1000
-    # resumable: a rerun finds every step done and rebuilds the report from the cache
-    r2 = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--out", str(out)],
-                        capture_output=True, text=True, timeout=300)
+        assert (out / "seed_0" / "evaluation" / fig).stat().st_size > 1000
+    # the baselines' cases ran once for both models: the shared store holds them once
+    frc = [c for c in (out / "evaluation_store" / "cases").glob("*.json")]
+    per_seed = json.loads((out / "seed_0" / "evaluation" / "results.json").read_text())["timings"]["cases"]
+    assert len(frc) < 2 * per_seed
+    # resumable: a rerun finds every step done and rebuilds the reports from the cache
+    r2 = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert r2.returncode == 0 and "trained (skipped)" in r2.stdout
+    assert json.loads((out / "results.json").read_text())["goals"] == study["goals"]
+
+
+def test_a_malformed_seed_list_is_a_one_line_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--seeds", "3-1", "--out",
+                        str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--seeds" in r.stderr
 
 
 @pytest.mark.slow

@@ -294,7 +294,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from bipedbc.studies.reproduce import install_pretrained, reproduce
+    from bipedbc.studies.reproduce import install_pretrained, reproduce, reproduce_seeds
 
     size = "full" if args.full else ("tiny" if args.tiny else "default")
     filters = None
@@ -307,10 +307,23 @@ def cmd_reproduce(args) -> int:
         if not all(0 <= f < float("inf") for f in filters):
             raise ConfigError(f"--xi-ref-filters: cut-offs must be >= 0 Hz, not {args.xi_ref_filters!r}")
     try:
-        r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
-                      xi_ref_filters=filters, cluster=cluster_from(args.cluster))
+        if args.seeds is not None:
+            if args.install_pretrained:
+                raise ConfigError("--install-pretrained takes one pipeline's model: use --seed, not --seeds")
+            r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
+                                xi_ref_filters=filters, cluster=cluster_from(args.cluster))
+        else:
+            r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
+                          xi_ref_filters=filters, cluster=cluster_from(args.cluster))
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
+    if args.seeds is None:
+        print(f"one training seed ({args.seed}): the verdicts below need the interval over several "
+              "(bipedbc reproduce --seeds 0-2)")
+    else:
+        print(f"training seeds {r['finished_seeds']} of {r['training_seeds']}"
+              + (f"; FAILED: {sorted(r['failed_seeds'])}" if r["failed_seeds"] else "")
+              + f"; evaluation seeds {r['evaluation_seeds']}; {args.out / 'report.md'}")
     for g in r["goals"]:
         print(f"[{_verdict(g)}] {g['goal']}")
     if args.install_pretrained:

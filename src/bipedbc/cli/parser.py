@@ -254,7 +254,12 @@ def _add_reproduce(sub) -> None:
                       help="paper scale: 400 demonstrations, the full evaluation suite (50 min on 2 cores); "
                            "the shipped model comes from it")
     size.add_argument("--tiny", action="store_true", help="a minutes-long smoke run of every step")
-    p.add_argument("--seed", type=int, default=0, help="Default: 0")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=0, help="one training seed (one pipeline). Default: 0")
+    seeds.add_argument("--seeds", type=seed_list, default=None, metavar="SEEDS",
+                       help="several training seeds (0-4, 0,3,7): one pipeline each, every final model and the "
+                            "baselines on the same suite and evaluation seeds, the goals judged over all of them "
+                            "(OUT/results.json, OUT/report.md)")
     _workers(p)
     _cluster(p)
     _sensing(p)

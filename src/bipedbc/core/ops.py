@@ -21,15 +21,10 @@ class ScalarOps:
     batched = False
     cos = staticmethod(math.cos)
     sin = staticmethod(math.sin)
-    atan2 = staticmethod(math.atan2)
 
     @staticmethod
     def clip(x, lo, hi):
         return min(max(x, lo), hi)
-
-    @staticmethod
-    def maximum(a, b):
-        return b if b > a else a
 
     @staticmethod
     def pack(columns) -> np.ndarray:
@@ -47,15 +42,10 @@ class ArrayOps:
     batched = True
     cos = staticmethod(np.cos)
     sin = staticmethod(np.sin)
-    atan2 = staticmethod(np.arctan2)
 
     @staticmethod
     def clip(x, lo, hi):
         return np.minimum(np.maximum(x, lo), hi)
-
-    @staticmethod
-    def maximum(a, b):
-        return np.maximum(a, b)
 
     @staticmethod
     def pack(columns) -> np.ndarray:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bipedbc.evaluation.seeds import combine_verdicts, interval, verdict
+from bipedbc.evaluation.seeds import combine_verdicts, nested_interval, verdict
 
 GOALS_FILE = Path(__file__).with_name("goals.json")
 
@@ -51,19 +51,28 @@ def paired(a: dict, b: dict, fn) -> list[float]:
 
 
 class Cells:
-    """The cells of one goal (widths, rises, amplitudes...): each a paired per-seed quantity against a bar; the
-    goal's estimate and interval are its worst cell's (the one whose interval reaches deepest past the bar)."""
+    """The cells of one goal (widths, rises, amplitudes...): each a paired per-seed quantity against a bar. The
+    goal's estimate and interval are its worst cell's (the one whose interval reaches deepest past the bar);
+    :meth:`merge` judges the same cells over several models (training seeds) with a nested bootstrap."""
 
     def __init__(self, bar: float, at_least: bool = True):
-        self.bar, self.at_least, self.items = bar, at_least, []
+        self.bar, self.at_least = bar, at_least
+        self.values: dict = {}
+        self.exact: tuple[float, str] | None = None
+        """(estimate, verdict) of a goal that is a count, not a statistic (no fallback tick)."""
 
-    def add(self, values: list[float]) -> None:
+    def add(self, key, values: list[float]) -> None:
         if values:
-            ci = interval(values)
-            self.items.append((float(np.mean(values)), ci, verdict(ci, self.bar, self.at_least)))
+            self.values[key] = list(values)
 
-    def summary(self) -> dict:
-        if not self.items:
+    def _summary(self, cells: dict) -> dict:
+        """``cells``: key -> list of groups (one per model) of values."""
+        items = []
+        for groups in cells.values():
+            flat = [v for g in groups for v in g]
+            ci = nested_interval(groups)
+            items.append((float(np.mean(flat)), ci, verdict(ci, self.bar, self.at_least)))
+        if not items:
             return {"estimate": None, "ci": None, "verdict": "not shown"}
 
         def depth(item):  # how far the interval (or the estimate, with none) reaches past the bar
@@ -71,9 +80,25 @@ class Cells:
             edge = (ci[0] if self.at_least else ci[1]) if ci else est
             return edge - self.bar if self.at_least else self.bar - edge
 
-        est, ci, _ = min(self.items, key=depth)
+        est, ci, _ = min(items, key=depth)
         return {"estimate": est, "ci": None if ci is None else list(ci),
-                "verdict": combine_verdicts([v for _, _, v in self.items])}
+                "verdict": combine_verdicts([v for _, _, v in items])}
+
+    def summary(self) -> dict:
+        if self.exact is not None:
+            est, v = self.exact
+            return {"estimate": est, "ci": [est, est], "verdict": v}
+        return self._summary({k: [v] for k, v in self.values.items()})
+
+    def merge(self, others: list[Cells]) -> dict:
+        """The same goal over this model and ``others``: a cell's interval comes from every model's values."""
+        everyone = [self, *others]
+        if all(c.exact is not None for c in everyone):
+            est = float(sum(c.exact[0] for c in everyone))
+            return {"estimate": est, "ci": [est, est],
+                    "verdict": "met" if all(c.exact[1] == "met" for c in everyone) else "missed"}
+        keys = list(dict.fromkeys(k for c in everyone for k in c.values))
+        return self._summary({k: [c.values[k] for c in everyone if k in c.values] for k in keys})
 
 
 def _no_fallback(res, g) -> tuple[bool | None, str]:
@@ -82,8 +107,9 @@ def _no_fallback(res, g) -> tuple[bool | None, str]:
     surv = sum(int(r["bc_fallbacks_survived"]) for r in rows)
     where = "" if fb == 0 else f" ({surv} of them in episodes the robot survived, {fb - surv} in episodes it lost)"
     ok = fb <= g["max_fallback_ticks"]
-    return ok, f"{fb} fallback ticks over the pulse and ramp searches{where}", \
-        {"estimate": float(fb), "ci": [float(fb), float(fb)], "verdict": "met" if ok else "missed"}
+    cells = Cells(g["max_fallback_ticks"], at_least=False)
+    cells.exact = (float(fb), "met" if ok else "missed")
+    return ok, f"{fb} fallback ticks over the pulse and ramp searches{where}", cells
 
 
 def _pulses(res, g):
@@ -94,14 +120,14 @@ def _pulses(res, g):
             continue
         f = find_row(res["pulses"], controller=g["baseline"], width_ms=r["width_ms"], series=r["series"])
         if f:
-            cells.add(paired(per_seed(r), per_seed(f), lambda a, b: a - b))
+            cells.add((r["width_ms"], r["series"]), paired(per_seed(r), per_seed(f), lambda a, b: a - b))
         if f and r["contact_loss_N"] is not None and f["contact_loss_N"] is not None:
             d = r["contact_loss_N"] - f["contact_loss_N"]
             worst = d if worst is None else min(worst, d)
             lines.append(f"{r['width_ms']} ms{' series' if r['series'] else ''}: bc {r['contact_loss_N']} N "
                          f"({r['contact_loss_fraction']:.2f}), {g['baseline']} {f['contact_loss_N']} N "
                          f"({f['contact_loss_fraction']:.2f})")
-    return (None if worst is None else worst >= -g["tolerance_N"]), "; ".join(lines), cells.summary()
+    return (None if worst is None else worst >= -g["tolerance_N"]), "; ".join(lines), cells
 
 
 def _ratio(a, b):
@@ -116,13 +142,13 @@ def _ramps(res, g):
             continue
         f = find_row(res["ramps"], controller=g["baseline"], rise_s=r["rise_s"])
         if f:
-            cells.add(paired(per_seed(r), per_seed(f), _ratio))
+            cells.add(r["rise_s"], paired(per_seed(r), per_seed(f), _ratio))
         if f and r["contact_loss_N"] and f["contact_loss_N"]:
             ratio = survived(r["contact_loss_N"]) / max(survived(f["contact_loss_N"]), 1)
             ok.append(ratio >= g["ratio"])
             lines.append(f"{r['rise_s']:g} s rise: bc holds {survived(r['contact_loss_N'])} N, {g['baseline']} "
                          f"{survived(f['contact_loss_N'])} N ({ratio:.2f}x)")
-    return (all(ok) if ok else None), "; ".join(lines), cells.summary()
+    return (all(ok) if ok else None), "; ".join(lines), cells
 
 
 def _jerk_per_seed(row: dict, key: str) -> dict:
@@ -130,6 +156,24 @@ def _jerk_per_seed(row: dict, key: str) -> dict:
         return {0: None if row["lost"] else row[key]}
     return {i: (None if lost else v) for i, (v, lost) in enumerate(zip(row[f"{key}_per_seed"], row["lost_per_seed"],
                                                                        strict=True))}
+
+
+class JerkCells:
+    """The jerk goal's two families of cells (J_A below the baseline's, J_L within its ratio): the estimate and
+    interval of the angular one, the verdict of both."""
+
+    def __init__(self, angular: Cells, linear: Cells):
+        self.angular, self.linear = angular, linear
+
+    def _join(self, a: dict, lin: dict) -> dict:
+        return {**a, "verdict": combine_verdicts([a["verdict"], lin["verdict"]])}
+
+    def summary(self) -> dict:
+        return self._join(self.angular.summary(), self.linear.summary())
+
+    def merge(self, others: list) -> dict:
+        return self._join(self.angular.merge([o.angular for o in others]),
+                          self.linear.merge([o.linear for o in others]))
 
 
 def _jerk(res, g):
@@ -140,8 +184,10 @@ def _jerk(res, g):
             continue
         f = find_row(res["jerk"], controller=g["baseline"], amplitude_N=r["amplitude_N"])
         if f:
-            angular.add(paired(_jerk_per_seed(r, "J_A"), _jerk_per_seed(f, "J_A"), lambda a, b: a / max(b, 1e-12)))
-            linear.add(paired(_jerk_per_seed(r, "J_L"), _jerk_per_seed(f, "J_L"), lambda a, b: a / max(b, 1e-12)))
+            angular.add(("J_A", r["amplitude_N"]),
+                        paired(_jerk_per_seed(r, "J_A"), _jerk_per_seed(f, "J_A"), lambda a, b: a / max(b, 1e-12)))
+            linear.add(("J_L", r["amplitude_N"]),
+                       paired(_jerk_per_seed(r, "J_L"), _jerk_per_seed(f, "J_L"), lambda a, b: a / max(b, 1e-12)))
         if r["lost"]:
             continue
         if f and not f["lost"]:
@@ -149,32 +195,30 @@ def _jerk(res, g):
             ok_l.append(r["J_L"] <= g["linear_ratio"] * f["J_L"])
             lines.append(f"{r['amplitude_N']:g} N: J_A bc/{g['baseline']} {r['J_A'] / max(f['J_A'], 1e-12):.2f}, "
                          f"J_L bc/{g['baseline']} {r['J_L'] / max(f['J_L'], 1e-12):.2f}")
-    a, lin = angular.summary(), linear.summary()
-    a["verdict"] = combine_verdicts([a["verdict"], lin["verdict"]])
-    return ((all(ok_a) and all(ok_l)) if ok_a else None), "; ".join(lines), a
+    return ((all(ok_a) and all(ok_l)) if ok_a else None), "; ".join(lines), JerkCells(angular, linear)
 
 
 def _front(res, g):
     on = res["front"]["on_or_beyond_front"].get("bc")
     return (on, f"front of {len(res['front']['family_front'])} family members at {res['front']['amplitude_N']} N "
-                "(drawn from the seeds' median thresholds and jerk costs: no interval)",
-            {"estimate": None if on is None else float(on), "ci": None, "verdict": "not shown"})
+                "(drawn from the seeds' median thresholds and jerk costs: no interval)", Cells(1.0))
 
 
 def _impulse(res, g):
     imp, b = res["impulse"]["per_controller"], g["baseline"]
     if "bc" not in imp or b not in imp:
-        return None, f"needs bc and {b}", {"estimate": None, "ci": None, "verdict": "not shown"}
+        return None, f"needs bc and {b}", Cells(0.0)
     t = next((x for x in res["impulse"]["welch"] if {x["a"], x["b"]} == {"bc", b}), {})
     mine = dict(zip(map(tuple, imp["bc"]["sets"]), imp["bc"]["set_thresholds_Ns"], strict=True))
     theirs = dict(zip(map(tuple, imp[b]["sets"]), imp[b]["set_thresholds_Ns"], strict=True))
     cells = Cells(0.0)
-    cells.add([mine[k] - theirs[k] for k in mine if k in theirs and np.isfinite(mine[k]) and np.isfinite(theirs[k])])
+    cells.add("sets", [mine[k] - theirs[k] for k in mine
+                       if k in theirs and np.isfinite(mine[k]) and np.isfinite(theirs[k])])
     return (imp["bc"]["mean_Ns"] >= imp[b]["mean_Ns"],
             f"bc {imp['bc']['mean_Ns']:.2f} ± {imp['bc']['std_Ns']:.2f} N·s, {b} "
             f"{imp[b]['mean_Ns']:.2f} ± {imp[b]['std_Ns']:.2f} N·s, Welch p = "
             f"{t.get('p') if t.get('p') is None else round(t['p'], 4)}; paired by push set and seed",
-            cells.summary())
+            cells)
 
 
 def _teacher(res, g):
@@ -188,7 +232,7 @@ def _teacher(res, g):
             key = ({"width_ms": r["width_ms"], "series": r["series"]} if part == "pulses" else {"rise_s": r["rise_s"]})
             t = find_row(res[part], controller=teacher, **key)
             if t:
-                cells.add(paired(per_seed(r), per_seed(t), _ratio))
+                cells.add((part, *key.values()), paired(per_seed(r), per_seed(t), _ratio))
             if t and t["contact_loss_N"]:
                 ratio = survived(r["contact_loss_N"]) / max(survived(t["contact_loss_N"]), 1)
                 ok.append(ratio >= need)
@@ -200,7 +244,7 @@ def _teacher(res, g):
         if ratio < need:
             lines.append(f"impulse: {ratio:.2f}")
     detail = f"all cases >= {need:g}" if not lines else f"below {need:g}: " + "; ".join(lines)
-    return (all(ok) if ok else None), detail, cells.summary()
+    return (all(ok) if ok else None), detail, cells
 
 
 CHECKS = {"no_fallback": _no_fallback, "pulses": _pulses, "ramps": _ramps, "jerk": _jerk, "front": _front,
@@ -221,8 +265,32 @@ def goals(res: dict, spec: list[dict] | None = None) -> list[dict]:
             continue
         if g["id"] == "impulse" and not {"bc", g["baseline"]} <= set(res["impulse"]["per_controller"]):
             continue
-        met, detail, stat = CHECKS[g["id"]](res, g)
+        met, detail, cells = CHECKS[g["id"]](res, g)
+        stat = cells.summary()
         if met is None:
             stat = {**stat, "verdict": "not shown"}
-        out.append({"goal": g["goal"].format(**g), "met": met, **stat, "detail": detail})
+        out.append({"id": g["id"], "goal": g["goal"].format(**g), "met": met, **stat, "detail": detail})
+    return out
+
+
+def goals_over_models(results: list[dict], spec: list[dict] | None = None) -> list[dict]:
+    """The goals judged over several models (one ``results.json`` each, one per training seed) evaluated on the
+    same suite and evaluation seeds: every cell's interval from a nested bootstrap over training seeds and
+    their evaluation seeds; ``met`` (the point estimate) from the pooled mean against the bar."""
+    if len(results) == 1:
+        return goals(results[0], spec)
+    per_model = [goals(r, spec) for r in results]
+    out = []
+    for g in spec or load_goals():
+        rows = [next((x for x in gl if x.get("id") == g["id"]), None) for gl in per_model]
+        if any(r is None for r in rows):
+            continue
+        checked = [CHECKS[g["id"]](res, g) for res in results]
+        stat = checked[0][2].merge([c[2] for c in checked[1:]])
+        mets = [m for m, _, _ in checked]
+        met = None if any(m is None for m in mets) else all(mets)
+        if met is None:
+            stat = {**stat, "verdict": "not shown"}
+        out.append({"id": g["id"], "goal": rows[0]["goal"], "met": met, **stat,
+                    "detail": f"over {len(results)} training seeds; the first: {rows[0]['detail']}"})
     return out

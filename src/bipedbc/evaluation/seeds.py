@@ -36,6 +36,28 @@ def interval(values, statistic=np.mean) -> tuple[float, float] | None:
     return float(r.confidence_interval.low), float(r.confidence_interval.high)
 
 
+def nested_interval(groups: list[list[float]]) -> tuple[float, float] | None:
+    """95 % interval of the mean over a two-level design - training seeds, each with its evaluation seeds -
+    by a stratified (nested) percentile bootstrap: resample the training seeds, then within each its values.
+    One group is :func:`interval`."""
+    groups = [[float(x) for x in g if x is not None and np.isfinite(x)] for g in groups]
+    groups = [g for g in groups if g]
+    if len(groups) <= 1:
+        return interval(groups[0]) if groups else None
+    flat = np.concatenate(groups)
+    if np.all(flat == flat[0]):
+        return float(flat[0]), float(flat[0])
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    arrays = [np.asarray(g) for g in groups]
+    means = np.empty(RESAMPLES)
+    for b in range(RESAMPLES):
+        pick = rng.integers(0, len(arrays), len(arrays))
+        means[b] = np.mean(np.concatenate([arrays[i][rng.integers(0, len(arrays[i]), len(arrays[i]))]
+                                           for i in pick]))
+    lo, hi = np.percentile(means, [100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2])
+    return float(lo), float(hi)
+
+
 def verdict(ci: tuple[float, float] | None, bar: float, at_least: bool = True) -> str:
     """``met`` if the whole interval clears ``bar`` (>= if ``at_least``, else <=), ``missed`` if it all falls
     short, ``not shown`` if it straddles the bar or there is no interval."""

@@ -146,14 +146,17 @@ def config_dict(cfg: SuiteConfig) -> dict:
 
 
 def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", progress: bool = True,
-             batch: int = DEFAULT_BATCH, cluster: str | None = None) -> dict:
-    """Run the suite and write OUT/results.json, OUT/report.md and the figures."""
+             batch: int = DEFAULT_BATCH, cluster: str | None = None, store: Path | None = None) -> dict:
+    """Run the suite and write OUT/results.json, OUT/report.md and the figures. ``store`` (default OUT) holds the
+    cached episodes and cases: evaluations that share one (the models of a multi-seed study) run each
+    baseline's cases once."""
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     if "bc" in cfg.controllers:
         BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
     cases = build_cases(cfg)
-    results = run_cases(cases, cfg, out, workers, progress, batch, cluster)
+    store = out if store is None else store
+    results = run_cases(cases, cfg, store, workers, progress, batch, cluster)
     meta = {"command": command, "seed": cfg.seed, "evaluation_seeds": list(cfg.seeds), "push_set_seed": cfg.seed,
             "sensing": cfg.sensing, "controllers": list(cfg.controllers),
             "model": cfg.model, "model_id": model_id(cfg.model) if cfg.model else None, "workers": workers,
@@ -163,7 +166,7 @@ def evaluate(cfg: SuiteConfig, out: Path, workers: int = 2, command: str = "", p
                        "push_start_s": PUSH_START, "recovery_time_s": RECOVERY_TIME,
                        "impulse_grid_Ns": IMPULSE_GRID, "front_fraction_of_100ms_limit": FRONT_FRACTION},
             "timings": {"total_s": time.perf_counter() - t0, "cases": len(cases),
-                        "episodes_on_disk": len(list((out / "episodes").glob("*.json"))),
+                        "episodes_on_disk": len(list((store / "episodes").glob("*.json"))),
                         "case_wall_s_by_part": _time_by_part(cases, results)}}
     res = assemble(cases, results, cfg, meta)
     write_report(res, out)

@@ -26,8 +26,12 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from bipedbc.control.bc.model_dir import NETS, PRETRAINED, ModelDir
+from bipedbc.core.errors import BipedbcError
 from bipedbc.data.collect import collect
+from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
+from bipedbc.evaluation.provenance import provenance
+from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, verdict_cell
 from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
@@ -133,10 +137,12 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
 
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
-              xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None) -> dict:
-    """The whole study. With ``cluster`` the episodes (collection, DAgger rounds, model selection, evaluation)
-    run as Ray tasks and the training on this machine; the model directories must then be readable at the
-    same path on every node (docs/scaling.md)."""
+              xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
+              store: Path | None = None) -> dict:
+    """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
+    selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
+    be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
+    episodes and cases (default: its own directory; a multi-seed study shares one)."""
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
@@ -198,7 +204,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}"))
-    res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster)
+    res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"}
     if inputs != "robot":
         plain["paper"] = models / "paper"
@@ -207,11 +213,11 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         cfg0 = make(controllers=("bc",), model=str(model), sensing=sensing, seed=0, parts=("pulses", "ramps"),
                     evaluation_seeds=tuple(range(size.evaluation_seeds)))
         res0[name] = evaluate(cfg0, out / f"evaluation_{name}", workers, command + f" ({name} model)", progress,
-                              cluster=cluster)
+                              cluster=cluster, store=store)
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
-               "final_model": str(final), "selection": selection,
+               "evaluation_seeds": res["evaluation_seeds"], "final_model": str(final), "selection": selection,
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
     _write_report(out, summary, res, res0)
@@ -260,6 +266,70 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
     (out / "report.md").write_text("\n".join(L) + "\n")
 
 
+
+
+def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default", workers: int = 2,
+                    sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
+                    xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None) -> dict:
+    """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
+    final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
+    baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
+    and OUT/report.md. A seed whose pipeline fails is reported as failed, never left out silently; a rerun
+    resumes seed by seed (each pipeline resumes step by step)."""
+    out.mkdir(parents=True, exist_ok=True)
+    store = out / "evaluation_store"
+    done: dict[int, dict] = {}
+    failed: dict[int, str] = {}
+    t0 = time.perf_counter()
+    for k in seeds:
+        print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
+        try:
+            done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
+                                cluster, store)
+        except BipedbcError as e:
+            failed[k] = str(e)
+            print(f"training seed {k} failed: {e}", flush=True)
+    results = {k: json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text()) for k in done}
+    goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
+    study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
+             "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
+             "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
+             "goals": goals, **provenance(), "total_s": time.perf_counter() - t0,
+             "per_seed": {str(k): {"final_model": d["final_model"], "results": f"seed_{k}/evaluation/results.json",
+                                   "goals": [{x: g.get(x) for x in ("goal", "verdict", "estimate", "ci", "met")}
+                                             for g in d["goals"]]} for k, d in sorted(done.items())}}
+    (out / "results.json").write_text(json.dumps(study, indent=2) + "\n")
+    _write_study_report(out, study, results)
+    return study
+
+
+def _write_study_report(out: Path, study: dict, results: dict) -> None:
+    seeds, ev = study["finished_seeds"], study["evaluation_seeds"]
+    L = ["# bipedbc reproduce, several training seeds", "",
+         f"Size `{study['size']}`, inputs `{study['inputs']}`, sensing {study['sensing']}; training seeds "
+         f"{study['training_seeds']} ({len(seeds)} finished), evaluation seeds {ev}; run {study['created_utc']}, "
+         f"commit {(study.get('git_commit') or 'unknown')[:10]}; {study['total_s'] / 60:.1f} min.", ""]
+    if study["failed_seeds"]:
+        L += ["**Failed pipelines** (not in the aggregate, listed so they are not lost):", ""]
+        L += [f"- training seed {k}: {msg}" for k, msg in study["failed_seeds"].items()] + [""]
+    L += ["## Goals over every training seed and evaluation seed", "",
+          "Per goal the paired quantity of its worst cell: mean over training x evaluation seeds and a 95 % interval "
+          "from a nested bootstrap (training seeds, then their evaluation seeds). **met**: every cell's interval "
+          "clears the bar; **missed**: one falls short; *not shown*: otherwise.", "",
+          *GOALS_HEADER]
+    for g in study["goals"]:
+        point = {True: "met", False: "**missed**", None: "n/a"}[g["met"]]
+        L.append(f"| {g['goal']} | {verdict_cell(g)} | {estimate_cell(g)} | {point} | {g['detail']} |")
+    L += ["", "## Per training seed", "", "| goal | " + " | ".join(f"seed {k}" for k in seeds) + " |",
+          "|---|" + "---|" * len(seeds)]
+    for g in study["goals"]:
+        cells = []
+        for k in seeds:
+            mine = next((x for x in study["per_seed"][str(k)]["goals"] if x["goal"] == g["goal"]), None)
+            cells.append("" if mine is None else f"{verdict_cell(mine)} {estimate_cell(mine)}")
+        L.append(f"| {g['goal']} | " + " | ".join(cells) + " |")
+    L += ["", "Each seed's pipeline and evaluation: `seed_K/report.md`."]
+    (out / "report.md").write_text("\n".join(L) + "\n")
 
 
 def install_pretrained(model: Path, dest: Path = PRETRAINED) -> Path:
