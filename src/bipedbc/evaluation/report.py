@@ -127,6 +127,31 @@ def _grouped_bars(ax, groups: list, labels: list[str], value, tick_labels: list[
     ax.set_xticks(x, tick_labels)
 
 
+def _seed_points(ax, groups: list, labels: list[str], row, tick_labels: list[str]) -> None:
+    """Thresholds as fractions of the reference limit on a linear axis from 0: every evaluation seed a point,
+    the median a bar-like tick, its 95 % interval a whisker (``row(label, group)``: the results row or None)."""
+    x = np.arange(len(groups))
+    bw = 0.8 / max(len(labels), 1)
+    for i, c in enumerate(labels):
+        xs = x + (i - (len(labels) - 1) / 2) * bw
+        for xi, g in zip(xs, groups, strict=True):
+            r = row(c, g)
+            if r is None or r.get("contact_loss_N") is None:
+                continue
+            lim = r["reference_limit_N"]
+            per = [v for v in r.get("contact_loss_per_seed_N", [r["contact_loss_N"]]) if v is not None]
+            ax.scatter(np.full(len(per), xi) + np.linspace(-0.25, 0.25, len(per)) * bw, np.array(per) / lim, s=10,
+                       color=COLORS.get(c), alpha=0.6, zorder=2)
+            ax.scatter([xi], [r["contact_loss_N"] / lim], marker="_", s=200, color=COLORS.get(c), zorder=3,
+                       label=c if g == groups[0] else None)
+            ci = r.get("contact_loss_ci95_N")
+            if ci:
+                ax.plot([xi, xi], [ci[0] / lim, ci[1] / lim], color=COLORS.get(c), lw=1.5, zorder=3)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="reference limit")
+    ax.set_ylim(0, max(1.15, ax.get_ylim()[1]))
+    ax.set_xticks(x, tick_labels)
+
+
 def _save(fig, out: Path, name: str) -> str:
 
     fig.tight_layout()
@@ -143,25 +168,19 @@ def make_figures(res: dict, out: Path) -> dict:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=False)
         for ax, series in zip(axes, (False, True), strict=True):
             widths = sorted({r["width_ms"] for r in res["pulses"] if r["series"] == series})
-            _grouped_bars(ax, widths, ctls,
-                          lambda c, w, series=series: (find_row(res["pulses"], controller=c, width_ms=w,
-                                                            series=series) or {}).get("contact_loss_N"),
-                          [f"{w} ms" for w in widths],
-                          [(find_row(res["pulses"], width_ms=w, series=series) or {}).get("reference_limit_N")
-                           for w in widths])
-            ax.set_yscale("log")
-            ax.set_ylabel("first amplitude with loss of foot contact (N)")
+            _seed_points(ax, widths, ctls,
+                         lambda c, w, series=series: find_row(res["pulses"], controller=c, width_ms=w, series=series),
+                         [f"{w} ms" for w in widths])
+            ax.set_ylabel("first failing amplitude / reference limit")
             ax.set_title("series of pulses" if series else "single pulse")
         axes[0].legend(fontsize=8)
         figs["pulses"] = _save(fig, out, "fig13_pulses.png")
     if res["ramps"]:
         fig, ax = plt.subplots(figsize=(6, 4))
         rises = sorted({r["rise_s"] for r in res["ramps"]})
-        _grouped_bars(ax, rises, ctls,
-                      lambda c, r: (find_row(res["ramps"], controller=c, rise_s=r) or {}).get("contact_loss_N"),
-                      [f"rise {r:g} s" for r in rises],
-                      [find_row(res["ramps"], rise_s=r)["reference_limit_N"] for r in rises])
-        ax.set_ylabel("peak with loss of foot contact (N)")
+        _seed_points(ax, rises, ctls, lambda c, r: find_row(res["ramps"], controller=c, rise_s=r),
+                     [f"rise {r:g} s" for r in rises])
+        ax.set_ylabel("first failing peak / reference limit")
         ax.legend(fontsize=8)
         figs["ramps"] = _save(fig, out, "ramps.png")
     fr = res["front"]

@@ -108,12 +108,20 @@ def threshold_table(res: dict) -> list[str]:
     return lines
 
 
+def _seeds_text(res: dict) -> str:
+    seeds = res.get("evaluation_seeds") or [res["seed"]]
+    if len(seeds) == 1:
+        return f"evaluation seed {seeds[0]}"
+    shown = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
+    return f"evaluation seeds {shown}, push set {res['seed']}"
+
+
 def source_line(res: dict, path: Path) -> str:
     commit = res.get("git_commit")
     commit_s = "unknown commit" if commit is None else f"commit {commit[:10]}" + (" (with local changes)"
                                                                                  if res.get("git_dirty") else "")
     return (f"From `{path}`: evaluation run {res.get('created_utc', '(date not recorded)')}, {commit_s}, "
-            f"bipedbc {res['bipedbc_version']}; sensing {res['sensing']}, evaluation seed {res['seed']}, "
+            f"bipedbc {res['bipedbc_version']}; sensing {res['sensing']}, {_seeds_text(res)}, "
             f"model id {res.get('model_id')}; command `{res['command']}`.")
 
 
@@ -129,7 +137,8 @@ def speed_markdown(bench: dict, path: Path) -> list[str]:
     """The speed section of results.md from a ``bipedbc bench --studies`` JSON."""
     commit = bench.get("git_commit")
     when = bench.get("created_utc", "(date not recorded)")
-    made = f"commit {commit[:10]}" if commit else "unknown commit"
+    made = (f"commit {commit[:10]}" + (" (with local changes)" if bench.get("git_dirty") else "")) if commit \
+        else "unknown commit"
     L = ["## Speed", "",
          f"From `{path}`: `{bench.get('command', 'bipedbc bench')}`, run {when}, {made}, "
          f"{bench.get('cpu_count')} cores. A shared machine varies "
@@ -140,7 +149,7 @@ def speed_markdown(bench: dict, path: Path) -> list[str]:
              f"{bench['physics_only']['tick_us']:.1f} us per tick | | |")
     for c, goal in SPEED_GOALS:
         r = bench["ratio_to_physics"][c]
-        L.append(f"| {c}, one worker, best batch | {r * phys:.1f} episodes/s = {r:.2f} of physics | >= {goal} | "
+        L.append(f"| {c}, one worker, best batch | {r * phys:.1f} episodes/s = {r:.3f} of physics | >= {goal} | "
                  f"{'met' if r >= goal else '**missed**'} |")
     st = bench.get("studies")
     if st:

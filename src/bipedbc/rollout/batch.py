@@ -9,12 +9,12 @@ actuator limits and the balance monitors (:class:`~bipedbc.rollout.balance.Balan
 physics stays per robot: each episode has its own ``MjData`` (one ``MjModel`` shared) and ``mj_step``
 runs in a pool of native threads (MuJoCo releases the GIL while it steps).
 
-A controller without a batched form (the teleoperated loop and its synthetic operator) is stepped one
-instance per robot inside the same engine. Each robot computes what
-:func:`~bipedbc.rollout.episode.run_episode` computes for it alone (``record=False``): the same sensor
-draws and the same arithmetic, except the GRF QP's exact batched solver (it agrees with DAQP to 1e-9 of the
-force scale) and a batched network product's rounding; ``tests/test_batch.py`` checks that outcomes and
-motion agree for every controller, and that a batch of any size gives the same answers.
+Controllers without a batched form together (a recorded operator, mixed kinds) are stepped one instance per
+robot inside the same engine. Each robot computes what :func:`~bipedbc.rollout.episode.run_episode` computes
+for it alone: the same sensor draws and the same arithmetic (one source for floats and arrays,
+:mod:`bipedbc.core.ops`; the GRF QP solves a batch row by row as it solves one problem). Only the networks'
+batched product may round differently from a single one in ONNX Runtime. ``tests/test_batch.py`` checks that
+the summaries are equal, number for number, for every controller, and for batches of any size.
 """
 
 from __future__ import annotations
