@@ -112,7 +112,7 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     study = json.loads((out / "results.json").read_text())
     assert study["training_seeds"] == [0, 1] and study["finished_seeds"] == [0, 1] and not study["failed_seeds"]
-    assert study["evaluation_seeds"] == [0, 1]
+    assert study["evaluation_seeds"] == [0]  # the tiny size: one evaluation seed per model
     assert study["goals"] and all(g["verdict"] in ("met", "not shown", "missed") for g in study["goals"])
     for g in study["goals"]:
         assert g["ci"] is None or (len(g["ci"]) == 2 and g["ci"][0] <= g["ci"][1])
@@ -124,7 +124,7 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
                         "## 5. Impulse", "The learned controllers step by step", "paper's design"):
             assert section in report
         res = json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text())
-        assert res["schema"] == "bipedbc.evaluate/1" and res["evaluation_seeds"] == [0, 1]
+        assert res["schema"] == "bipedbc.evaluate/1" and res["evaluation_seeds"] == [0]
         assert {r["controller"] for r in res["pulses"]} == {"frc", "frc_i", "bc", "teleop"}
         cands = [Path(c["model"]) for c in json.loads((out / f"seed_{k}" / "reproduce.json").read_text())
                  ["selection"]["candidates"]]

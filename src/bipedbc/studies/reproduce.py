@@ -60,7 +60,7 @@ class StudySize:
 
 SIZES = {
     "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny",
-                      evaluation_seeds=2, xi_ref_filters=(8.0, 0.0)),
+                      evaluation_seeds=1, xi_ref_filters=(8.0, 0.0)),
     "default": StudySize(demos=100, epochs=8, train_windows=100_000,
                          dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
     "full": StudySize(demos=400, epochs=15, train_windows=200_000,
