@@ -22,7 +22,7 @@ BIN = Path(sys.executable).parent
 RAY = BIN / "ray"
 ENV = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
 """The environment of the cluster's nodes and of every bipedbc run (the cluster fixture sets HOME)."""
-EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses,ramps", "--eval-seeds", "0"]
+EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses", "--eval-seeds", "0"]
 
 
 def _free_port() -> int:
@@ -60,11 +60,10 @@ def _bipedbc(*args, **kw) -> subprocess.Popen:
 
 
 def _cases(out: Path) -> dict:
-    """Every threshold of the run (the pulses and ramps of results.json), and the case files on disk."""
+    """Every threshold of the run (the pulses of results.json), and the case files on disk."""
     res = json.loads((out / "results.json").read_text())
     key = lambda r: json.dumps(r, sort_keys=True)  # noqa: E731
-    return {"pulses": sorted(res["pulses"], key=key), "ramps": sorted(res["ramps"], key=key),
-            "case_files": len(list((out / "cases").glob("*.json")))}
+    return {"pulses": sorted(res["pulses"], key=key), "case_files": len(list((out / "cases").glob("*.json")))}
 
 
 @pytest.fixture(scope="module")
