@@ -165,15 +165,20 @@ def speed_markdown(bench: dict, path: Path) -> list[str]:
         L += ["", f"Physics of {par['episodes']} episodes stepped together, us per episode-tick: one thread "
                   f"{par['serial']:.1f}; a pool of {par['threads']} threads around mj_step {par['thread_pool']:.1f}; "
                   f"mujoco.rollout with {par['threads']} threads, one call per tick {par['rollout']:.1f}."]
-    eps = bench.get("episodes_per_s")
-    if eps:
-        batches = sorted({int(k.split("/")[1][5:]) for k in eps})
-        rows = sorted({(k.split("/")[0], int(k.split("/")[2][7:])) for k in eps})
-        L += ["", "| evaluation episodes/s (2.6 s episodes) | " + " | ".join(f"batch {b}" for b in batches) + " |",
-              "|---|" + "---|" * len(batches)]
-        for c, w in rows:
-            L.append(f"| {c}, {w} worker{'s' if w > 1 else ''} | "
-                     + " | ".join(f"{eps[f'{c}/batch{b}/workers{w}']:.2f}" for b in batches) + " |")
+    if bench.get("episodes_per_s"):
+        L += ["", *throughput_table(bench["episodes_per_s"])]
+    return L
+
+
+def throughput_table(eps: dict) -> list[str]:
+    """bench's ``episodes_per_s`` ("controller/batchB/workersW" -> episodes/s) as a Markdown table."""
+    batches = sorted({int(k.split("/")[1][5:]) for k in eps})
+    rows = sorted({(k.split("/")[0], int(k.split("/")[2][7:])) for k in eps})
+    L = ["| evaluation episodes/s (2.6 s episodes) | " + " | ".join(f"batch {b}" for b in batches) + " |",
+         "|---|" + "---|" * len(batches)]
+    for c, w in rows:
+        L.append(f"| {c}, {w} worker{'s' if w > 1 else ''} | "
+                 + " | ".join(f"{eps[f'{c}/batch{b}/workers{w}']:.2f}" for b in batches) + " |")
     return L
 
 

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from bipedbc.core.timing import latency_stats
+from bipedbc.evaluation.results_table import throughput_table
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.pool import run_jobs
@@ -268,12 +269,5 @@ def format_table(r: dict) -> str:
                       f"{', '.join(CONTROLLERS)} ({st['evaluation_episodes']} episodes) in "
                       f"{st['evaluation_suite_s']:.1f} s"]
     if "episodes_per_s" in r:
-        eps = r["episodes_per_s"]
-        batches = sorted({int(k.split("/")[1][5:]) for k in eps})
-        rows = sorted({(k.split("/")[0], int(k.split("/")[2][7:])) for k in eps})
-        lines += ["", "| evaluation episodes/s (2.6 s episodes) | " + " | ".join(f"batch {b}" for b in batches) + " |",
-                  "|---|" + "---|" * len(batches)]
-        for c, w in rows:
-            lines.append(f"| {c}, {w} worker{'s' if w > 1 else ''} | "
-                         + " | ".join(f"{eps[f'{c}/batch{b}/workers{w}']:.2f}" for b in batches) + " |")
+        lines += ["", *throughput_table(r["episodes_per_s"])]
     return "\n".join(lines)
