@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce demo test test-fast test-without-torch lint bench clean
+.PHONY: reproduce demo test test-fast test-studies test-without-torch lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,12 +22,16 @@ demo: .venv
 test: .venv
 	$(VENV)/bin/ruff check src tests examples experiments
 	$(VENV)/bin/lint-imports
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadgroup -m "not study"
+
+# whole multi-seed studies at the tiny size (two training seeds end to end, then a resumed rerun): ~6 min
+test-studies: .venv
+	$(VENV)/bin/python -m pytest -q -m study
 
 test-fast: .venv
 	$(VENV)/bin/ruff check src tests examples experiments
 	$(VENV)/bin/lint-imports
-	$(VENV)/bin/python -m pytest -q -m "not slow"
+	$(VENV)/bin/python -m pytest -q -n 2 -m "not slow"
 
 # the core install alone (no bipedbc[train]: no PyTorch, no onnx) simulates and evaluates the shipped model
 NOTORCH := .venv-notorch

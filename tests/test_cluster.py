@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
+# one worker holds the Ray cluster (module fixture) under pytest-xdist: make test runs -n 2 --dist loadgroup
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray")]
 
 BIN = Path(sys.executable).parent
 RAY = BIN / "ray"

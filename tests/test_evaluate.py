@@ -103,6 +103,7 @@ def test_evaluate_bad_arguments_are_one_line_errors(tmp_path, argv, needle):
 
 
 @pytest.mark.slow
+@pytest.mark.study
 def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     """Two pipelines (training seeds 0 and 1) at the tiny size, every final model and the baselines on the same
     suite and evaluation seeds; the goals judged over both; each seed's own report complete; a rerun resumes."""

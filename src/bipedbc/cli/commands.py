@@ -202,6 +202,34 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_distill(args) -> int:
+    import torch
+
+    from bipedbc.learning.config import load_config_override
+    from bipedbc.learning.distill import distill, graph_time_ms
+
+    torch.set_num_threads(args.threads)
+    try:
+        override = load_config_override(args.config)
+    except ConfigError as e:
+        raise ConfigError(f"--config: {e}") from None
+    train = override.setdefault("train", {})
+    if args.epochs is not None:
+        train["epochs"] = args.epochs
+    if args.seed is not None:
+        train["seed"] = args.seed
+    teacher = resolve_model(args.teacher)
+    r = distill(teacher, args.data, args.out, override, resume=args.resume)
+    for net in NETS:
+        print(f"{net}: best epoch {r[net]['best_epoch']} of {r[net]['epochs']}, validation loss "
+              f"{r[net]['val_loss']:.4g} against the teacher's answers")
+    t, s = graph_time_ms(teacher), graph_time_ms(args.out)
+    print(f"one inference, median / p99: teacher {t['median']:.3f} / {t['p99']:.3f} ms, student "
+          f"{s['median']:.3f} / {s['p99']:.3f} ms")
+    print(f"{args.out}: use it as --controller bc --model {args.out}")
+    return 0
+
+
 def cmd_tune(args) -> int:
     import torch
 
@@ -359,6 +387,7 @@ COMMANDS = {
     "threshold": cmd_threshold,
     "build-model": cmd_build_model,
     "train": cmd_train,
+    "distill": cmd_distill,
     "export": cmd_export,
     "tune": cmd_tune,
     "nets-report": cmd_nets_report,

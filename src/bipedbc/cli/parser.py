@@ -321,6 +321,24 @@ def _add_train(sub) -> None:
                         "docs/bc.md). Default: the config's (robot)")
 
 
+def _add_distill(sub) -> None:
+    p = sub.add_parser("distill", help="train a smaller, faster student of a bc model on the model's own answers",
+                       description="Relabels a demonstration dataset with the teacher's predictions (OUT/"
+                                   "teacher_labels.h5), trains both student nets on them (default: every 4th row of "
+                                   "the window, layers of at most 128; --config overrides), exports OUT/bc.onnx and "
+                                   "prints both graphs' inference times. Best on a dataset the teacher drove: "
+                                   "bipedbc collect --dagger-model TEACHER --beta 0.")
+    p.add_argument("--teacher", required=True, help="model directory of the teacher (or pretrained)")
+    p.add_argument("--data", type=Path, required=True, help="dataset file from bipedbc collect")
+    p.add_argument("--out", type=Path, required=True, help="model directory of the student")
+    p.add_argument("--config", default=None,
+                   help="JSON file or inline JSON {'arch': {...}, 'train': {...}} overriding the student's defaults")
+    p.add_argument("--epochs", type=positive_int, default=None, help="epochs (overrides the config)")
+    p.add_argument("--seed", type=int, default=None, help="training seed (overrides the config)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
+    p.add_argument("--threads", type=positive_int, default=2, help="PyTorch threads. Default: 2")
+
+
 def _add_tune(sub) -> None:
     p = sub.add_parser("tune", help="Bayesian hyperparameter search (Optuna TPE, two objectives)",
                        description="Search table 1's space for one net and structure; objectives: validation "
@@ -418,6 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_teleop_report(sub)
     _add_dataset(sub)
     _add_train(sub)
+    _add_distill(sub)
     _add_tune(sub)
     _add_nets_report(sub)
     _add_export(sub)

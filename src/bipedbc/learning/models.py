@@ -5,6 +5,8 @@ felt wrench: ArchConfig.inputs) to 3 normalised targets.
 - MLP: flatten (900) -> fully connected layers -> output.
 - CNN-MLP: conv-pooling blocks over time (features as channels) -> flatten -> FC layers -> output.
 - LSTM-MLP: stacked LSTM over time -> last hidden state -> FC layers -> output.
+With ``ArchConfig.stride`` s > 1 any of them sees every s-th row of the window, ending at the newest
+(:class:`Strided`): the same history at a fraction of the first layer's cost.
 """
 
 from __future__ import annotations
@@ -75,6 +77,18 @@ class LSTMMLP(nn.Module):
         return self.head(out[:, -1])
 
 
+class Strided(nn.Module):
+    """Every ``stride``-th row of the (B, window, F) input, ending at the newest, into ``inner``."""
+
+    def __init__(self, inner: nn.Module, stride: int, window: int):
+        super().__init__()
+        self.inner, self.first, self.stride = inner, (window - 1) % stride, stride
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.inner(x[:, self.first::self.stride])
+
+
 def build(cfg: ArchConfig, window: int = WINDOW) -> nn.Module:
     cfg.validate()
-    return {"mlp": MLP, "cnn_mlp": CNNMLP, "lstm_mlp": LSTMMLP}[cfg.kind](cfg, window)
+    net = {"mlp": MLP, "cnn_mlp": CNNMLP, "lstm_mlp": LSTMMLP}[cfg.kind](cfg, cfg.rows(window))
+    return net if cfg.stride == 1 else Strided(net, cfg.stride, window)

@@ -56,11 +56,13 @@ class StudySize:
     that copy restores it, and makes the motion rougher. The selection rule sees resistance only, so it
     would always take a filter; the default offers none (the measured trade is in docs/bc.md). Tried
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
+    selection_pushes: tuple[str, ...] = TUNING_PUSHES
+    """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
 
 
 SIZES = {
     "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny",
-                      evaluation_seeds=1, xi_ref_filters=(8.0, 0.0)),
+                      evaluation_seeds=1, xi_ref_filters=(8.0, 0.0), selection_pushes=TUNING_PUSHES[1::4]),
     "default": StudySize(demos=100, epochs=8, train_windows=100_000,
                          dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
     "full": StudySize(demos=400, epochs=15, train_windows=200_000,
@@ -114,12 +116,12 @@ def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
 
 
 def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool,
-                 cluster: str | None = None) -> dict:
+                 cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES) -> dict:
     """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
-    limit survived on ``tune_frc.TUNING_PUSHES`` (widths and a rise time the evaluation never uses), so
-    the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list."""
+    limit survived on ``pushes`` (default ``tune_frc.TUNING_PUSHES``: widths and a rise time the evaluation
+    never uses), so the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list."""
     rows = []
-    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m)), p) for p in TUNING_PUSHES]
+    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m)), p) for p in pushes]
                       for m in candidates}
     all_cases = [c for cs in cases_by_model.values() for c in cs]
     results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress, cluster=cluster)
@@ -129,9 +131,10 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
             r = results[c.key]
             first = r["contact_loss_N"] if r["contact_loss_N"] is not None else 4 * r["reference_limit_N"]
             fr.append((first - 1) / r["reference_limit_N"])
-        rows.append({"model": m, "score": sum(fr) / len(fr), "fractions": dict(zip(TUNING_PUSHES, fr, strict=True))})
+        rows.append({"model": m, "score": sum(fr) / len(fr), "fractions": dict(zip(pushes, fr, strict=True))})
     best = max(reversed(rows), key=lambda r: r["score"])
-    return {"rule": "max mean fraction of the limit survived on TUNING_PUSHES", "candidates": rows,
+    return {"rule": "max mean fraction of the limit survived on the tuning pushes", "pushes": list(pushes),
+            "candidates": rows,
             "chosen": best["model"]}
 
 
@@ -189,7 +192,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
-    selection = select_model(candidates, out / "selection", sensing, seed, workers, progress, cluster)
+    selection = select_model(candidates, out / "selection", sensing, seed, workers, progress, cluster,
+                             size.selection_pushes)
     final = Path(selection["chosen"])
     for c in selection["candidates"]:
         log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
