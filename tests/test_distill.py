@@ -1,5 +1,5 @@
-"""Distillation into a strided student: the strided net reads only its rows, the relabelled targets are the
-teacher's answers on the controller's own windows, and the student runs as a bc controller."""
+"""Distillation into a student with a stride: the net reads block means and the newest row, the relabelled
+targets are the teacher's answers on the controller's own windows, and the student runs as a bc controller."""
 
 from __future__ import annotations
 
@@ -22,26 +22,33 @@ from bipedbc.sim.pushes import parse_push
 
 
 @pytest.mark.parametrize("kind", ["mlp", "cnn_mlp", "lstm_mlp"])
-def test_a_strided_net_reads_every_fourth_row_ending_at_the_newest(kind):
+def test_a_net_with_a_stride_reads_block_means_and_the_newest_row(kind):
     cfg = ArchConfig.from_dict({"kind": kind, "fc_layers": [8], "stride": 4, "conv_blocks": (
         [{"n_conv": 1, "filters": 4, "kernel": 3, "pool_size": 2}] if kind == "cnn_mlp" else [])})
     torch.manual_seed(0)
     net = build(cfg).eval()
     x = torch.randn(2, 100, 9)
+
+    def changed(x2):
+        return bool((net(x2) - net(x)).abs().max() > 1e-5)  # beyond the rounding of a mean taken in another order
+
     with torch.no_grad():
-        y = net(x)
-        for row, read in ((99, True), (95, True), (3, True), (98, False), (0, False), (4, False)):
-            x2 = x.clone()
-            x2[:, row] += 1.0
-            assert bool((net(x2) - y).abs().max() > 0) is read, row  # a skipped row changes nothing at all
-    if kind == "mlp":  # rows 3, 7, ..., 99: 25 of the 100
-        assert net.inner.head[0].in_features == 25 * 9
+        for a, b, same_block in ((0, 3, True), (96, 99, False), (91, 92, False), (40, 42, True)):
+            swapped = x.clone()
+            swapped[:, [a, b]] = x[:, [b, a]]
+            # rows a and b in one block of 4 (0-3, 4-7, ...): the same mean; 99 is also read alone
+            assert changed(swapped) is not same_block, (a, b)
+        bumped = x.clone()
+        bumped[:, 84] += 1.0  # a row inside the window counts, through its block's mean
+        assert changed(bumped)
+    if kind == "mlp":  # 25 block means and the newest row
+        assert net.inner.head[0].in_features == 26 * 9
 
 
 def test_stride_is_validated():
     from bipedbc.core.errors import ConfigError
 
-    for bad in (0, 101, 2.5):
+    for bad in (0, 3, 101, 2.5):
         with pytest.raises(ConfigError, match="stride"):
             ArchConfig.from_dict({"stride": bad})
 

@@ -64,18 +64,21 @@ class ArchConfig:
     the operator). A window of kinematics alone holds no memory of a force that has been steady for
     longer than the window; the felt wrench carries it (docs/bc.md, "Why memory")."""
     stride: int = 1
-    """The net reads every ``stride``-th row of the 100-step window, ending at the newest (stride 4:
-    25 rows 7.2 ms apart, the same 180 ms of history). The first fully connected layer of an MLP
-    holds most of the multiply-adds of a tick (1100 inputs x 256); a stride divides them, and the
-    states 1.8 ms apart that it skips differ by little more than sensor noise."""
+    """With ``stride`` s > 1 the net reads the window as blocks of s consecutive rows, each replaced by its
+    mean, oldest to newest, followed by the newest row itself (stride 4: 25 block means and the current
+    state, 26 rows, the same 180 ms of history). The first fully connected layer of an MLP holds most of
+    the multiply-adds of a tick (1100 inputs x 256); the blocks divide them. Means, not every s-th row:
+    a subsample's rows change phase every tick, and the student that read them was 7-12x rougher in
+    angular jerk than its teacher (docs/bc.md, "A student for a robot's computer")."""
 
     @property
     def n_features(self) -> int:
         return len(INPUT_SETS[self.inputs])
 
     def rows(self, window: int = WINDOW) -> int:
-        """Rows of a ``window``-step window the net reads (``stride`` apart, the newest included)."""
-        return len(range((window - 1) % self.stride, window, self.stride))
+        """Rows the net reads from a ``window``-step window: the window itself, or its block means and the
+        newest row."""
+        return window if self.stride == 1 else window // self.stride + 1
 
     def validate(self) -> None:
         if self.kind not in ARCHS:
@@ -85,8 +88,8 @@ class ArchConfig:
         for a in (self.activation, self.output_activation, *(b.activation for b in self.conv_blocks)):
             if a not in ACTIVATIONS:
                 raise ConfigError(f"activation must be one of {ACTIVATIONS}, not {a!r}")
-        if not (isinstance(self.stride, int) and 1 <= self.stride <= WINDOW):
-            raise ConfigError(f"stride must be an integer from 1 to {WINDOW}, not {self.stride!r}")
+        if not (isinstance(self.stride, int) and self.stride >= 1 and WINDOW % self.stride == 0):
+            raise ConfigError(f"stride must be a whole divisor of the {WINDOW}-step window, not {self.stride!r}")
         if not self.fc_layers or any(w < 1 for w in self.fc_layers):
             raise ConfigError("fc_layers needs at least one positive width")
         if self.kind == "cnn_mlp":

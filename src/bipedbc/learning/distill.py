@@ -1,7 +1,7 @@
 """Distillation: a smaller student learns what a trained model (the teacher) answers, window for window.
 
 The BC tick is mostly the networks' first layers (1100 inputs x 256 for each net). A student with a
-strided window (``ArchConfig.stride``) and narrower layers costs a fraction of that; trained on the
+window read in blocks (``ArchConfig.stride``) and narrower layers costs a fraction of that; trained on the
 teacher's own predictions rather than the operator's labels it copies the controller we measured,
 not a new one, so its closed-loop results can be compared with the teacher's directly.
 
@@ -93,8 +93,8 @@ def relabel(data: str | Path, teacher: str | Path, out: str | Path, progress: bo
 
 STUDENT_STRIDE = 4
 STUDENT_LAYERS = {"dcm": [128, 128, 64, 32], "w": [128, 64, 32]}
-"""The default student: the teacher's activations and inputs, every 4th row of the window (25 of 100)
-and layers of at most 128 (about a seventh of the shipped nets' multiply-adds)."""
+"""The default student: the teacher's activations and inputs, the window as 25 means of 4 rows and the
+newest row, and layers of at most 128 (about a seventh of the shipped nets' multiply-adds)."""
 
 
 def student_config(teacher_meta: dict, override: dict | None = None):

@@ -5,8 +5,8 @@ felt wrench: ArchConfig.inputs) to 3 normalised targets.
 - MLP: flatten (900) -> fully connected layers -> output.
 - CNN-MLP: conv-pooling blocks over time (features as channels) -> flatten -> FC layers -> output.
 - LSTM-MLP: stacked LSTM over time -> last hidden state -> FC layers -> output.
-With ``ArchConfig.stride`` s > 1 any of them sees every s-th row of the window, ending at the newest
-(:class:`Strided`): the same history at a fraction of the first layer's cost.
+With ``ArchConfig.stride`` s > 1 any of them sees the window's means over blocks of s rows and then the
+newest row (:class:`BlockMeans`): the same history at a fraction of the first layer's cost.
 """
 
 from __future__ import annotations
@@ -77,18 +77,20 @@ class LSTMMLP(nn.Module):
         return self.head(out[:, -1])
 
 
-class Strided(nn.Module):
-    """Every ``stride``-th row of the (B, window, F) input, ending at the newest, into ``inner``."""
+class BlockMeans(nn.Module):
+    """(B, window, F) -> (B, window / stride + 1, F): the mean of each block of ``stride`` rows, oldest first,
+    then the newest row, into ``inner``."""
 
     def __init__(self, inner: nn.Module, stride: int, window: int):
         super().__init__()
-        self.inner, self.first, self.stride = inner, (window - 1) % stride, stride
+        self.inner, self.stride, self.blocks = inner, stride, window // stride
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.inner(x[:, self.first::self.stride])
+        means = x.reshape(-1, self.blocks, self.stride, x.shape[2]).mean(dim=2)
+        return self.inner(torch.cat([means, x[:, -1:]], dim=1))
 
 
 def build(cfg: ArchConfig, window: int = WINDOW) -> nn.Module:
     cfg.validate()
     net = {"mlp": MLP, "cnn_mlp": CNNMLP, "lstm_mlp": LSTMMLP}[cfg.kind](cfg, cfg.rows(window))
-    return net if cfg.stride == 1 else Strided(net, cfg.stride, window)
+    return net if cfg.stride == 1 else BlockMeans(net, cfg.stride, window)

@@ -4,7 +4,7 @@
   robot): the time of ``controller.step(measurement)`` - state estimate, both networks, equation 4,
   GRF QP, Jacobians, torques - over a 4 s episode with two pushes, one thread, median and p99.
 - Real-time factor of one closed-loop episode per controller (sensors + controller + physics).
-- Evaluation throughput: threshold-style episodes per second for batch sizes 1, 8 and 64 (the batched
+- Evaluation throughput: threshold-style episodes per second for batch sizes 1, 8, 64 and 256 (the batched
   runner, :mod:`bipedbc.rollout.batch`) and for 1 and 2 worker processes, for every controller.
 - The physics-only rate: an frc episode of the throughput kind, its recorded actuator inputs and push
   forces replayed through ``mj_step`` alone (no sensors, no controller, no balance checks), measured in
@@ -216,7 +216,7 @@ def studies(model: str, workers: int = 2) -> dict:
             "evaluation_episodes": res["timings"]["episodes_on_disk"], "workers": workers}
 
 
-def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64), workers=(1, 2), throughput_runs: bool = True,
+def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64, 256), workers=(1, 2), throughput_runs: bool = True,
               with_studies: bool = False) -> dict:
     _one_thread()
     result: dict = {"control_period_ms": 1.8, "episode_s": DURATION, "pushes": list(PUSHES), "sensing": "realistic",
