@@ -77,6 +77,9 @@ def test_relabelled_targets_are_the_teachers_answers_on_the_controllers_windows(
             xi, w = nets(np.stack(rows))
             np.testing.assert_allclose(g1["xi_ref"][k], xi, rtol=1e-5, atol=1e-6)
             np.testing.assert_allclose(g1["W_ref"][k], w, rtol=1e-5, atol=1e-5)
+        # the axes that never vary (the DCM's z, W_z = m g) are exactly the operator's constants
+        for key, axis in (("xi_ref", 1), ("W_ref", 1)):
+            assert np.ptp(g1[key][:, axis]) == 0 and g1[key][0, axis] == pytest.approx(g0[key][0, axis], rel=1e-6)
         assert not np.allclose(g1["W_ref"][()], g0["W_ref"][()])  # the operator's labels are gone
 
 

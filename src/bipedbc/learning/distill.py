@@ -43,12 +43,29 @@ def episode_windows(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
     return np.lib.stride_tricks.sliding_window_view(padded, window, axis=0).transpose(0, 2, 1)
 
 
+def constant_axes(nets: BCNets) -> dict[str, dict[int, float]]:
+    """Per net, the target axes that never varied in the teacher's training data (W_z = m g, the DCM's z), with
+    their value. The teacher answers them up to float32 rounding (about 1e-7); copied as answered, that
+    rounding would count as a varying axis of 1e-7 spread and, under ``axis_weighting = "variance"``, outweigh
+    the real axes by seven orders of magnitude. The student is taught the constant itself."""
+    out = {}
+    for net in ("dcm", "w"):
+        norm = nets.meta[net]["normalizer"]
+        half, center = np.asarray(norm["y_half_range"]), np.asarray(norm["y_center"])
+        out[net] = {int(i): float(center[i]) for i in np.flatnonzero(half * 0.9 <= 1.0001e-6)}
+    return out
+
+
 def teacher_labels(nets: BCNets, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The teacher's xi_ref (T, 3) and W_ref (T, 3) for one episode's (T, F) network inputs."""
+    """The teacher's xi_ref (T, 3) and W_ref (T, 3) for one episode's (T, F) network inputs (its constant
+    axes set to their constant: :func:`constant_axes`)."""
     views = episode_windows(x)
     xi, w = np.empty((len(x), 3), np.float32), np.empty((len(x), 3), np.float32)
     for a in range(0, len(x), CHUNK):
         xi[a:a + CHUNK], w[a:a + CHUNK] = nets.batch(np.ascontiguousarray(views[a:a + CHUNK]))
+    for net, y in (("dcm", xi), ("w", w)):
+        for i, value in constant_axes(nets)[net].items():
+            y[:, i] = value
     return xi, w
 
 
