@@ -79,15 +79,21 @@ class LSTMMLP(nn.Module):
 
 class BlockMeans(nn.Module):
     """(B, window, F) -> (B, window / stride + 1, F): the mean of each block of ``stride`` rows, oldest first,
-    then the newest row, into ``inner``."""
+    then the newest row, into ``inner``. One matrix product with a constant (rows, window) matrix: one
+    operator in the ONNX graph, where reshape, mean, slice and concatenate were four plus their shapes."""
 
     def __init__(self, inner: nn.Module, stride: int, window: int):
         super().__init__()
-        self.inner, self.stride, self.blocks = inner, stride, window // stride
+        self.inner, self.stride = inner, stride
+        blocks = window // stride
+        pick = torch.zeros(blocks + 1, window)
+        for b in range(blocks):
+            pick[b, b * stride:(b + 1) * stride] = 1.0 / stride
+        pick[blocks, window - 1] = 1.0
+        self.register_buffer("pick", pick, persistent=False)  # a constant of the structure, not a weight
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        means = x.reshape(-1, self.blocks, self.stride, x.shape[2]).mean(dim=2)
-        return self.inner(torch.cat([means, x[:, -1:]], dim=1))
+        return self.inner(torch.matmul(self.pick, x))
 
 
 def build(cfg: ArchConfig, window: int = WINDOW) -> nn.Module:

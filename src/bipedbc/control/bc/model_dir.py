@@ -30,6 +30,18 @@ PRETRAINED = Path(__file__).resolve().parents[2] / "pretrained"
 """The model shipped inside the package (``--model pretrained``)."""
 
 
+def shipped(name) -> Path | None:
+    """The package folder of a shipped model: ``pretrained`` -> ``bipedbc/pretrained``, ``pretrained-X`` ->
+    ``bipedbc/pretrained_X`` (``pretrained-teacher``: the large model the shipped one was distilled from);
+    None for any other name."""
+    name = str(name)
+    if name == "pretrained":
+        return PRETRAINED
+    if name.startswith("pretrained-") and name[11:].isidentifier():
+        return PRETRAINED.parent / f"pretrained_{name[11:]}"
+    return None
+
+
 class ModelMismatchError(ModelError):
     """A saved model that does not fit what the caller provides."""
 
@@ -38,7 +50,7 @@ class ModelDir:
     """One model directory: where each file of the layout above lives. ``ModelDir("pretrained")`` is the
     shipped model."""
     def __init__(self, path: str | Path):
-        self.path = PRETRAINED if str(path) == "pretrained" else Path(path)
+        self.path = shipped(path) or Path(path)
 
     def __fspath__(self) -> str:
         return str(self.path)
@@ -84,8 +96,9 @@ class ModelDir:
     def require(self) -> ModelDir:
         """Refuse a directory that is not a bc model (both nets' ``model.json``), with one line."""
         missing = self.missing_nets()
-        if missing and self.path == PRETRAINED:
-            raise ModelError(f"the pretrained model is missing from this installation ({self.path})")
+        if missing and self.path.parent == PRETRAINED.parent and self.path.name.startswith("pretrained"):
+            raise ModelError(f"the shipped model {self.path.name.replace('_', '-')} is missing from this "
+                             f"installation ({self.path})")
         if missing:
             raise ModelError(f"{self.path}: a bc model directory holds dcm/ and w/ (bipedbc train writes both); "
                              f"missing {', '.join(missing)}")
