@@ -194,3 +194,20 @@ def test_one_physical_bound_for_predictions_and_labels_pinned_on_both_sides():
     rows_xi.append(np.array([np.nan, 1.0, 0.0])), rows_w.append(w_ok), expected.append(False)
     assert not prediction_is_physical(rows_xi[-1], w_ok)
     assert labels_are_physical(np.array(rows_xi), np.array(rows_w)).tolist() == expected
+
+
+def test_shipped_models_by_name_and_the_student_is_the_smaller_one():
+    """``pretrained`` is the distilled student, ``pretrained-teacher`` the large model it copies; an unknown
+    shipped name is a one-line error naming it. The student's first layers read 26 rows, the teacher's 100."""
+    from bipedbc.control.bc.model_dir import ModelDir, read_meta, resolve_model
+    from bipedbc.core.errors import ModelError
+
+    student, teacher = ModelDir("pretrained").require(), ModelDir("pretrained-teacher").require()
+    assert student.path != teacher.path and student.path.name == "pretrained"
+    for net in ("dcm", "w"):
+        s, t = read_meta(student.net(net), None), read_meta(teacher.net(net), None)
+        assert s["feature_names"] == t["feature_names"] and s["window"] == t["window"] == 100
+        assert s["arch"]["stride"] == 4 and t["arch"].get("stride", 1) == 1
+        assert max(s["arch"]["fc_layers"]) <= 128 < max(t["arch"]["fc_layers"])
+    with pytest.raises(ModelError, match="shipped model pretrained-nothing is missing"):
+        resolve_model("pretrained-nothing")

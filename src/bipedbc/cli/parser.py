@@ -201,7 +201,9 @@ def _add_evaluate(sub) -> None:
                                    "rerun the same command to resume.")
     p.add_argument("--controllers", default="frc,frc_i,bc,teleop",
                    help="comma-separated, from " + ", ".join(CONTROLLERS) + ". Default: frc,frc_i,bc,teleop")
-    p.add_argument("--model", default=None, help="bc model directory, or 'pretrained' (shipped with the package)")
+    p.add_argument("--model", default=None,
+                   help="bc model directory, or 'pretrained' (shipped with the package: the distilled student; "
+                        "'pretrained-teacher': the large model it copies)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     _sensing(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the irregular push set (impulse cases), and the first "
@@ -227,7 +229,7 @@ def _add_bench(sub) -> None:
                                    "over a 4 s episode with pushes on one thread, the real-time factor of one "
                                    "episode each, the physics-only rate (the same kind of episode replayed through "
                                    "mj_step alone) and each controller's ratio to it, and evaluation episodes per "
-                                   "second for batch sizes 1, 8, 64 and 1 and 2 workers. Prints a table and the "
+                                   "second for batch sizes 1, 8, 64, 256 and 1 and 2 workers. Prints a table and the "
                                    "JSON (--json: the JSON only).")
     p.add_argument("--model", default="pretrained", help="bc model directory or 'pretrained'. Default: pretrained")
     p.add_argument("--json", action="store_true", help="print only the JSON")
@@ -328,7 +330,8 @@ def _add_distill(sub) -> None:
                                    "the window, layers of at most 128; --config overrides), exports OUT/bc.onnx and "
                                    "prints both graphs' inference times. Best on a dataset the teacher drove: "
                                    "bipedbc collect --dagger-model TEACHER --beta 0.")
-    p.add_argument("--teacher", required=True, help="model directory of the teacher (or pretrained)")
+    p.add_argument("--teacher", required=True,
+                   help="model directory of the teacher (or pretrained-teacher, the shipped large model)")
     p.add_argument("--data", type=Path, required=True, help="dataset file from bipedbc collect")
     p.add_argument("--out", type=Path, required=True, help="model directory of the student")
     p.add_argument("--config", default=None,

@@ -68,8 +68,8 @@ class ArchConfig:
     mean, oldest to newest, followed by the newest row itself (stride 4: 25 block means and the current
     state, 26 rows, the same 180 ms of history). The first fully connected layer of an MLP holds most of
     the multiply-adds of a tick (1100 inputs x 256); the blocks divide them. Means, not every s-th row:
-    a subsample's rows change phase every tick, and the student that read them was 7-12x rougher in
-    angular jerk than its teacher (docs/bc.md, "A student for a robot's computer")."""
+    a subsample's rows change phase every tick, and sensor noise reaches the output at the tick rate
+    (the measured comparison: docs/bc.md, "A student for a robot's computer")."""
 
     @property
     def n_features(self) -> int:
