@@ -70,10 +70,12 @@ class SuiteConfig:
 
     @staticmethod
     def quick(**kw) -> SuiteConfig:
-        """The reduced suite: fewer widths, amplitudes, family members and impulse cases; same code."""
+        """The reduced suite: fewer widths, amplitudes, family members and impulse push sets; same code. An
+        impulse set is an (evaluation seed, push set) pair: with the quick suite's 5 seeds, 10 sets of 5
+        pushes each for Welch's test."""
         return SuiteConfig(widths_ms=(100, 500), series_widths_ms=(100,), jerk_amplitudes=(21, 24, 27),
                            jerk_fractions=(0.6, 0.8), ramp_rises_s=(1.0,), family_size=4, impulse_sets=2,
-                           impulse_cases=3, **kw)
+                           impulse_cases=5, **kw)
 
 
     @staticmethod
