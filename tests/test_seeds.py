@@ -47,3 +47,14 @@ def test_combining_seeds_takes_the_median_and_counts_no_failure_as_above_every_n
     assert c["contact_loss_N"] == 32.0 and c["contact_loss_per_seed_N"] == [30, 32, None]
     assert c["contact_loss_fraction"] == 32.0 / 34.0 and c["episodes"] == 18
     assert c["foot_slip_N"] is None
+
+
+def test_the_quick_suite_has_ten_impulse_sets_of_five_over_its_default_seeds():
+    """Welch's test on irregular pushes needs sets: the quick suite's default evaluation seeds give 10 of 5."""
+    from bipedbc.evaluation.protocol import QUICK_SEEDS, SuiteConfig, build_cases
+
+    cfg = SuiteConfig.quick(controllers=("frc",), evaluation_seeds=tuple(range(QUICK_SEEDS)), parts=("impulse",))
+    sets: dict = {}
+    for c in build_cases(cfg):
+        sets.setdefault((c.seed, c.meta["set"]), []).append(c)
+    assert len(sets) >= 10 and all(len(v) >= 5 for v in sets.values())
