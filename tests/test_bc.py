@@ -197,13 +197,13 @@ def test_one_physical_bound_for_predictions_and_labels_pinned_on_both_sides():
 
 
 def test_shipped_models_by_name_and_the_student_is_the_smaller_one():
-    """``pretrained`` is the distilled student, ``pretrained-teacher`` the large model it copies; an unknown
-    shipped name is a one-line error naming it. The student's first layers read 26 rows, the teacher's 100."""
+    """``pretrained`` is the model of the full study, ``pretrained-student`` the small model distilled from it;
+    an unknown shipped name is a one-line error naming it. The student's first layers read 26 rows, not 100."""
     from bipedbc.control.bc.model_dir import ModelDir, read_meta, resolve_model
     from bipedbc.core.errors import ModelError
 
-    student, teacher = ModelDir("pretrained").require(), ModelDir("pretrained-teacher").require()
-    assert student.path != teacher.path and student.path.name == "pretrained"
+    teacher, student = ModelDir("pretrained").require(), ModelDir("pretrained-student").require()
+    assert student.path != teacher.path and student.path.name == "pretrained_student"
     for net in ("dcm", "w"):
         s, t = read_meta(student.net(net), None), read_meta(teacher.net(net), None)
         assert s["feature_names"] == t["feature_names"] and s["window"] == t["window"] == 100

@@ -202,8 +202,8 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--controllers", default="frc,frc_i,bc,teleop",
                    help="comma-separated, from " + ", ".join(CONTROLLERS) + ". Default: frc,frc_i,bc,teleop")
     p.add_argument("--model", default=None,
-                   help="bc model directory, or 'pretrained' (shipped with the package: the distilled student; "
-                        "'pretrained-teacher': the large model it copies)")
+                   help="bc model directory, or 'pretrained' (shipped with the package; 'pretrained-student': "
+                        "the small model distilled from it)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     _sensing(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the irregular push set (impulse cases), and the first "
@@ -331,7 +331,7 @@ def _add_distill(sub) -> None:
                                    "prints both graphs' inference times. Best on a dataset the teacher drove: "
                                    "bipedbc collect --dagger-model TEACHER --beta 0.")
     p.add_argument("--teacher", required=True,
-                   help="model directory of the teacher (or pretrained-teacher, the shipped large model)")
+                   help="model directory of the teacher (or pretrained)")
     p.add_argument("--data", type=Path, required=True, help="dataset file from bipedbc collect")
     p.add_argument("--out", type=Path, required=True, help="model directory of the student")
     p.add_argument("--config", default=None,

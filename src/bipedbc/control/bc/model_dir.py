@@ -32,7 +32,7 @@ PRETRAINED = Path(__file__).resolve().parents[2] / "pretrained"
 
 def shipped(name) -> Path | None:
     """The package folder of a shipped model: ``pretrained`` -> ``bipedbc/pretrained``, ``pretrained-X`` ->
-    ``bipedbc/pretrained_X`` (``pretrained-teacher``: the large model the shipped one was distilled from);
+    ``bipedbc/pretrained_X`` (``pretrained-student``: the small model distilled from ``pretrained``);
     None for any other name."""
     name = str(name)
     if name == "pretrained":
