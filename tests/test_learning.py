@@ -170,6 +170,25 @@ def test_variance_axis_weighting_gives_every_axis_the_same_weight_per_standard_d
     assert costs["range", 2] < 0.5 * costs["range", 0]
 
 
+def test_a_constant_axis_with_float_rounding_jitter_keeps_factor_one():
+    """W_z = m g answered by a network varies by ~1e-7 N of float32 rounding. Normalised over its (floored)
+    range, that jitter has a spread like a real axis'; the variance weighting must still treat it as constant,
+    or its 1 / std outweighs W_x and W_y (measured: a distilled DCM Net with a 0.1 m error)."""
+    from bipedbc.learning.train import axis_scale
+    from bipedbc.learning.windows import Split
+
+    rng = np.random.default_rng(0)
+    y = np.stack([rng.normal(0, 8.0, 5000), 25.0 + rng.normal(0, 1e-7, 5000), rng.normal(0, 0.2, 5000)], axis=1)
+    norm = Normalizer.fit(Split([np.zeros((5000, 9), np.float32)], [y.astype(np.float32)], ["ep"]))
+    assert list(norm.constant_axes()) == [False, True, False]
+    s = axis_scale(norm.y(y).astype(np.float32), "variance", norm.constant_axes())
+    assert s[1] == 1.0
+    # the two real axes: factors 1 / std of their normalised targets, mean square 1
+    std = norm.y(y).std(axis=0)
+    assert s[0] * std[0] == pytest.approx(s[2] * std[2], rel=1e-4)
+    assert (s[0] ** 2 + s[2] ** 2) / 2 == pytest.approx(1, rel=1e-4)
+
+
 def test_model_files_from_before_axis_weighting_read_as_range():
     d = {k: v for k, v in FAST.__dict__.items() if k != "axis_weighting"}
     assert TrainConfig.from_dict(d).axis_weighting == "range"

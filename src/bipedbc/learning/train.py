@@ -56,16 +56,20 @@ def optimizer_for(cfg: TrainConfig, params) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=cfg.lr)
 
 
-def axis_scale(targets: np.ndarray, weighting: str) -> np.ndarray:
+def axis_scale(targets: np.ndarray, weighting: str, constant: np.ndarray | None = None) -> np.ndarray:
     """Per-axis factor on the normalised error before the loss (``TrainConfig.axis_weighting``).
 
     ``variance``: 1 / std of the normalised training targets, rescaled so the factors' mean square
     over the varying axes is 1 (the loss keeps its magnitude, so the learning rate keeps its meaning);
-    a constant axis (W_z = m g, DCM z) keeps factor 1."""
+    a constant axis (W_z = m g, DCM z) keeps factor 1. ``constant``: axes known to be constant (the
+    normaliser's range at its floor, :meth:`Normalizer.constant_axes`): normalised, a float-rounding
+    jitter of 1e-7 N looks like a spread and would get a weight 10^5 times the real axes'."""
     if weighting == "range":
         return np.ones(targets.shape[1], dtype=np.float32)
     std = targets.astype(np.float64).std(axis=0)
     varying = varying_axes(targets)
+    if constant is not None:
+        varying &= ~np.asarray(constant, dtype=bool)
     scale = np.ones_like(std)
     scale[varying] = 1.0 / std[varying]
     if varying.any():
@@ -96,7 +100,8 @@ class TrainingRun:
         decay = cfg.decay
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.opt, lambda step: 1.0 / (1.0 + decay * step))
         self.loss = loss_fn(cfg.loss)
-        self.axis_scale = torch.from_numpy(axis_scale(self.train_set.targets, cfg.axis_weighting))
+        self.axis_scale = torch.from_numpy(axis_scale(self.train_set.targets, cfg.axis_weighting,
+                                                      self.norm.constant_axes()))
         self.epoch = 0
         self.best = float("inf")
         self.best_epoch = -1

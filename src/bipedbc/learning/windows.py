@@ -107,6 +107,11 @@ class Normalizer:
         half = np.maximum((hi - lo) / 2, 1e-6) / 0.9
         return Normalizer(x.mean(axis=0), np.maximum(x.std(axis=0), 1e-6), (hi + lo) / 2, half)
 
+    def constant_axes(self) -> np.ndarray:
+        """Target axes whose training range is within the floor of :meth:`fit` (2e-6 in physical units):
+        W_z = m g and the DCM's z, exactly or up to float rounding."""
+        return np.asarray(self.y_half_range, dtype=np.float64) * 0.9 <= 1.0001e-6
+
     def x(self, a: np.ndarray) -> np.ndarray:
         return (a - self.x_mean) / self.x_std
 
