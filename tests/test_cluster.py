@@ -32,6 +32,18 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _ray_start(argv: list[str], env: dict, attempts: int = 3) -> None:
+    """``ray start``, tried up to ``attempts`` times: on a loaded 2-core machine a node joining a head that has
+    just started can fail to reach it (a port it picked still in use, the GCS slow to answer). The last
+    failure's own output is the error."""
+    for attempt in range(attempts):
+        r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=180)
+        if r.returncode == 0:
+            return
+        time.sleep(2.0 * (attempt + 1))
+    raise RuntimeError(f"{' '.join(argv[1:3])} failed {attempts} times: {(r.stderr or r.stdout)[-1500:]}")
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     if not RAY.exists():
@@ -45,10 +57,9 @@ def cluster(tmp_path_factory):
     common = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--disable-usage-stats"]
     head = [str(RAY), "start", "--head", f"--port={port}", "--include-dashboard=false",
             f"--temp-dir={tmp}", *common]
-    subprocess.run(head, check=True, env=env, capture_output=True, timeout=180)
+    _ray_start(head, env)
     try:
-        subprocess.run([str(RAY), "start", f"--address=127.0.0.1:{port}", *common], check=True, env=env,
-                       capture_output=True, timeout=180)
+        _ray_start([str(RAY), "start", f"--address=127.0.0.1:{port}", *common], env)
         yield f"127.0.0.1:{port}"
     finally:
         subprocess.run([str(RAY), "stop", "--force"], env=env, capture_output=True, timeout=120)
