@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -49,7 +51,9 @@ def cluster(tmp_path_factory):
     if not RAY.exists():
         pytest.skip("Ray is not installed (pip install 'bipedbc[cluster]'; make .venv installs it)")
     port = _free_port()
-    tmp = tmp_path_factory.mktemp("ray")
+    # a short path of its own: Ray's sockets live under it, and AF_UNIX paths stop at 107 bytes (pytest's
+    # /tmp/pytest-of-USER/pytest-NN/popen-gwN/... plus Ray's session name went past that)
+    tmp = Path(tempfile.mkdtemp(prefix="bray-", dir="/tmp"))
     # Ray's token authentication, with a token of this cluster's own (HOME/.ray/auth_token) for every node and driver
     ENV.update(HOME=str(tmp), RAY_USAGE_STATS_ENABLED="0")
     env = dict(ENV)
@@ -63,6 +67,7 @@ def cluster(tmp_path_factory):
         yield f"127.0.0.1:{port}"
     finally:
         subprocess.run([str(RAY), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _bipedbc(*args, **kw) -> subprocess.Popen:
