@@ -326,8 +326,9 @@ def _add_train(sub) -> None:
 def _add_distill(sub) -> None:
     p = sub.add_parser("distill", help="train a smaller, faster student of a bc model on the model's own answers",
                        description="Relabels a demonstration dataset with the teacher's predictions (OUT/"
-                                   "teacher_labels.h5), trains both student nets on them (default: every 4th row of "
-                                   "the window, layers of at most 128; --config overrides), exports OUT/bc.onnx and "
+                                   "teacher_labels.h5), trains both student nets on them (default: 25 means of 4 rows "
+                                   "and the newest row of the window, layers of at most 128; --config overrides), "
+                                   "exports OUT/bc.onnx and "
                                    "prints both graphs' inference times. Best on a dataset the teacher drove: "
                                    "bipedbc collect --dagger-model TEACHER --beta 0.")
     p.add_argument("--teacher", required=True,
