@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce demo test test-fast test-studies test-without-torch lint bench clean
+.PHONY: reproduce demo test test-fast test-studies test-without-torch lint bench mutation clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,7 @@ demo: .venv
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/bipedbc demo --out runs/demo
 
 test: .venv
-	$(VENV)/bin/ruff check src tests examples experiments
+	$(VENV)/bin/ruff check src tests examples experiments tools
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/python -m pytest -q -n 2 --dist loadgroup -m "not study"
 
@@ -29,7 +29,7 @@ test-studies: .venv
 	$(VENV)/bin/python -m pytest -q -m study
 
 test-fast: .venv
-	$(VENV)/bin/ruff check src tests examples experiments
+	$(VENV)/bin/ruff check src tests examples experiments tools
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/python -m pytest -q -n 2 -m "not slow"
 
@@ -45,8 +45,13 @@ test-without-torch:
 	cd /tmp && $(CURDIR)/$(NOTORCH)/bin/bipedbc evaluate --controllers frc,frc_i,bc,teleop --model pretrained --quick --eval-seeds 0 \
 		--out $(CURDIR)/runs/notorch/evaluate
 
+# mutation testing of the modules that decide results (not part of make test): from scratch, then
+# docs/mutation.md (tools/mutation.py, configuration under [tool.mutmut] in pyproject.toml)
+mutation: .venv
+	$(VENV)/bin/python tools/mutation.py run
+
 bench: .venv
 	$(VENV)/bin/bipedbc bench --studies --out runs/bench.json
 
 clean:
-	rm -rf $(VENV) $(NOTORCH) runs
+	rm -rf $(VENV) $(NOTORCH) runs mutants

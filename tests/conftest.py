@@ -2,10 +2,44 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
 import pytest
 
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.pushes import parse_push
+
+
+def _built_once(name: str, build: Callable[[Path], None], tmp_path_factory) -> Path:
+    """A fixture's files (a demonstration dataset, a tiny trained model), built by ``build(dir)`` into a fresh
+    temporary directory. Only under ``make mutation`` (tools/mutation.py sets BIPEDBC_FIXTURE_CACHE) are they
+    built once, before any mutant runs, and copied for each mutant: a mutant of the code that builds them is
+    caught by the tests that collect and train inside the test itself, and rebuilding a dataset for each of
+    thousands of mutants would take hours."""
+    dest = tmp_path_factory.mktemp(name)
+    root = os.environ.get("BIPEDBC_FIXTURE_CACHE")
+    if not root:
+        build(dest)
+        return dest
+    cache = Path(root) / name
+    if (cache / ".complete").exists():
+        shutil.copytree(cache, dest, dirs_exist_ok=True)
+        return dest
+    build(dest)
+    if "__mutmut_" not in os.environ.get("MUTANT_UNDER_TEST", ""):  # never keep what a mutant built
+        shutil.rmtree(cache, ignore_errors=True)
+        shutil.copytree(dest, cache)
+        (cache / ".complete").touch()
+    return dest
+
+
+@pytest.fixture(scope="session")
+def built_once(tmp_path_factory) -> Callable[[str, Callable[[Path], None]], Path]:
+    """``built_once(name, build)``: the directory of files ``build(dir)`` wrote (see :func:`_built_once`)."""
+    return lambda name, build: _built_once(name, build, tmp_path_factory)
 
 
 @pytest.fixture(scope="session")

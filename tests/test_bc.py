@@ -16,6 +16,7 @@ from bipedbc.learning.config import ArchConfig, TrainConfig
 from bipedbc.learning.onnx_check import export_fused_and_check
 from bipedbc.learning.train import train
 from bipedbc.rollout.episode import run_episode
+from bipedbc.sim.pushes import parse_push
 
 TINY = ArchConfig("mlp", [16], "relu", "linear")
 CFG = TrainConfig("mse", "adam", 3e-3, 0.0, 256, epochs=1, patience=2, seed=0, max_train_windows=3000,
@@ -23,14 +24,14 @@ CFG = TrainConfig("mse", "adam", 3e-3, 0.0, 256, epochs=1, patience=2, seed=0, m
 
 
 @pytest.fixture(scope="module")
-def model_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("bc")
-    data = root / "demos.h5"
-    collect(data, 4, seed=1, workers=1, progress=False)
-    for net in ("dcm", "w"):
-        train(data, net, TINY, CFG, root / "model" / net, progress=False)
-    export_fused_and_check(root / "model")
-    return root / "model"
+def model_dir(built_once):
+    def build(root):
+        data = root / "demos.h5"
+        collect(data, 4, seed=1, workers=1, progress=False)
+        for net in ("dcm", "w"):
+            train(data, net, TINY, CFG, root / "model" / net, progress=False)
+        export_fused_and_check(root / "model")
+    return built_once("bc_model", build) / "model"
 
 
 def _nan_copy(model_dir, dest):
@@ -211,3 +212,85 @@ def test_shipped_models_by_name_and_the_student_is_the_smaller_one():
         assert max(s["arch"]["fc_layers"]) <= 128 < max(t["arch"]["fc_layers"])
     with pytest.raises(ModelError, match="shipped model pretrained-nothing is missing"):
         resolve_model("pretrained-nothing")
+
+
+def test_the_controller_normalises_its_inputs_as_training_did(model_dir):
+    """The normaliser restated from its contract, on the training episodes read straight from the file (the
+    episodes whose own split attribute is ``train``): inputs z-scored per feature with the training mean and
+    standard deviation; outputs mapped back from [-0.9, 0.9] over the training targets' range. The network
+    on inputs normalised by hand gives what the controller's fused ONNX graph and the PyTorch model give on
+    the raw window; and the training windows are the raw ones normalised the same way."""
+    import h5py
+
+    from bipedbc.control.bc.model_dir import ModelDir
+    from bipedbc.control.bc.nets import BCNets
+    from bipedbc.learning.artifact import load_net
+    from bipedbc.learning.windows import Normalizer, WindowSet, load_split
+
+    data = model_dir.parent / "demos.h5"
+    with h5py.File(data, "r") as f:
+        eps = [f["data"][n] for n in sorted(f["data"]) if f["data"][n].attrs["split"] == "train"]
+        feats = [g["robot_features"][()].astype(np.float32) for g in eps]
+        targets = {net: np.concatenate([g[key][()] for g in eps]) for net, key in (("dcm", "xi_ref"), ("w", "W_ref"))}
+    x = np.concatenate(feats).astype(np.float64)
+    mean, std = x.mean(axis=0), np.maximum(x.std(axis=0), 1e-6)
+    raw = np.stack([feats[0][k:k + 100] for k in (0, 250, len(feats[0]) - 100)]).astype(np.float32)
+    xi, w = BCNets(ModelDir(model_dir)).batch(raw)
+    for net, got in (("dcm", xi), ("w", w)):
+        y = targets[net].astype(np.float64)
+        lo, hi = y.min(axis=0), y.max(axis=0)
+        center, half = (hi + lo) / 2, np.maximum((hi - lo) / 2, 1e-6) / 0.9
+        loaded = load_net(model_dir / net)
+        with torch.no_grad():
+            z = loaded.module(torch.from_numpy(((raw - mean) / std).astype(np.float32))).numpy()
+        expected = z * half + center
+        tol = 1e-4 * max(1.0, np.abs(expected).max())
+        np.testing.assert_allclose(got, expected, atol=tol)
+        np.testing.assert_allclose(loaded.predict(raw), expected, atol=tol)
+    split = load_split(data, "train", "w")
+    windows, _ = WindowSet(split, Normalizer.fit(split)).batch(np.array([len(feats[0]) - 1]))
+    # float32 data: the CoM height (0.4 m, spread 7e-5 m) is resolved to 3e-8 m, 5e-4 of its spread
+    np.testing.assert_allclose(windows[0], (feats[0][-100:] - mean) / std, atol=1e-3)
+
+
+@pytest.mark.parametrize("variant", ["broken", "filtered"])
+def test_batched_bc_equals_serial_through_the_guard_and_the_filter(model_dir, tmp_path, variant):
+    """The batched controller's own paths, robot by robot equal to the serial episodes: the guard's fallback (a
+    NaN model: FRC's wrench every tick) and the low-pass on xi_ref (controller.json), with episodes that end at
+    different ticks (a push beyond the limit stops its episode early and the batch drops that robot)."""
+    import json
+    import shutil
+
+    from bipedbc.evaluation.threshold import FAILURE_EVENTS
+    from bipedbc.rollout.batch import run_batch
+
+    if variant == "broken":
+        m = _nan_copy(model_dir, tmp_path / "m")
+    else:
+        m = tmp_path / "m"
+        shutil.copytree(model_dir, m)
+        (m / "controller.json").write_text(json.dumps({"xi_ref_filter_hz": 8.0}))
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.3")] for a in (5, 60, 20)]
+    seeds, rule = [1, 2, 3], {"stop_after_loss": 0.0, "stop_on": FAILURE_EVENTS}
+    batch = run_batch("bc", pushes, 1.2, seeds=seeds, model_dir=m, batch=3, **rule)
+    for p, seed, b in zip(pushes, seeds, batch, strict=True):
+        one = run_episode("bc", p, 1.2, seed=seed, record=False, model_dir=m, **rule).summary
+        assert {k: v for k, v in b.items() if k not in ("wall_time_s", "real_time_factor")} == \
+            {k: v for k, v in one.items() if k not in ("wall_time_s", "real_time_factor")}
+    assert len({b["simulated_s"] for b in batch}) > 1  # robots left the batch at different ticks
+    if variant == "broken":
+        assert [b["bc_fallbacks"] for b in batch] == [round(b["simulated_s"] / 0.0018) for b in batch]
+
+
+def test_bc_controllers_batch_together_only_with_the_same_model(model_dir, tmp_path):
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(model_dir, other)
+    a, b, c = BCController(model_dir), BCController(model_dir), BCController(other)
+    together = a.batch_of([a, b])
+    assert isinstance(together, BCController) and together.batch == 2 and together.model_dir == a.model_dir
+    assert a.batch_of([a, c]) is None
+    from bipedbc.control.frc import make_frc
+
+    assert a.batch_of([a, make_frc("frc")]) is None

@@ -54,11 +54,12 @@ def test_stride_is_validated():
 
 
 @pytest.fixture(scope="module")
-def teacher_driven(tmp_path_factory):
+def teacher_driven(built_once):
     """Three episodes the shipped model drove (the operator as shadow labeller)."""
-    path = tmp_path_factory.mktemp("distill") / "demos.h5"
-    collect(path, 3, seed=1, workers=1, progress=False, dagger_model=resolve_model("pretrained"), beta=0.0)
-    return path
+    def build(d):
+        collect(d / "demos.h5", 3, seed=1, workers=1, progress=False, dagger_model=resolve_model("pretrained"),
+                beta=0.0)
+    return built_once("teacher_driven", build) / "demos.h5"
 
 
 def test_relabelled_targets_are_the_teachers_answers_on_the_controllers_windows(teacher_driven, tmp_path):

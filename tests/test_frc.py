@@ -74,3 +74,67 @@ def test_integral_action_returns_the_com_under_a_sustained_force():
     x_pd, x_pi = pd.log["true_com_x"][k], pi.log["true_com_x"][k]
     assert x_pd > 0.003  # a PD gives way to the force
     assert abs(x_pi) < 0.3 * x_pd  # integral action brings the CoM back over the middle
+
+
+@pytest.mark.parametrize("name", ["frc", "frc_i", "teleop", "bc"])
+def test_the_controllers_act_on_the_sensor_readings_only(name):
+    """Two identical episodes (same seed, realistic sensing) until 0.5 s; then, after the sensors have been
+    read, one simulator's truth is moved (the trunk 1 cm sideways and 3 cm down, tilted 2 degrees, moving at
+    0.2 m/s): a controller that reads only its measurement commands the same torques in both, bit for bit.
+    A path to the simulator's true state (the CoM, the tilt) would change them by newtons."""
+    import mujoco
+
+    from bipedbc.rollout.controllers import make_controller
+    from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, EpisodeRun
+
+    runs = [EpisodeRun(make_controller(name, model_dir="pretrained", seed=4), [], 1.0, 4, "realistic",
+                       STOP_AFTER_LOSS, STOP_ON) for _ in range(2)]
+    for _ in range(int(0.5 / 0.0018)):
+        taus = [r.ctl.step(r.measure()) for r in runs]
+        np.testing.assert_array_equal(taus[0], taus[1])
+        for r, tau in zip(runs, taus, strict=True):
+            r.advance(tau)
+    meas = [r.measure() for r in runs]
+    sim = runs[1].sim
+    x, z, pitch = sim.robot.base_dofs[:3] if sim.robot.base == "planar" else (0, 2, 4)
+    sim.data.qpos[x] += 0.01
+    sim.data.qpos[z] -= 0.03
+    sim.data.qpos[pitch] += np.radians(2.0)
+    sim.data.qvel[x] += 0.2
+    mujoco.mj_forward(sim.model, sim.data)
+    before = runs[0].sim.true_features()
+    assert abs(sim.true_features()[0] - before[0]) > 0.005  # the truth did move
+    taus = [r.ctl.step(m) for r, m in zip(runs, meas, strict=True)]
+    np.testing.assert_array_equal(taus[0], taus[1])
+    np.testing.assert_array_equal(runs[0].ctl.last_wrench, runs[1].ctl.last_wrench)
+    # and the estimate is the sensors' (noise, bias), not the truth
+    est = runs[0].ctl.last_estimate.features
+    assert 1e-6 < abs(est[4] - before[4]) < 0.02  # tilt: off by sensor noise and bias, not by nothing
+
+
+@pytest.mark.parametrize("name", ["frc", "frc_i"])
+def test_the_logged_wrench_is_the_gains_applied_to_the_logged_estimate(name):
+    """In the episode loop, the commanded wrench of every tick is FRC's law (restated here: PD, the integral
+    for frc_i, gravity compensation) on that tick's estimate, and the estimate is not the truth (realistic
+    sensing: encoder offsets and IMU bias move it by a fraction of a millimetre or degree)."""
+    from bipedbc.core.params import FRC_GAINS, FRC_I_GAINS, GRAVITY
+    from bipedbc.rollout.episode import COLUMNS
+
+    gains = FRC_I_GAINS if name == "frc_i" else FRC_GAINS
+    push = parse_push("square:amp=12,width=0.1,start=0.3")
+    ep = run_episode(name, [push], duration=0.8, sensing="realistic", seed=2, record=True)
+    est = np.column_stack([ep.log[c] for c in COLUMNS if c.startswith("est_")])
+    true = np.column_stack([ep.log[c] for c in COLUMNS if c.startswith("true_")])
+    kp, kd = gains.kp, gains.kd
+    integral = np.cumsum(est[:, 0]) * 0.0018
+    if gains.ki_x > 0:
+        lim = gains.integral_limit / gains.ki_x
+        assert np.abs(integral).max() < lim  # the clip does not act in this short episode
+    fx = -kp[0] * est[:, 0] - kd[0] * est[:, 2] - gains.ki_x * integral
+    fz = ROBOT.total_mass * GRAVITY - kp[1] * (est[:, 1] - ROBOT.com_height) - kd[1] * est[:, 3]
+    my = -kp[2] * est[:, 4] - kd[2] * est[:, 5]
+    np.testing.assert_allclose(ep.log["wrench_fx"], fx, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ep.log["wrench_fz"], fz, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ep.log["wrench_my"], my, rtol=1e-9, atol=1e-9)
+    assert np.median(np.abs(est[:, 0] - true[:, 0])) > 1e-5
+    assert np.median(np.abs(est[:, 4] - true[:, 4])) > 1e-5

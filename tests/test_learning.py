@@ -29,10 +29,10 @@ FAST = TrainConfig("mse", "adam", 3e-3, 1e-4, 256, epochs=2, patience=5, seed=0,
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    path = tmp_path_factory.mktemp("data") / "demos.h5"
-    collect(path, 4, seed=1, workers=1, progress=False)  # seed 1: splits train, valid, test, train
-    return path
+def dataset(built_once):
+    def build(d):
+        collect(d / "demos.h5", 4, seed=1, workers=1, progress=False)  # seed 1: splits train, valid, test, train
+    return built_once("learning_data", build) / "demos.h5"
 
 
 def test_windows_never_cross_episodes_and_pad_with_the_first_state(dataset):
@@ -148,6 +148,25 @@ def test_bias_augmentation_offsets_are_constant_per_window_and_consistent(datase
     assert np.isfinite(run.best)
 
 
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+def test_bias_augmentation_draws_the_documented_sensor_errors(dataset, tmp_path, scale):
+    """TrainConfig.bias_augmentation's figures restated: per window one offset with standard deviations CoM
+    1.5 mm in x and 0.5 mm in z, trunk angle 0.15 deg (0.0026 rad), rate 0.1 deg/s (0.0017 rad/s), times the
+    factor, zero mean, independent; the DCM features consistent (x and z as the CoM's, the trunk DCM as angle
+    + T rate with T = sqrt(0.40 / 9.81)); no velocity offset."""
+    cfg = TrainConfig(**{**FAST.__dict__, "epochs": 1, "bias_augmentation": scale})
+    run = TrainingRun(dataset, "w", SMALL["mlp"], cfg, tmp_path)
+    off = run._bias_offsets(40000).astype(np.float64) * run.norm.x_std.astype(np.float64)
+    for col, sigma in ((0, 0.0015), (1, 0.0005), (4, 0.0026), (5, 0.0017)):
+        assert off[:, col].std() == pytest.approx(scale * sigma, rel=0.03), col
+        assert abs(off[:, col].mean()) < 0.03 * scale * sigma
+    np.testing.assert_array_equal(off[:, 2:4], 0.0)
+    np.testing.assert_allclose(off[:, 6], off[:, 0], rtol=1e-5, atol=1e-10)
+    np.testing.assert_allclose(off[:, 7], off[:, 1], rtol=1e-5, atol=1e-10)
+    np.testing.assert_allclose(off[:, 8], off[:, 4] + np.sqrt(0.40 / 9.81) * off[:, 5], rtol=1e-4, atol=1e-9)
+    assert abs(np.corrcoef(off[:, [0, 1, 4, 5]].T)[np.triu_indices(4, 1)]).max() < 0.03
+
+
 def test_variance_axis_weighting_gives_every_axis_the_same_weight_per_standard_deviation(dataset, tmp_path):
     """With ``axis_weighting="variance"`` an error of one target standard deviation costs the same on
     the trunk moment W_y (a small signal in a wide range) as on the lateral force W_x; with the paper's
@@ -247,3 +266,52 @@ def test_the_closed_loop_score_refuses_a_directory_without_a_fused_model(tmp_pat
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and f"bipedbc export {tmp_path}" in r.stderr
     assert not (tmp_path / "s" / "score.json").exists()
+
+
+def test_training_and_validation_windows_come_from_their_own_episodes_only(dataset, tmp_path):
+    """The split is by episode (each episode's ``split`` attribute, read here straight from the file): the
+    training windows are exactly the training episodes' samples, the validation windows exactly the
+    validation episodes', in file order, each padded at its own start; no episode is in both and the test
+    episodes are in neither."""
+    import h5py
+
+    run = TrainingRun(dataset, "w", SMALL["mlp"], FAST, tmp_path)
+    with h5py.File(dataset, "r") as f:
+        split_of = {n: f["data"][n].attrs["split"] for n in f["data"]}
+        raw = {n: f["data"][n]["robot_features"][()].astype(np.float32) for n in f["data"]}
+        masks = {s: sorted(x.decode() for x in f["mask"][s][()]) for s in ("train", "valid", "test")}
+    names = {s: sorted(n for n in split_of if split_of[n] == s) for s in ("train", "valid", "test")}
+    assert names == masks
+    assert names["train"] and names["valid"] and names["test"]
+    for ws, split in ((run.train_set, "train"), (run.val_set, "valid")):
+        rows = []
+        for n in names[split]:
+            xn = run.norm.x(raw[n])
+            rows += [np.repeat(xn[:1], 99, axis=0), xn]
+        np.testing.assert_allclose(ws.data, np.concatenate(rows), atol=1e-6)
+        assert len(ws) == sum(len(raw[n]) for n in names[split])
+    assert run.val_idx.max() < len(run.val_set)
+
+
+def test_resume_refuses_a_checkpoint_of_another_dataset_arch_or_config(dataset, tmp_path):
+    """A checkpoint is resumed only by the run it belongs to: another dataset, another architecture or other
+    training settings are each refused with a one-line error that says which."""
+    import shutil
+
+    import h5py
+
+    from bipedbc.core.errors import ConfigError
+
+    cfg1 = TrainConfig(**{**FAST.__dict__, "epochs": 1})
+    train(dataset, "w", SMALL["mlp"], cfg1, tmp_path / "run", progress=False)
+    other_data = tmp_path / "other.h5"
+    shutil.copy(dataset, other_data)
+
+    with h5py.File(other_data, "r+") as f:  # another recipe in the header: another fingerprint
+        f.attrs["header"] = json.dumps({**json.loads(f.attrs["header"]), "note": "another recipe"})
+    wider = ArchConfig("mlp", [48, 16], "relu", "linear")
+    cases = [(other_data, SMALL["mlp"], cfg1, "another dataset"), (dataset, wider, cfg1, "another configuration"),
+             (dataset, SMALL["mlp"], TrainConfig(**{**cfg1.__dict__, "lr": 1e-3}), "another configuration")]
+    for data, arch, cfg, message in cases:
+        with pytest.raises(ConfigError, match=message):
+            train(data, "w", arch, cfg, tmp_path / "run", resume=True, progress=False)

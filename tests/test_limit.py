@@ -30,3 +30,49 @@ def test_series_is_harder_than_one_pulse():
     one = reference_limit(parse_push("square:amp=1,width=0.1"))["reference_limit_N"]
     series = reference_limit(parse_push("square:amp=1,width=0.1,count=5,interval=0.4"))["reference_limit_N"]
     assert series < one
+
+
+def test_the_static_bounds_and_the_lean_are_pinned_by_hand():
+    """The planted-feet bounds from the robot's figures restated here: m = 6.0 kg, h = 0.40 m, stance
+    d = 0.18 m, a lean of d/2 - 0.02 m = 0.07 m. Without lean m g (d/2) / h = 6.0 x 9.81 x 0.09 / 0.40 =
+    13.2435 N; leaned m g (d/2 + lean) / h = 6.0 x 9.81 x 0.16 / 0.40 = 23.544 N, which a slow ramp-and-hold
+    reaches; a 100 ms square pulse's closed form is 13.2435 / (1 - exp(-sqrt(9.81 / 0.40) x 0.1)) = 33.908 N."""
+    import math
+
+    r = reference_limit(parse_push("ramp:peak=1,rise=2,hold=2,start=1"))
+    assert r["lean_m"] == pytest.approx(0.07, abs=1e-12)
+    assert r["static_no_lean_N"] == pytest.approx(13.2435, abs=1e-9)
+    assert r["static_lean_N"] == pytest.approx(23.544, abs=1e-9)
+    assert r["reference_limit_N"] == pytest.approx(23.544, abs=0.02)
+    square = reference_limit(parse_push("square:amp=1,width=0.1,start=1"))
+    assert square["reference_limit_N"] == pytest.approx(13.2435 / (1 - math.exp(-math.sqrt(9.81 / 0.40) * 0.1)),
+                                                        abs=0.02)
+
+
+def test_a_brute_force_pendulum_agrees_with_the_reference_policy_on_a_square_pulse():
+    """An independent integration (explicit Euler at 10 us, the CoP at the far foot from the onset, the
+    same survival rule) finds the same 100 ms limit within 0.3 N."""
+    import math
+
+    m, g, h, b = 6.0, 9.81, 0.40, 0.09
+    w = math.sqrt(g / h)
+
+    def survives(f: float, width: float = 0.1, dt: float = 1e-5) -> bool:
+        xi, t = 0.0, 0.0
+        while t < width + 2.0:
+            force = f if t < width else 0.0
+            # under the force the CoP sits on the foot the push drives the DCM towards; after it, just beyond
+            # the DCM (within the support), which brings the pendulum back upright
+            p = b if force > 0 else max(-b, min(b, 2.0 * xi))
+            xi += dt * (w * (xi - p) + force / (m * w))
+            if abs(xi) > b:
+                return False
+            t += dt
+        return True
+
+    lo, hi = 20.0, 50.0
+    while hi - lo > 0.05:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if survives(mid) else (lo, mid)
+    r = reference_limit(parse_push("square:amp=1,width=0.1,start=1"))
+    assert r["reference_limit_N"] == pytest.approx(lo, abs=0.3)

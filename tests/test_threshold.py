@@ -27,3 +27,41 @@ def test_bisection_equals_linear_scan_in_the_simulator():
     slow = linear_scan(fails, 60)
     assert fast == slow and fast is not None
     assert n_fast < slow
+
+
+def test_search_bounds_restated_start_at_six_tenths_of_the_limit_and_give_up_at_four_times_plus_twenty():
+    from bipedbc.evaluation.threshold import search_bounds
+
+    assert search_bounds(33.9) == (20, 155)  # int(0.6 x 33.9), int(4 x 33.9) + 20
+    assert search_bounds(235.4) == (141, 961)
+    assert search_bounds(1.0) == (2, 24)  # never below 2 grid steps
+
+
+def test_push_outcome_is_one_episode_of_the_push_stopped_at_the_first_failure():
+    """A 40 N, 100 ms pulse (beyond FRC's ~34 N limit): the outcome is the summary of one episode of that push
+    with the requested sensing, seed and model, simulated until 1.5 s after the push unless a foot lifts or the
+    trunk topples first, where it stops at once; a controller may be given by name or built by a callable."""
+    from bipedbc.control.bc.model_dir import PRETRAINED
+    from bipedbc.evaluation.threshold import FAILURE_EVENTS
+    from bipedbc.rollout.controllers import make_controller
+    from bipedbc.rollout.episode import run_episode
+
+    def same(a, b):
+        skip = ("wall_time_s", "real_time_factor")
+        return {k: v for k, v in a.items() if k not in skip} == {k: v for k, v in b.items() if k not in skip}
+
+    push = parse_push("square:amp=40,width=0.1,start=0.3")
+    lost = push_outcome("frc", push, sensing="ideal", seed=3)
+    assert failed(lost) and lost["pushes"] == ["square:amp=40,width=0.1,start=0.3"] and lost["sensing"] == "ideal"
+    first = min(lost[f"{e}_time_s"] for e in FAILURE_EVENTS if lost[f"{e}_time_s"] is not None)
+    assert lost["simulated_s"] == pytest.approx(first, abs=1e-9)  # stopped at the failure
+    assert same(lost, run_episode("frc", [push], 0.4 + 1.5, seed=3, sensing="ideal", record=False,
+                                  stop_after_loss=0.0, stop_on=FAILURE_EVENTS).summary)
+    held = parse_push("square:amp=15,width=0.1,start=0.3")
+    kept = push_outcome(lambda: make_controller("frc_i"), held, seed=5)
+    assert not failed(kept) and kept["simulated_s"] == pytest.approx(0.4 + 1.5, abs=0.002)
+    assert kept["sensing"] == "realistic" and kept["seed"] == 5 and kept["controller"] == "frc_i"
+    assert same(kept, push_outcome("frc_i", held, seed=5))
+    bc = push_outcome("bc", held, seed=2, model_dir=PRETRAINED)
+    assert same(bc, run_episode("bc", [held], 1.9, seed=2, record=False, stop_after_loss=0.0,
+                                stop_on=FAILURE_EVENTS, model_dir=PRETRAINED).summary)

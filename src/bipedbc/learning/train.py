@@ -126,7 +126,7 @@ class TrainingRun:
         os.replace(tmp, self.out / "checkpoint.pt")
 
     def load_checkpoint(self) -> None:
-        state = torch.load(self.out / "checkpoint.pt", map_location="cpu", weights_only=False)
+        state = torch.load(self.out / "checkpoint.pt", map_location="cpu", weights_only=True)
         if state["fingerprint"] != self.fingerprint:
             raise ConfigError(f"{self.out}: its checkpoint comes from another dataset; train into another directory")
         if state["arch"] != to_dict(self.arch) or state["train"] != to_dict(self.cfg):

@@ -101,11 +101,14 @@ class Normalizer:
     def fit(split: Split) -> Normalizer:
         if not split.features:
             raise DatasetError("the training split is empty")
-        x = np.concatenate(split.features)
-        y = np.concatenate(split.targets)
+        # float64 statistics: in float32 the CoM height's standard deviation (7e-5 about 0.4 m) came out 1.5 %
+        # off; the model keeps them as float32, as it runs
+        x = np.concatenate(split.features).astype(np.float64)
+        y = np.concatenate(split.targets).astype(np.float64)
         lo, hi = y.min(axis=0), y.max(axis=0)
         half = np.maximum((hi - lo) / 2, 1e-6) / 0.9
-        return Normalizer(x.mean(axis=0), np.maximum(x.std(axis=0), 1e-6), (hi + lo) / 2, half)
+        stats = (x.mean(axis=0), np.maximum(x.std(axis=0), 1e-6), (hi + lo) / 2, half)
+        return Normalizer(*(a.astype(np.float32) for a in stats))
 
     def constant_axes(self) -> np.ndarray:
         """Target axes whose training range is within the floor of :meth:`fit` (2e-6 in physical units):

@@ -18,7 +18,7 @@ import numpy as np
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.filters import lowpass_gain
 from bipedbc.core.ops import take
-from bipedbc.core.params import SENSING, SIM, SensingParams
+from bipedbc.core.params import ROBOT, SENSING, SIM, SensingParams
 from bipedbc.core.types import Measurement
 
 SENSING_CONDITIONS = ("realistic", "ideal")
@@ -40,7 +40,7 @@ class SensorArray:
         self.realistic = realistic
         self.rngs = [np.random.default_rng(s) for s in seeds]
         n = len(self.rngs)
-        self.encoder_quantum = 2 * np.pi / (p.encoder_counts_per_rev * 6.0)
+        self.encoder_quantum = 2 * np.pi / (p.encoder_counts_per_rev * ROBOT.actuator.gear_ratio)
         if realistic:  # per robot, in this order: encoder offsets (6), IMU angle bias, gyro bias
             bias = [(r.normal(0.0, p.encoder_offset_std, 6), float(r.normal(0.0, p.imu_angle_bias_std)),
                      float(r.normal(0.0, p.gyro_bias_std))) for r in self.rngs]

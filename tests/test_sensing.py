@@ -1,0 +1,63 @@
+"""The simulated sensors against their data-sheet model, with the values restated here (never read back from
+the object under test): one tick of latency, quantisation steps, and ``ideal`` passing the truth through."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from bipedbc.core.params import SENSING
+from bipedbc.sim.sensing import SensorArray, SensorModel
+
+SILENT = dataclasses.replace(SENSING, encoder_offset_std=0.0, encoder_noise_std=0.0, imu_angle_noise_std=0.0,
+                             imu_angle_bias_std=0.0, gyro_noise_std=0.0, gyro_bias_std=0.0)
+"""The realistic sensors with every noise and bias at zero: what is left is latency and quantisation."""
+
+
+def _ramp(k: int):
+    """Tick k's true state: a slow tilt (rad), its rate, and joint angles that differ per joint."""
+    angle = 0.001 * k
+    return angle, 0.05 + 0.01 * k, np.full(6, 0.1) + 0.002 * k * np.arange(1, 7), np.zeros(6)
+
+
+def test_realistic_sensing_delivers_the_sample_of_the_tick_before():
+    """One tick of latency (params: samples taken at the end of tick k-1 drive tick k): with the noise off, the
+    tilt the controller gets at tick k is the true tilt of tick k-1 exactly; at start-up the first sample
+    repeats. ``ideal`` has no latency."""
+    assert SENSING.latency_ticks == 1
+    sensors = SensorModel("realistic", seed=3, params=SILENT)
+    got = [sensors.measure(*_ramp(k)).imu_angle for k in range(6)]
+    assert got == pytest.approx([0.0, 0.0, 0.001, 0.002, 0.003, 0.004], abs=1e-15)
+    ideal = SensorModel("ideal", seed=3)
+    assert [ideal.measure(*_ramp(k)).imu_angle for k in range(3)] == pytest.approx([0.0, 0.001, 0.002], abs=1e-15)
+
+
+def test_quantisation_steps_restate_the_data_sheets():
+    """A 14-bit encoder behind a 6:1 gear reads in steps of 2 pi / (16384 x 6) = 6.39e-5 rad; the gyro (16 bit
+    over +-2000 deg/s) in steps of 0.00107 rad/s; joint velocity is the filtered difference of readings."""
+    sensors = SensorArray("realistic", seeds=(0,), params=SILENT)
+    quantum = 2 * np.pi / (16384 * 6)
+    for k in range(4):
+        angle, rate, q, qd = _ramp(k)
+        m = sensors.measure(np.array([angle]), np.array([rate]), q[None], qd[None])
+    q_meas = m.q[0]  # the sample of tick 2 (one tick late)
+    np.testing.assert_allclose(q_meas / quantum, np.round(q_meas / quantum), atol=1e-9)
+    assert np.abs(q_meas - _ramp(2)[2]).max() <= quantum / 2 + 1e-12
+    assert m.gyro[0] / 0.00107 == pytest.approx(round(m.gyro[0] / 0.00107), abs=1e-9)
+    assert abs(m.gyro[0] - _ramp(2)[1]) <= 0.00107 / 2 + 1e-12
+    assert (m.qd[0] > 0).all()  # the joints turn at 0.002 k rad/tick per joint index: positive velocities
+
+
+def test_realistic_sensing_is_noisy_with_the_stated_spread_and_ideal_is_exact():
+    """Over 4000 samples of a still robot, the tilt noise has the data sheet's 0.0009 rad standard deviation
+    (within 10 %) about a per-episode bias; ``ideal`` returns the truth unchanged."""
+    sensors = SensorModel("realistic", seed=11)
+    tilt = np.array([sensors.measure(0.0, 0.0, np.zeros(6), np.zeros(6)).imu_angle for _ in range(4000)])
+    assert np.std(tilt) == pytest.approx(0.0009, rel=0.1)
+    assert abs(np.mean(tilt)) < 4 * 0.0017  # a bias of 0.0017 rad (1 sigma)
+    m = SensorModel("ideal", seed=11).measure(0.01, 0.2, np.arange(6) * 0.1, np.arange(6) * 0.5)
+    assert m.imu_angle == 0.01 and m.gyro == 0.2
+    np.testing.assert_array_equal(m.q, np.arange(6) * 0.1)
+    np.testing.assert_array_equal(m.qd, np.arange(6) * 0.5)
