@@ -315,3 +315,15 @@ def test_resume_refuses_a_checkpoint_of_another_dataset_arch_or_config(dataset, 
     for data, arch, cfg, message in cases:
         with pytest.raises(ConfigError, match=message):
             train(data, "w", arch, cfg, tmp_path / "run", resume=True, progress=False)
+
+
+def test_bias_augmentation_leaves_the_felt_wrench_unbiased(dataset, tmp_path):
+    """With the felt wrench as input (11 features) the offsets cover the nine robot features only: the two felt
+    columns stay zero (the momentum observer's estimate carries no sensor offset of its own)."""
+    cfg = TrainConfig(**{**FAST.__dict__, "epochs": 1, "bias_augmentation": 1.0})
+    arch = ArchConfig("mlp", [16], "relu", "linear", inputs="robot+felt")
+    run = TrainingRun(dataset, "w", arch, cfg, tmp_path)
+    off = run._bias_offsets(500)
+    assert off.shape == (500, 11)
+    np.testing.assert_array_equal(off[:, 9:], 0.0)
+    assert (off[:, [0, 1, 4, 5]].std(axis=0) > 0).all()

@@ -57,6 +57,14 @@ GUARDED = {
 STATUSES = ("killed", "survived", "timeout", "no tests", "suspicious", "segfault", "not checked", "skipped")
 
 
+def _commit() -> str:
+    """The checked-out commit, with ``+changes`` when the tree differs from it."""
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    return git("rev-parse", "--short", "HEAD") + ("+changes" if git("status", "--porcelain", "--untracked-files=no")
+                                                   else "")
+
+
 def results() -> dict[str, str]:
     """Every mutant's name and status, from mutmut's own listing."""
     out = subprocess.run([str(MUTMUT), "results", "--all", "true"], cwd=ROOT, capture_output=True, text=True)
@@ -91,8 +99,7 @@ def report(found: dict[str, str]) -> str:
                 gaps.append(name)
     total = sum(per_module.values(), Counter())
     timing = json.loads(TIMING.read_text()) if TIMING.exists() else {}
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                            text=True).stdout.strip()
+    commit = timing.get("commit", _commit())
     lines = [
         "# Mutation testing",
         "",
@@ -152,6 +159,7 @@ def main() -> None:
         shutil.rmtree(ROOT / "mutants", ignore_errors=True)
         shutil.rmtree(FIXTURES, ignore_errors=True)
         env = {**os.environ, "BIPEDBC_FIXTURE_CACHE": str(FIXTURES)}
+        commit = _commit()
         t0 = time.monotonic()
         print("building the test fixtures' datasets and models once (pytest --setup-only)", flush=True)
         rc = subprocess.run([sys.executable, "-m", "pytest", "-q", "--setup-only", "-p", "no:cacheprovider",
@@ -163,7 +171,7 @@ def main() -> None:
         minutes = (time.monotonic() - t0) / 60
         if rc != 0:
             sys.exit(f"mutation: mutmut run exited {rc} after {minutes:.1f} min")
-        TIMING.write_text(json.dumps({"minutes": minutes, "children": args.children}) + "\n")
+        TIMING.write_text(json.dumps({"minutes": minutes, "children": args.children, "commit": commit}) + "\n")
     found = results()
     if not found:
         sys.exit("mutation: no mutants found (run `python tools/mutation.py run` first)")
