@@ -253,11 +253,27 @@ def test_the_controller_normalises_its_inputs_as_training_did(model_dir):
     np.testing.assert_allclose(windows[0], (feats[0][-100:] - mean) / std, atol=1e-3)
 
 
-@pytest.mark.parametrize("variant", ["broken", "filtered"])
+def _scaled_copy(model_dir, dest, factor: float):
+    """A copy whose output layers are ``factor`` times larger: finite predictions far beyond the guard's bounds."""
+    import shutil
+
+    shutil.copytree(model_dir, dest)
+    for net in ("dcm", "w"):
+        weights = torch.load(dest / net / "weights.pt", weights_only=True)
+        last = sorted(k for k in weights if k.endswith(".weight"))[-1].rsplit(".", 1)[0]
+        for k in (f"{last}.weight", f"{last}.bias"):
+            weights[k] = weights[k] * factor + (factor if k.endswith("bias") else 0.0)
+        torch.save(weights, dest / net / "weights.pt")
+    export_fused_onnx(dest)
+    return dest
+
+
+@pytest.mark.parametrize("variant", ["broken", "huge", "filtered", "plain"])
 def test_batched_bc_equals_serial_through_the_guard_and_the_filter(model_dir, tmp_path, variant):
     """The batched controller's own paths, robot by robot equal to the serial episodes: the guard's fallback (a
-    NaN model: FRC's wrench every tick) and the low-pass on xi_ref (controller.json), with episodes that end at
-    different ticks (a push beyond the limit stops its episode early and the batch drops that robot)."""
+    NaN model, or finite predictions far out of bounds: FRC's wrench every tick), the low-pass on xi_ref
+    (controller.json) and the plain tiny model (the guard rejects some ticks of some robots), with episodes that
+    end at different ticks (a push beyond the limit stops its episode early and the batch drops that robot)."""
     import json
     import shutil
 
@@ -266,6 +282,10 @@ def test_batched_bc_equals_serial_through_the_guard_and_the_filter(model_dir, tm
 
     if variant == "broken":
         m = _nan_copy(model_dir, tmp_path / "m")
+    elif variant == "huge":
+        m = _scaled_copy(model_dir, tmp_path / "m", 1e4)
+    elif variant == "plain":
+        m = model_dir
     else:
         m = tmp_path / "m"
         shutil.copytree(model_dir, m)
@@ -278,7 +298,7 @@ def test_batched_bc_equals_serial_through_the_guard_and_the_filter(model_dir, tm
         assert {k: v for k, v in b.items() if k not in ("wall_time_s", "real_time_factor")} == \
             {k: v for k, v in one.items() if k not in ("wall_time_s", "real_time_factor")}
     assert len({b["simulated_s"] for b in batch}) > 1  # robots left the batch at different ticks
-    if variant == "broken":
+    if variant in ("broken", "huge"):
         assert [b["bc_fallbacks"] for b in batch] == [round(b["simulated_s"] / 0.0018) for b in batch]
 
 

@@ -138,3 +138,17 @@ def test_the_logged_wrench_is_the_gains_applied_to_the_logged_estimate(name):
     np.testing.assert_allclose(ep.log["wrench_my"], my, rtol=1e-9, atol=1e-9)
     assert np.median(np.abs(est[:, 0] - true[:, 0])) > 1e-5
     assert np.median(np.abs(est[:, 4] - true[:, 4])) > 1e-5
+
+
+def test_frc_controllers_batch_together_only_with_the_same_gains_and_name():
+    from bipedbc.control.frc import FRCController, make_frc
+    from bipedbc.core.params import FRC_GAINS, FRCGains
+
+    a, b = make_frc("frc"), make_frc("frc")
+    together = a.batch_of([a, b])
+    assert isinstance(together, FRCController) and together.batch == 2 and together.gains == FRC_GAINS
+    assert together.name == "frc" and np.shape(together.integral) == (2,)
+    assert a.batch_of([a, make_frc("frc_i")]) is None
+    assert a.batch_of([a, FRCController(FRC_GAINS, "other")]) is None
+    softer = FRCGains(kp=tuple(0.5 * k for k in FRC_GAINS.kp), kd=FRC_GAINS.kd)
+    assert a.batch_of([a, FRCController(softer, "frc")]) is None

@@ -83,8 +83,13 @@ def test_save_load_round_trip_and_onnx_parity(dataset, tmp_path):
         r = export_and_check(d, windows=raw)
         assert r["max_abs_diff"] < 1e-5 and r["max_abs_diff_physical"] < 1e-4
         if arch == "mlp":  # ONNX Runtime has no float64 Conv or LSTM
+            from bipedbc.control.bc.onnx_runtime import onnx_input_dtype, onnx_session
+
+            assert onnx_input_dtype(onnx_session(d / "model.onnx")) is np.float32
             r64 = export_and_check(d, windows=raw, precision="float64")
             assert r64["max_abs_diff_physical"] < 1e-10
+            assert onnx_input_dtype(onnx_session(d / "model.onnx")) is np.float64
+            np.testing.assert_array_equal(net.predict(raw), p1)  # the float64 reference left the net as it was
 
 
 def test_mismatched_model_is_refused(dataset, tmp_path):
@@ -327,3 +332,26 @@ def test_bias_augmentation_leaves_the_felt_wrench_unbiased(dataset, tmp_path):
     assert off.shape == (500, 11)
     np.testing.assert_array_equal(off[:, 9:], 0.0)
     assert (off[:, [0, 1, 4, 5]].std(axis=0) > 0).all()
+
+
+def test_a_residual_dcm_net_adds_gamma_times_the_robots_own_dcm_in_every_path(dataset, tmp_path):
+    """With ``dcm_residual`` the net learns xi_ref - gamma xi_R: every inference path adds back gamma (.) the
+    window's newest DCM features (the robot's xi_R, columns 6-8), in float32, float64 and ONNX alike, with
+    gamma equation 4's scale factors."""
+    from bipedbc.control.scaling import scale_factors
+
+    cfg = TrainConfig(**{**FAST.__dict__, "epochs": 1, "dcm_residual": True})
+    train(dataset, "dcm", SMALL["mlp"], cfg, tmp_path / "res", progress=False)
+    net = load_net(tmp_path / "res")
+    gamma = np.asarray(scale_factors().gamma, dtype=np.float64)
+    np.testing.assert_allclose(net.residual_gamma, gamma, rtol=1e-6)
+    split = load_split(dataset, "train", "dcm")
+    raw = np.stack([split.features[0][k:k + 100] for k in (0, 300, 600)]).astype(np.float32)
+    raw[1, -1, 6:9] += np.float32([0.01, 0.002, 0.03])  # a newest row unlike the ones before it
+    with torch.no_grad():
+        z = net.module(torch.from_numpy(net.norm.x(raw).astype(np.float32))).numpy()
+    expected = net.norm.y_inverse(z).astype(np.float64) + gamma * raw[:, -1, 6:9].astype(np.float64)
+    np.testing.assert_allclose(net.predict(raw), expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(net.predict_float64(raw), expected, rtol=1e-5, atol=1e-6)
+    r = export_and_check(tmp_path / "res", windows=raw, precision="float64")
+    assert r["max_abs_diff_physical"] < 1e-10

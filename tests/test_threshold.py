@@ -62,6 +62,38 @@ def test_push_outcome_is_one_episode_of_the_push_stopped_at_the_first_failure():
     assert not failed(kept) and kept["simulated_s"] == pytest.approx(0.4 + 1.5, abs=0.002)
     assert kept["sensing"] == "realistic" and kept["seed"] == 5 and kept["controller"] == "frc_i"
     assert same(kept, push_outcome("frc_i", held, seed=5))
+    assert same(push_outcome("frc", held), run_episode("frc", [held], 1.9, seed=0, sensing="realistic", record=False,
+                                                       stop_after_loss=0.0, stop_on=FAILURE_EVENTS).summary)
     bc = push_outcome("bc", held, seed=2, model_dir=PRETRAINED)
     assert same(bc, run_episode("bc", [held], 1.9, seed=2, record=False, stop_after_loss=0.0,
                                 stop_on=FAILURE_EVENTS, model_dir=PRETRAINED).summary)
+
+
+def test_the_default_search_doubles_from_8_then_bisects_and_gives_up_at_2000():
+    """Defaults restated: the probes for a threshold at 37 are 8, 16, 32, 64 (doubling), then bisection of
+    (32, 64): 48, 40, 36, 38, 37; a push that never fails is given up at 2000 (None); with slip searched too,
+    the slip search reuses every episode already run and asks only for new amplitudes."""
+    from bipedbc.evaluation.threshold import search_thresholds
+
+    probes = []
+
+    def fails(a):
+        probes.append(a)
+        return a >= 37
+
+    assert first_failing_amplitude(fails) == 37
+    assert probes == [8, 16, 32, 64, 48, 40, 36, 38, 37]
+    probes.clear()
+    assert first_failing_amplitude(lambda a: probes.append(a) or False) is None
+    assert probes[-1] == 2000 and probes[:3] == [8, 16, 32] and len(probes) == len(set(probes))
+    asked = []
+
+    def run(a):
+        asked.append(a)
+        return {"failed": a >= 37, "foot_slip": a >= 20}
+
+    assert search_thresholds(run) == {"contact_loss": 37, "foot_slip": 20}
+    assert len(asked) == len(set(asked)) and asked[:9] == [8, 16, 32, 64, 48, 40, 36, 38, 37]
+    asked.clear()
+    assert search_thresholds(run, slip=False) == {"contact_loss": 37, "foot_slip": None}
+    assert asked == [8, 16, 32, 64, 48, 40, 36, 38, 37]
