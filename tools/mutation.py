@@ -109,7 +109,8 @@ def report(found: dict[str, str]) -> str:
         "",
         "mutmut 3 mutates, function by function, the modules that decide results (list and test selection under "
         "`[tool.mutmut]` in pyproject.toml) and runs the in-process tests that reach each mutant. *Killed*: a "
-        "test failed; *timeout* counts as killed (the mutant hung the loop); *no tests*: no selected test calls "
+        "test failed; *timeout*: the tests ran over 4x their clean time (a hung loop, or a loaded machine: not counted "
+        "as killed); *no tests*: no selected test calls "
         "the function; *equivalent*: a survivor that cannot change behaviour, each with its reason in "
         "`tools/mutation_equivalent.json`.",
         "",
@@ -120,14 +121,14 @@ def report(found: dict[str, str]) -> str:
     def row(label: str, c: Counter) -> str:
         n = sum(c.values())
         counted = n - c["equivalent"] - c["no tests"]
-        rate = (c["killed"] + c["timeout"]) / counted if counted else float("nan")
+        rate = c["killed"] / counted if counted else float("nan")
         return (f"| {label} | {n} | {c['killed']} | {c['timeout']} | {c['survived']} | {c['equivalent']} | "
                 f"{c['no tests']} | {100 * rate:.1f} % |")
 
     lines += [row(f"`{m}`", c) for m, c in sorted(per_module.items())]
     lines.append(row("**all**", total))
     other = {s: total[s] for s in ("suspicious", "segfault", "not checked", "skipped") if total[s]}
-    lines += ["", "Kill rate: (killed + timeout) / (mutants - equivalent - no tests)."]
+    lines += ["", "Kill rate: killed / (mutants - equivalent - no tests); a timeout counts against it."]
     if other:
         lines.append(f"Also: {', '.join(f'{v} {k}' for k, v in other.items())}.")
     lines += ["", "## The classes of bug that once survived every test", "",
