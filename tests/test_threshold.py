@@ -97,3 +97,51 @@ def test_the_default_search_doubles_from_8_then_bisects_and_gives_up_at_2000():
     asked.clear()
     assert search_thresholds(run, slip=False) == {"contact_loss": 37, "foot_slip": None}
     assert asked == [8, 16, 32, 64, 48, 40, 36, 38, 37]
+
+
+def test_linear_scan_starts_at_1_and_stops_at_its_cap():
+    assert linear_scan(lambda a: True, 10) == 1  # amplitude 0 is never run
+    assert linear_scan(lambda a: a >= 10, 10) == 10
+    assert linear_scan(lambda a: a >= 11, 10) is None
+
+
+def _rounds(start: int, threshold: int, width: int, top: int = 300) -> tuple[int | None, list[list[int]]]:
+    """Run one bracket search against a step outcome; its answer and its rounds."""
+    from bipedbc.evaluation.threshold import _bracket
+
+    rounds = []
+    search = _bracket(bool, start, top, {}, width)
+    try:
+        rnd = next(search)
+        while True:
+            rounds.append(rnd)
+            rnd = search.send([a >= threshold for a in rnd])
+    except StopIteration as stop:
+        return stop.value, rounds
+
+
+@pytest.mark.parametrize("width", [2, 3, 4, 7])
+def test_a_k_ary_search_asks_k_new_amplitudes_a_round_and_finds_the_linear_scan_answer(width):
+    """Rounds of at most ``width`` amplitudes, none asked twice, the answer the linear scan's for every threshold
+    in 1..300 and several starts, in fewer rounds than bisection (width 1) in all; bisection doubles from the
+    start (start, 2 start, 4 start, ...) one amplitude a round."""
+    from bipedbc.evaluation.threshold import drive, threshold_search
+
+    rounds_k = rounds_1 = 0
+    for start in (1, 5, 8, 40):
+        for threshold in list(range(1, 120)) + [150, 299, 300, 301]:
+            answer, rounds = _rounds(start, threshold, width)
+            asked = [a for r in rounds for a in r]
+            assert all(1 <= len(r) <= width for r in rounds) and len(asked) == len(set(asked))
+            assert answer == linear_scan(lambda a, t=threshold: a >= t, 300), (start, threshold, width)
+            answer_1, rounds_one = _rounds(start, threshold, 1)
+            assert answer_1 == answer and all(len(r) == 1 for r in rounds_one)
+            if threshold > 4 * start:
+                assert [r[0] for r in rounds_one[:3]] == [start, 2 * start, 4 * start]
+            rounds_k += len(rounds)
+            rounds_1 += len(rounds_one)
+    assert rounds_k < 0.8 * rounds_1
+    assert drive(threshold_search(), lambda a: {"failed": a >= 37, "foot_slip": a >= 20}) == \
+        {"contact_loss": 37, "foot_slip": 20}  # the generator's defaults: start 8, cap 2000, slip searched
+    never = drive(threshold_search(), lambda a: {"failed": False, "foot_slip": a >= 1500})
+    assert never == {"contact_loss": None, "foot_slip": 1500}  # no contact loss: slip searched up to the cap

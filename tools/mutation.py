@@ -107,6 +107,9 @@ def report(found: dict[str, str]) -> str:
         + (f"; the run took {timing['minutes']:.1f} min on {timing['children']} processes" if timing else "")
         + ". Never edit by hand.",
         "",
+        *([f"**Partial**: {total['not checked']} of {sum(total.values())} mutants were not checked (the run was "
+           "stopped; `python tools/mutation.py run --resume` goes on)."] if total["not checked"] else []),
+        "",
         "mutmut 3 mutates, function by function, the modules that decide results (list and test selection under "
         "`[tool.mutmut]` in pyproject.toml) and runs the in-process tests that reach each mutant. *Killed*: a "
         "test failed; *timeout*: the tests ran over 4x their clean time (a hung loop, or a loaded machine: not counted "
@@ -114,21 +117,21 @@ def report(found: dict[str, str]) -> str:
         "the function; *equivalent*: a survivor that cannot change behaviour, each with its reason in "
         "`tools/mutation_equivalent.json`.",
         "",
-        "| module | mutants | killed | timeout | survived | equivalent | no tests | kill rate |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| module | mutants | killed | timeout | survived | equivalent | no tests | not checked | kill rate |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
 
     def row(label: str, c: Counter) -> str:
         n = sum(c.values())
-        counted = n - c["equivalent"] - c["no tests"]
-        rate = c["killed"] / counted if counted else float("nan")
+        counted = n - c["equivalent"] - c["no tests"] - c["not checked"]
+        rate = f"{100 * c['killed'] / counted:.1f} %" if counted else "-"
         return (f"| {label} | {n} | {c['killed']} | {c['timeout']} | {c['survived']} | {c['equivalent']} | "
-                f"{c['no tests']} | {100 * rate:.1f} % |")
+                f"{c['no tests']} | {c['not checked']} | {rate} |")
 
     lines += [row(f"`{m}`", c) for m, c in sorted(per_module.items())]
     lines.append(row("**all**", total))
-    other = {s: total[s] for s in ("suspicious", "segfault", "not checked", "skipped") if total[s]}
-    lines += ["", "Kill rate: killed / (mutants - equivalent - no tests); a timeout counts against it."]
+    other = {s: total[s] for s in ("suspicious", "segfault", "skipped") if total[s]}
+    lines += ["", "Kill rate: killed / (mutants checked - equivalent - no tests); a timeout counts against it."]
     if other:
         lines.append(f"Also: {', '.join(f'{v} {k}' for k, v in other.items())}.")
     lines += ["", "## The classes of bug that once survived every test", "",
@@ -153,14 +156,20 @@ def main() -> None:
     ap.add_argument("action", choices=("run", "report"))
     ap.add_argument("--children", type=int, default=2, help="parallel mutant processes (default 2)")
     ap.add_argument("--out", type=Path, default=REPORT)
+    ap.add_argument("--resume", action="store_true",
+                    help="run: go on with the mutants/ of an interrupted run (its time adds up), not start over")
     args = ap.parse_args()
     if not MUTMUT.exists():
         sys.exit(f"mutation: {MUTMUT} not found (make .venv installs the dev extra)")
     if args.action == "run":
-        shutil.rmtree(ROOT / "mutants", ignore_errors=True)
-        shutil.rmtree(FIXTURES, ignore_errors=True)
+        previous = json.loads(TIMING.read_text()) if args.resume and TIMING.exists() else {}
+        if args.resume and not (ROOT / "mutants").exists():
+            sys.exit("mutation: nothing to resume (no mutants/ directory): run without --resume")
+        if not args.resume:
+            shutil.rmtree(ROOT / "mutants", ignore_errors=True)
+            shutil.rmtree(FIXTURES, ignore_errors=True)
         env = {**os.environ, "BIPEDBC_FIXTURE_CACHE": str(FIXTURES)}
-        commit = _commit()
+        commit = previous.get("commit", _commit())
         t0 = time.monotonic()
         print("building the test fixtures' datasets and models once (pytest --setup-only)", flush=True)
         rc = subprocess.run([sys.executable, "-m", "pytest", "-q", "--setup-only", "-p", "no:cacheprovider",
@@ -168,11 +177,17 @@ def main() -> None:
                             stdout=subprocess.DEVNULL).returncode
         if rc != 0:
             sys.exit(f"mutation: building the fixtures failed (pytest exit {rc})")
-        rc = subprocess.run([str(MUTMUT), "run", "--max-children", str(args.children)], cwd=ROOT, env=env).returncode
-        minutes = (time.monotonic() - t0) / 60
+        try:
+            rc = subprocess.run([str(MUTMUT), "run", "--max-children", str(args.children)], cwd=ROOT,
+                                env=env).returncode
+        except KeyboardInterrupt:  # mutmut keeps what it finished: --resume goes on from there
+            rc = 130
+        minutes = previous.get("minutes", 0.0) + (time.monotonic() - t0) / 60
+        TIMING.write_text(json.dumps({"minutes": minutes, "children": args.children, "commit": commit,
+                                      "complete": rc == 0}) + "\n")
         if rc != 0:
-            sys.exit(f"mutation: mutmut run exited {rc} after {minutes:.1f} min")
-        TIMING.write_text(json.dumps({"minutes": minutes, "children": args.children, "commit": commit}) + "\n")
+            print(f"mutation: mutmut run stopped (exit {rc}) after {minutes:.1f} min in all; the report below is "
+                  "partial; `python tools/mutation.py run --resume` goes on", file=sys.stderr)
     found = results()
     if not found:
         sys.exit("mutation: no mutants found (run `python tools/mutation.py run` first)")
