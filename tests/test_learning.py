@@ -355,3 +355,50 @@ def test_a_residual_dcm_net_adds_gamma_times_the_robots_own_dcm_in_every_path(da
     np.testing.assert_allclose(net.predict_float64(raw), expected, rtol=1e-5, atol=1e-6)
     r = export_and_check(tmp_path / "res", windows=raw, precision="float64")
     assert r["max_abs_diff_physical"] < 1e-10
+
+
+def test_a_residual_run_trains_on_xi_ref_minus_gamma_times_the_robots_dcm(dataset, tmp_path):
+    """``dcm_residual``: the training and validation targets are xi_ref - gamma (.) xi_R (the sample's own DCM
+    features), normalised; read straight from the file here."""
+    import h5py
+
+    from bipedbc.control.scaling import scale_factors
+
+    cfg = TrainConfig(**{**FAST.__dict__, "dcm_residual": True})
+    run = TrainingRun(dataset, "dcm", SMALL["mlp"], cfg, tmp_path)
+    gamma = np.asarray(scale_factors().gamma, dtype=np.float32)
+    with h5py.File(dataset, "r") as f:
+        for ws, split in ((run.train_set, "train"), (run.val_set, "valid")):
+            names = sorted(n for n in f["data"] if f["data"][n].attrs["split"] == split)
+            raw = [(f["data"][n]["xi_ref"][()].astype(np.float32),
+                    f["data"][n]["robot_features"][()].astype(np.float32)) for n in names]
+            expected = np.concatenate([xi - gamma * x[:, 6:9] for xi, x in raw])
+            np.testing.assert_allclose(run.norm.y_inverse(ws.targets), expected, rtol=1e-4, atol=1e-5)
+
+
+def test_a_run_needs_training_and_validation_samples_and_validates_on_distinct_windows(dataset, tmp_path):
+    """A dataset whose validation split is empty is refused (DataError); the validation windows are distinct, and
+    all of them when the cap exceeds their number; variance weighting through a run keeps the constant W_z at
+    factor 1."""
+    import shutil
+
+    import h5py
+
+    from bipedbc.core.errors import DataError
+
+    run = TrainingRun(dataset, "w", SMALL["mlp"], TrainConfig(**{**FAST.__dict__, "max_val_windows": 10 ** 6}),
+                      tmp_path)
+    np.testing.assert_array_equal(run.val_idx, np.arange(len(run.val_set)))
+    capped = TrainingRun(dataset, "w", SMALL["mlp"], TrainConfig(**{**FAST.__dict__, "max_val_windows": 300}),
+                         tmp_path / "c")
+    assert len(capped.val_idx) == 300 and len(set(capped.val_idx.tolist())) == 300
+    variance = TrainConfig(**{**FAST.__dict__, "axis_weighting": "variance"})
+    weighted = TrainingRun(dataset, "w", SMALL["mlp"], variance, tmp_path / "v")
+    assert float(weighted.axis_scale[1]) == 1.0  # W_z = m g: constant
+    empty = tmp_path / "no_valid.h5"
+    shutil.copy(dataset, empty)
+    with h5py.File(empty, "r+") as f:
+        del f["mask"]["valid"]
+        f["mask"].create_dataset("valid", data=np.array([], dtype="S"))
+    with pytest.raises(DataError, match="train and validation"):
+        TrainingRun(empty, "w", SMALL["mlp"], FAST, tmp_path / "e")
