@@ -80,6 +80,24 @@ def test_dagger_with_beta_one_is_exactly_teleoperation():
     np.testing.assert_allclose(dag.log["W_ref_x"], tele.log["W_ref_x"], atol=1e-12)
 
 
+def test_dagger_with_beta_zero_is_exactly_the_cloned_controller_and_batches_alike():
+    """beta = 0: the blend commands the cloned controller's wrench (the operator only shadows), tick by tick, for
+    one robot and for a batch of them (the cloned controller's wrench path, one window per robot)."""
+    from bipedbc.data.dagger import DAggerController
+    from bipedbc.rollout.batch import run_batch
+
+    push = [parse_push("square:amp=20,width=0.2,start=0.5")]
+    bc = run_episode("bc", push, 1.2, seed=7, sensing="realistic", model_dir=PRETRAINED)
+    dag = run_episode(DAggerController(PRETRAINED, 0.0, seed=7), push, 1.2, seed=7, sensing="realistic")
+    np.testing.assert_allclose(dag.log["true_com_x"], bc.log["true_com_x"], atol=1e-12)
+    np.testing.assert_allclose(dag.log["wrench_fx"], bc.log["wrench_fx"], atol=1e-9)
+    pushes = [[parse_push(f"square:amp={a},width=0.2,start=0.5")] for a in (10, 20)]
+    batch = run_batch([DAggerController(PRETRAINED, 0.0, seed=s) for s in (7, 8)], pushes, 1.2, seeds=[7, 8], batch=2)
+    for p, seed, b in zip(pushes, [7, 8], batch, strict=True):
+        one = run_episode("bc", p, 1.2, seed=seed, record=False, model_dir=PRETRAINED).summary
+        assert b["max_trunk_angle_deg"] == one["max_trunk_angle_deg"] and b["balance_lost"] == one["balance_lost"]
+
+
 def test_pretrained_bc_needs_no_torch_and_no_mujoco():
     code = ("import sys; from bipedbc.control.bc.controller import BCController; c = BCController(sys.argv[1]); "
             "assert c.nets.kind == 'onnx_fused', c.nets.kind; "
