@@ -137,3 +137,69 @@ def test_a_file_another_process_is_writing_is_named_as_in_use(tmp_path):
                            text=True, timeout=60)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "in use by another process" in r.stderr and "not a readable" not in r.stderr
+
+
+def _tiny_file(path, n: int = 6, episodes: int = 3):
+    """A valid dataset of ``episodes`` short episodes written by the real writer (labels within the guard)."""
+    from bipedbc.data.dataset import DatasetWriter
+
+    rng = np.random.default_rng(0)
+    w = DatasetWriter(path, {"seed": 1, "sample_period_s": 0.0018, "feature_names": [f"f{i}" for i in range(9)]})
+    for i in range(episodes):
+        arrays = {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)), "F_ext": np.zeros(n),
+                  "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)), "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
+                  "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)), "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)),
+                  "felt_wrench": np.zeros((n, 2))}
+        w.write_episode(i, arrays, {"seed": i})
+    w.close()
+    return path
+
+
+def test_validate_names_each_kind_of_damage(tmp_path):
+    """Each defect of a dataset file, made on a copy of a valid one, is reported by ``validate`` in its own words
+    (or, where the file cannot be read as a dataset at all, refused with a DatasetError)."""
+    import shutil
+
+    good = _tiny_file(tmp_path / "good.h5")
+    assert validate(good) == []
+
+    def damaged(name, change):
+        path = tmp_path / f"{name}.h5"
+        shutil.copy(good, path)
+        with h5py.File(path, "r+") as f:
+            change(f)
+        return path
+
+    def replace(f, key, value, ep="ep_000000"):
+        del f["data"][ep][key]
+        f["data"][ep].create_dataset(key, data=value)
+
+    cases = {
+        "units attribute does not list every column":
+            lambda f: f.attrs.__setitem__("units", json.dumps({"t": "s"})),
+        "ep_000000/felt_wrench: shape (6, 3), expected (T, 2)": lambda f: replace(f, "felt_wrench", np.zeros((6, 3))),
+        "ep_000000/robot_features: shape (6,), expected (T, 9)": lambda f: replace(f, "robot_features", np.zeros(6)),
+        "ep_000000: arrays of different lengths [5, 6]": lambda f: replace(f, "F_ext", np.zeros(5)),
+        "ep_000000/W_D: NaN or inf": lambda f: replace(f, "W_D", np.full((6, 3), np.nan)),
+        "ep_000001: 6 samples with non-physical labels":
+            lambda f: replace(f, "W_ref", np.tile([0.0, -5.0, 0.0], (6, 1)), "ep_000001"),
+        "ep_000000: samples not 1.8 ms apart": lambda f: replace(f, "t", np.arange(6) * 0.002),
+        "ep_000002: no valid split attribute": lambda f: f["data"]["ep_000002"].attrs.__setitem__("split", "other"),
+        "names a missing episode ep_000009":
+            lambda f: (f["mask"].__delitem__("test"), f["mask"].create_dataset("test", data=np.array([b"ep_000009"]))),
+        "no /mask group (splits)": lambda f: f.__delitem__("mask"),
+    }
+    for message, change in cases.items():
+        problems = validate(damaged(message[:12].replace("/", "_").replace(" ", "_"), change))
+        assert any(message in p for p in problems), (message, problems)
+    short = _tiny_file(tmp_path / "one_sample.h5", n=1)  # one sample: no spacing to check
+    assert validate(short) == []
+    two = tmp_path / "two.h5"
+    _tiny_file(two, n=2)
+    with h5py.File(two, "r+") as f:
+        replace(f, "t", np.array([0.0, 0.01]))
+    assert any("1.8 ms apart" in p for p in validate(two))
+    with pytest.raises(DatasetError, match="attributes incomplete"):
+        validate(damaged("noperiod", lambda f: f.attrs.__delitem__("sample_period_s")))
+    with pytest.raises(DatasetError, match="no /data group"):
+        validate(damaged("nodata", lambda f: f.__delitem__("data")))

@@ -47,12 +47,14 @@ GUARDED = {
                                                                  "data.dataset.x_split_of",
                                                                  "learning.windows.x_load_split"],
     "one tick of sensing latency": ["sim.sensing.xǁSensorArrayǁ__init__", "sim.sensing.xǁSensorArrayǁmeasure"],
-    "the reference limit's lean and static bounds": ["sim.limit.xǁPendulumModelǁ", "sim.limit.x__survives"],
+    "the reference limit's lean and static bounds": ["sim.limit."],
     "the QP's friction margin": ["control.joint_torque.xǁGRFQPǁ__init__"],
     "the guard's bounds": ["control.bc.guard."],
     "the balance-loss thresholds": ["rollout.balance.xǁBalanceMonitorsǁupdate"],
 }
-"""Function-name prefixes (after ``bipedbc.``) of each class of bug the tests must catch."""
+"""Function-name prefixes (after ``bipedbc.``) of each class of bug the tests must catch. mutmut does not mutate
+properties and dataclass defaults (the pendulum's static bounds, the thresholds in params.py): tests pin those
+values by hand instead (tests/test_limit.py, tests/test_balance.py)."""
 
 STATUSES = ("killed", "survived", "timeout", "no tests", "suspicious", "segfault", "not checked", "skipped")
 
