@@ -402,3 +402,24 @@ def test_a_run_needs_training_and_validation_samples_and_validates_on_distinct_w
         f["mask"].create_dataset("valid", data=np.array([], dtype="S"))
     with pytest.raises(DataError, match="train and validation"):
         TrainingRun(empty, "w", SMALL["mlp"], FAST, tmp_path / "e")
+
+
+def test_varying_axes_is_a_spread_above_1e_4_of_the_magnitude_or_of_1():
+    """The constant-axis rule restated: an axis varies when its standard deviation exceeds 1e-4 x max(1, |mean|),
+    column by column."""
+    from bipedbc.core.errors import DataError
+    from bipedbc.learning.windows import Split, varying_axes
+
+    rng = np.random.default_rng(0)
+    n = 4000
+    cols = [np.full(n, 58.86),                       # W_z = m g: constant
+            rng.normal(0.0, 1e-3, n),                # a small real spread about 0: varies
+            58.86 + rng.normal(0.0, 1e-7, n),        # float jitter about m g: constant
+            1.5 + rng.normal(0.0, 1.2e-4, n),        # 1.2e-4 < 1e-4 x 1.5: constant
+            0.5 + rng.normal(0.0, 1.2e-4, n),        # 1.2e-4 > 1e-4 x max(1, 0.5): varies
+            3.0 + rng.normal(0.0, 3.6e-4, n)]        # 3.6e-4 > 1e-4 x 3: varies
+    x = np.column_stack(cols)
+    assert varying_axes(x).tolist() == [False, True, False, False, True, True]
+    assert varying_axes(x[:, [0, 1, 2]].astype(np.float32)).tolist() == [False, True, False]
+    with pytest.raises(DataError, match="training split is empty"):
+        Normalizer.fit(Split([], [], []))
