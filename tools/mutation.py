@@ -92,7 +92,7 @@ def report(found: dict[str, str]) -> str:
     gaps, equiv_hit = [], []
     for name, status in sorted(found.items()):
         mod = module_of(name)
-        if status == "survived" and name in equivalent:
+        if status in ("survived", "timeout") and name in equivalent:  # a slow equivalent can time out when loaded
             per_module[mod]["equivalent"] += 1
             equiv_hit.append(name)
         else:
@@ -137,11 +137,13 @@ def report(found: dict[str, str]) -> str:
     if other:
         lines.append(f"Also: {', '.join(f'{v} {k}' for k, v in other.items())}.")
     lines += ["", "## The classes of bug that once survived every test", "",
-              "| class | mutants | survived |", "|---|---:|---:|"]
+              "| class | mutants | checked | killed | survived (not equivalent) |", "|---|---:|---:|---:|---:|"]
     for label, prefixes in GUARDED.items():
         names = [n for n in found if any(n.removeprefix("bipedbc.").startswith(p) for p in prefixes)]
-        alive = [n for n in names if found[n] == "survived" and n not in equivalent]
-        lines.append(f"| {label} | {len(names)} | {len(alive)} |")
+        checked = [n for n in names if found[n] != "not checked"]
+        killed = [n for n in checked if found[n] == "killed"]
+        alive = [n for n in checked if found[n] == "survived" and n not in equivalent]
+        lines.append(f"| {label} | {len(names)} | {len(checked)} | {len(killed)} | {len(alive)} |")
     lines += ["", f"## Surviving mutants not known to be equivalent ({len(gaps)})", ""]
     lines += [f"- `{n}`" for n in gaps] or ["None."]
     stale = sorted(set(equivalent) - set(equiv_hit))
