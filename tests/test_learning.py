@@ -423,3 +423,48 @@ def test_varying_axes_is_a_spread_above_1e_4_of_the_magnitude_or_of_1():
     assert varying_axes(x[:, [0, 1, 2]].astype(np.float32)).tolist() == [False, True, False]
     with pytest.raises(DataError, match="training split is empty"):
         Normalizer.fit(Split([], [], []))
+
+
+def test_the_normaliser_maps_the_training_range_onto_plus_minus_0_9(dataset):
+    """Targets: the training minimum maps to -0.9 and the maximum to +0.9 on every varying axis (a tanh output
+    can reach both); a constant axis gets the floor 1e-6 / 0.9 as its half range; inputs are z-scored."""
+    for net in ("w", "dcm"):
+        split = load_split(dataset, "train", net)
+        norm = Normalizer.fit(split)
+        y = np.concatenate(split.targets).astype(np.float64)
+        lo, hi = y.min(axis=0), y.max(axis=0)
+        varying = (hi - lo) > 2e-6
+        np.testing.assert_allclose(norm.y(lo)[varying], -0.9, atol=1e-5)
+        np.testing.assert_allclose(norm.y(hi)[varying], 0.9, atol=1e-5)
+        np.testing.assert_allclose(norm.y_half_range[~varying], 1e-6 / 0.9, rtol=1e-5)
+        x = norm.x(np.concatenate(split.features).astype(np.float64))
+        np.testing.assert_allclose(x.mean(axis=0), 0.0, atol=1e-3)
+        np.testing.assert_allclose(x.std(axis=0)[x.std(axis=0) > 0.5], 1.0, rtol=1e-3)
+
+
+def test_load_split_refuses_a_file_without_splits_and_skips_empty_episodes(dataset, tmp_path):
+    import shutil
+
+    import h5py
+
+    from bipedbc.data.dataset import DatasetError
+
+    bare = tmp_path / "no_mask.h5"
+    shutil.copy(dataset, bare)
+    with h5py.File(bare, "r+") as f:
+        del f["mask"]
+    with pytest.raises(DatasetError, match="no 'train' split"):
+        load_split(bare, "train", "w")
+    holed = tmp_path / "empty_episode.h5"
+    shutil.copy(dataset, holed)
+    with h5py.File(holed, "r+") as f:
+        names = [x.decode() for x in f["mask"]["train"][()]]
+        g = f["data"][names[0]]
+        for key in list(g):
+            data = g[key][()]
+            del g[key]
+            g.create_dataset(key, data=data[:0])
+    full, skipped = load_split(dataset, "train", "w"), load_split(holed, "train", "w")
+    assert len(skipped.features) == len(full.features) - 1 and len(full.features) >= 2
+    np.testing.assert_array_equal(skipped.features[-1], full.features[-1])  # the episodes after it still load
+    assert skipped.names == names
