@@ -203,3 +203,16 @@ def test_validate_names_each_kind_of_damage(tmp_path):
         validate(damaged("noperiod", lambda f: f.attrs.__delitem__("sample_period_s")))
     with pytest.raises(DatasetError, match="no /data group"):
         validate(damaged("nodata", lambda f: f.__delitem__("data")))
+
+
+def test_splits_are_drawn_per_episode_80_10_10_from_the_seed():
+    """The split of episode i follows from (dataset seed, i) alone: 80 % train, 10 % valid, 10 % test over many
+    episodes; with seed 1 the first four are train, valid, test, train (the learning tests rely on it)."""
+    from bipedbc.data.dataset import split_of
+
+    draws = [split_of(5, i) for i in range(20000)]
+    for name, share in (("train", 0.8), ("valid", 0.1), ("test", 0.1)):
+        assert abs(draws.count(name) / len(draws) - share) < 0.01, name
+    assert [split_of(1, i) for i in range(4)] == ["train", "valid", "test", "train"]
+    assert draws == [split_of(5, i) for i in range(20000)]
+    assert [split_of(6, i) for i in range(200)] != draws[:200]
