@@ -12,6 +12,15 @@ import pytest
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.pushes import parse_push
 
+SUMMARY_TIMING = ("wall_time_s", "real_time_factor")
+"""Episode-summary keys that measure the machine, not the episode."""
+
+
+def same_summary(a: dict, b: dict) -> bool:
+    """Two episode summaries agree in everything but wall-clock timing."""
+    return ({k: v for k, v in a.items() if k not in SUMMARY_TIMING}
+            == {k: v for k, v in b.items() if k not in SUMMARY_TIMING})
+
 
 def _built_once(name: str, build: Callable[[Path], None], tmp_path_factory) -> Path:
     """A fixture's files (a demonstration dataset, a tiny trained model), built by ``build(dir)`` into a fresh

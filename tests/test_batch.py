@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from conftest import SUMMARY_TIMING as TIMING
+from conftest import same_summary as _same
 
 from bipedbc.control.bc.model_dir import PRETRAINED
 from bipedbc.evaluation.threshold import FAILURE_EVENTS
@@ -12,12 +14,7 @@ from bipedbc.rollout.episode import run_episode
 from bipedbc.rollout.jerk import jerk_costs
 from bipedbc.sim.pushes import parse_push
 
-TIMING = ("wall_time_s", "real_time_factor")
 CONTROLLERS = ("frc", "frc_i", "teleop", "bc")
-
-
-def _same(a: dict, b: dict) -> bool:
-    return {k: v for k, v in a.items() if k not in TIMING} == {k: v for k, v in b.items() if k not in TIMING}
 
 
 def test_math_and_numpy_agree_bit_for_bit():

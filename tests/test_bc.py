@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from conftest import same_summary
 
 from bipedbc.control.bc.controller import BCController
 from bipedbc.data.collect import collect
@@ -34,16 +35,22 @@ def model_dir(built_once):
     return built_once("bc_model", build) / "model"
 
 
-def _nan_copy(model_dir, dest):
-    """A copy of the model whose weights are all NaN, exported to ONNX as the controller runs it."""
+def _changed_copy(model_dir, dest, change):
+    """A copy of the model whose nets' weights are ``change(state_dict)``, exported to ONNX as the controller
+    runs it."""
     import shutil
 
     shutil.copytree(model_dir, dest)
     for net in ("dcm", "w"):
         weights = torch.load(dest / net / "weights.pt", weights_only=True)
-        torch.save({k: torch.full_like(v, float("nan")) for k, v in weights.items()}, dest / net / "weights.pt")
+        torch.save(change(weights), dest / net / "weights.pt")
     export_fused_onnx(dest)
     return dest
+
+
+def _nan_copy(model_dir, dest):
+    """A copy of the model whose weights are all NaN."""
+    return _changed_copy(model_dir, dest, lambda w: {k: torch.full_like(v, float("nan")) for k, v in w.items()})
 
 
 def test_ring_buffer_keeps_the_last_100_states_in_order(model_dir):
@@ -255,17 +262,13 @@ def test_the_controller_normalises_its_inputs_as_training_did(model_dir):
 
 def _scaled_copy(model_dir, dest, factor: float):
     """A copy whose output layers are ``factor`` times larger: finite predictions far beyond the guard's bounds."""
-    import shutil
-
-    shutil.copytree(model_dir, dest)
-    for net in ("dcm", "w"):
-        weights = torch.load(dest / net / "weights.pt", weights_only=True)
-        last = sorted(k for k in weights if k.endswith(".weight"))[-1].rsplit(".", 1)[0]
+    def scale(weights):
+        last = list(k for k in weights if k.endswith(".weight"))[-1].rsplit(".", 1)[0]  # state dicts keep layer order
         for k in (f"{last}.weight", f"{last}.bias"):
             weights[k] = weights[k] * factor + (factor if k.endswith("bias") else 0.0)
-        torch.save(weights, dest / net / "weights.pt")
-    export_fused_onnx(dest)
-    return dest
+        return weights
+
+    return _changed_copy(model_dir, dest, scale)
 
 
 @pytest.mark.parametrize("variant", ["broken", "huge", "filtered", "plain"])
@@ -295,8 +298,7 @@ def test_batched_bc_equals_serial_through_the_guard_and_the_filter(model_dir, tm
     batch = run_batch("bc", pushes, 1.2, seeds=seeds, model_dir=m, batch=3, **rule)
     for p, seed, b in zip(pushes, seeds, batch, strict=True):
         one = run_episode("bc", p, 1.2, seed=seed, record=False, model_dir=m, **rule).summary
-        assert {k: v for k, v in b.items() if k not in ("wall_time_s", "real_time_factor")} == \
-            {k: v for k, v in one.items() if k not in ("wall_time_s", "real_time_factor")}
+        assert same_summary(b, one)
     assert len({b["simulated_s"] for b in batch}) > 1  # robots left the batch at different ticks
     if variant in ("broken", "huge"):
         assert [b["bc_fallbacks"] for b in batch] == [round(b["simulated_s"] / 0.0018) for b in batch]

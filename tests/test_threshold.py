@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from conftest import same_summary
 
 from bipedbc.evaluation.threshold import failed, first_failing_amplitude, linear_scan, push_outcome
 from bipedbc.sim.pushes import parse_push
@@ -46,26 +47,23 @@ def test_push_outcome_is_one_episode_of_the_push_stopped_at_the_first_failure():
     from bipedbc.rollout.controllers import make_controller
     from bipedbc.rollout.episode import run_episode
 
-    def same(a, b):
-        skip = ("wall_time_s", "real_time_factor")
-        return {k: v for k, v in a.items() if k not in skip} == {k: v for k, v in b.items() if k not in skip}
-
     push = parse_push("square:amp=40,width=0.1,start=0.3")
     lost = push_outcome("frc", push, sensing="ideal", seed=3)
     assert failed(lost) and lost["pushes"] == ["square:amp=40,width=0.1,start=0.3"] and lost["sensing"] == "ideal"
     first = min(lost[f"{e}_time_s"] for e in FAILURE_EVENTS if lost[f"{e}_time_s"] is not None)
     assert lost["simulated_s"] == pytest.approx(first, abs=1e-9)  # stopped at the failure
-    assert same(lost, run_episode("frc", [push], 0.4 + 1.5, seed=3, sensing="ideal", record=False,
+    assert same_summary(lost, run_episode("frc", [push], 0.4 + 1.5, seed=3, sensing="ideal", record=False,
                                   stop_after_loss=0.0, stop_on=FAILURE_EVENTS).summary)
     held = parse_push("square:amp=15,width=0.1,start=0.3")
     kept = push_outcome(lambda: make_controller("frc_i"), held, seed=5)
     assert not failed(kept) and kept["simulated_s"] == pytest.approx(0.4 + 1.5, abs=0.002)
     assert kept["sensing"] == "realistic" and kept["seed"] == 5 and kept["controller"] == "frc_i"
-    assert same(kept, push_outcome("frc_i", held, seed=5))
-    assert same(push_outcome("frc", held), run_episode("frc", [held], 1.9, seed=0, sensing="realistic", record=False,
-                                                       stop_after_loss=0.0, stop_on=FAILURE_EVENTS).summary)
+    assert same_summary(kept, push_outcome("frc_i", held, seed=5))
+    default = run_episode("frc", [held], 1.9, seed=0, sensing="realistic", record=False, stop_after_loss=0.0,
+                          stop_on=FAILURE_EVENTS).summary
+    assert same_summary(push_outcome("frc", held), default)
     bc = push_outcome("bc", held, seed=2, model_dir=PRETRAINED)
-    assert same(bc, run_episode("bc", [held], 1.9, seed=2, record=False, stop_after_loss=0.0,
+    assert same_summary(bc, run_episode("bc", [held], 1.9, seed=2, record=False, stop_after_loss=0.0,
                                 stop_on=FAILURE_EVENTS, model_dir=PRETRAINED).summary)
 
 

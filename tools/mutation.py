@@ -24,6 +24,7 @@ import shutil
 import subprocess
 import sys
 import time
+import tomllib
 from collections import Counter, defaultdict
 from pathlib import Path
 
@@ -55,9 +56,6 @@ GUARDED = {
 """Function-name prefixes (after ``bipedbc.``) of each class of bug the tests must catch. mutmut does not mutate
 properties and dataclass defaults (the pendulum's static bounds, the thresholds in params.py): tests pin those
 values by hand instead (tests/test_limit.py, tests/test_balance.py)."""
-
-STATUSES = ("killed", "survived", "timeout", "no tests", "suspicious", "segfault", "not checked", "skipped")
-
 
 def _commit() -> str:
     """The checked-out commit, with ``+changes`` when the tree differs from it."""
@@ -102,6 +100,8 @@ def report(found: dict[str, str]) -> str:
     total = sum(per_module.values(), Counter())
     timing = json.loads(TIMING.read_text()) if TIMING.exists() else {}
     commit = timing.get("commit", _commit())
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
+    multiplier = config.get("timeout_multiplier", 15.0)  # mutmut's default
     lines = [
         "# Mutation testing",
         "",
@@ -114,8 +114,8 @@ def report(found: dict[str, str]) -> str:
         "",
         "mutmut 3 mutates, function by function, the modules that decide results (list and test selection under "
         "`[tool.mutmut]` in pyproject.toml) and runs the in-process tests that reach each mutant. *Killed*: a "
-        "test failed; *timeout*: the tests ran over 4x their clean time (a hung loop, or a loaded machine: not counted "
-        "as killed); *no tests*: no selected test calls "
+        f"test failed; *timeout*: the tests ran over {multiplier:g}x their clean time (a hung loop, or a loaded "
+        "machine: not counted as killed); *no tests*: no selected test calls "
         "the function; *equivalent*: a survivor that cannot change behaviour, each with its reason in "
         "`tools/mutation_equivalent.json`.",
         "",
