@@ -103,8 +103,8 @@ def test_interrupted_collection_keeps_finished_episodes_and_resumes(tmp_path):
 
 
 def test_corrupt_truncated_and_foreign_files_are_rejected(tmp_path):
-    good = tmp_path / "good.h5"
-    collect(good, 1, seed=0, workers=1, progress=False)
+    good = _tiny_file(tmp_path / "good.h5", n=400)
+    assert validate(good) == []
     truncated = tmp_path / "trunc.h5"
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(DatasetError):
@@ -119,6 +119,16 @@ def test_corrupt_truncated_and_foreign_files_are_rejected(tmp_path):
     with h5py.File(nan, "a") as f:
         f["data"]["ep_000000"]["W_ref"][5, 0] = np.nan
     assert any("NaN" in p for p in validate(nan))
+
+
+def test_the_dataset_commands_refuse_a_damaged_file_in_one_line(tmp_path):
+    good = _tiny_file(tmp_path / "good.h5", n=400)
+    truncated = tmp_path / "trunc.h5"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    nan = tmp_path / "nan.h5"
+    nan.write_bytes(good.read_bytes())
+    with h5py.File(nan, "a") as f:
+        f["data"]["ep_000000"]["W_ref"][5, 0] = np.nan
     r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "dataset", "validate", str(nan)], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1

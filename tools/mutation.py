@@ -37,6 +37,10 @@ FIXTURES = ROOT / ".mutation-fixtures"
 during a mutation run (built once from the unmutated code, copied for each mutant)."""
 FIXTURE_TESTS = ["tests/test_learning.py", "tests/test_bc.py", "tests/test_distill.py"]
 REPORT = ROOT / "docs" / "mutation.md"
+STATS = ROOT / "mutants" / "mutmut-stats.json"
+FIRST_PASS = "bipedbc.evaluation.threshold.x_push_outcome__mutmut_*"
+"""The mutants of the first mutmut pass, which exists to collect the stats (which tests reach which function) before
+they are narrowed to each module's own tests: a small function whose tests take a second."""
 
 GUARDED = {
     "inputs normalised at inference as in training": ["learning.artifact.xǁLoadedNetǁpredict",
@@ -63,6 +67,33 @@ def _commit() -> str:
         return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     return git("rev-parse", "--short", "HEAD") + ("+changes" if git("status", "--porcelain", "--untracked-files=no")
                                                    else "")
+
+
+def selection() -> dict[str, list[str]]:
+    """Module path prefix (under src/bipedbc/) -> its own test files, from [tool.bipedbc.mutation] in pyproject.toml."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    return config["tool"]["bipedbc"]["mutation"]["tests"]
+
+
+def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]]) -> list[str]:
+    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files."""
+    module = module_of(function)
+    prefixes = [p for p in chosen if module.startswith(p)]
+    if not prefixes:
+        sys.exit(f"mutation: no test selection for {module} under [tool.bipedbc.mutation] in pyproject.toml")
+    files = {f"tests/{name}" for name in chosen[max(prefixes, key=len)]}
+    return sorted(t for t in tests if t.split("::")[0] in files)
+
+
+def narrow_stats() -> tuple[int, int]:
+    """Rewrite mutmut's stats so that every function keeps only its module's own tests; (before, after) counts."""
+    data = json.loads(STATS.read_text())
+    chosen = selection()
+    by_function = data["tests_by_mangled_function_name"]
+    before = sum(len(v) for v in by_function.values())
+    data["tests_by_mangled_function_name"] = {f: own_tests(f, v, chosen) for f, v in by_function.items()}
+    STATS.write_text(json.dumps(data, indent=4))
+    return before, sum(len(v) for v in data["tests_by_mangled_function_name"].values())
 
 
 def results() -> dict[str, str]:
@@ -181,14 +212,24 @@ def main() -> None:
                             stdout=subprocess.DEVNULL).returncode
         if rc != 0:
             sys.exit(f"mutation: building the fixtures failed (pytest exit {rc})")
+        mutmut = [str(MUTMUT), "run", "--max-children", str(args.children)]
         try:
-            rc = subprocess.run([str(MUTMUT), "run", "--max-children", str(args.children)], cwd=ROOT,
-                                env=env).returncode
+            rc = 0
+            if not previous.get("narrowed"):
+                print("first pass: mutmut's stats (which tests reach which function), then each module's own tests",
+                      flush=True)
+                rc = subprocess.run([*mutmut, FIRST_PASS], cwd=ROOT, env=env).returncode
+                if rc == 0:
+                    before, after = narrow_stats()
+                    previous["narrowed"] = True
+                    print(f"test selection per module: {before} -> {after} (function, test) pairs", flush=True)
+            if rc == 0:
+                rc = subprocess.run(mutmut, cwd=ROOT, env=env).returncode
         except KeyboardInterrupt:  # mutmut keeps what it finished: --resume goes on from there
             rc = 130
         minutes = previous.get("minutes", 0.0) + (time.monotonic() - t0) / 60
         TIMING.write_text(json.dumps({"minutes": minutes, "children": args.children, "commit": commit,
-                                      "complete": rc == 0}) + "\n")
+                                      "complete": rc == 0, "narrowed": previous.get("narrowed", False)}) + "\n")
         if rc != 0:
             print(f"mutation: mutmut run stopped (exit {rc}) after {minutes:.1f} min in all; the report below is "
                   "partial; `python tools/mutation.py run --resume` goes on", file=sys.stderr)

@@ -136,7 +136,8 @@ def parse_push(spec: str) -> Push:
         raise PushSpecError(f"push spec {spec!r}: expected '{kind}:key=value,...'")
     values: dict[str, str] = {}
     for item in rest.split(","):
-        key, eq, value = item.strip().partition("=")
+        key, eq, value = item.partition("=")
+        key = key.strip()
         if not eq or not key:
             raise PushSpecError(f"push spec {spec!r}: field {item!r} is not key=value")
         if key not in _FIELDS[kind]:
