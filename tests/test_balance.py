@@ -93,3 +93,89 @@ def test_a_foot_under_half_a_newton_is_unloaded_and_above_it_is_not():
         for k in range(5):
             m.update(k * 0.01, feet(), (0.0, 0.0), 0.0, 0.0, (29.0, load if 1 <= k < 3 else 29.0))
         assert len(m.summary()["unloaded_intervals"]) == intervals
+
+
+def _random_readings(rng, n_robots: int, n_ticks: int):
+    """Drifting feet, roll, DCM, tilt and loads of several robots: each crosses some thresholds at its own time."""
+    feet0 = np.tile(FEET, (n_robots, 1, 1)) + rng.normal(0, 0.002, (n_robots, 2, 3))
+    roll0 = rng.normal(0, 0.05, (n_robots, 2))
+    drift = rng.normal(0, 1, (n_robots, 8)) * [0.0004, 0.0003, 0.0004, 0.0003, 0.01, 0.01, 0.004, 0.012]
+    ticks = []
+    for k in range(n_ticks):
+        d = drift * k
+        lx, lz, rx, rz = (feet0[:, 0, 0] + d[:, 0], feet0[:, 0, 2] + d[:, 1], feet0[:, 1, 0] + d[:, 2],
+                          feet0[:, 1, 2] + d[:, 3])
+        roll = roll0 + d[:, 4:6]
+        dcm = d[:, 6] + rng.normal(0, 0.001, n_robots)
+        angle = d[:, 7]
+        load = np.where(rng.random((n_robots, 2)) < 0.3, 0.2, 25.0)
+        ticks.append((0.0018 * (k + 1), np.stack((lx, lz, rx, rz), axis=1), roll, dcm, angle, load))
+    return feet0, roll0, ticks
+
+
+def test_batched_monitors_equal_each_robots_own_monitor_and_the_criteria_restated():
+    """B robots in one BalanceMonitors give each robot's own BalanceMonitor summary, also after robots leave the
+    batch (``keep``); and each robot's first event times and maxima equal the criteria restated here: lift over
+    5 mm, slip (centre motion less r x roll, r = 15 mm) over 2 mm, tilt over 20 deg, DCM outside the feet."""
+    from bipedbc.rollout.balance import BalanceMonitors
+
+    rng = np.random.default_rng(7)
+    n, n_ticks = 6, 40
+    feet0, roll0, ticks = _random_readings(rng, n, n_ticks)
+    batch = BalanceMonitors(feet0, roll0)
+    alone = [BalanceMonitor(feet0[i], tuple(roll0[i])) for i in range(n)]
+    live = np.arange(n)
+    for k, (t, f, roll, dcm, angle, load) in enumerate(ticks):
+        if k == 25:  # robots 1 and 4 finish early: the batch keeps the others
+            t_last = ticks[k - 1][0]  # their episodes ended at the last tick they ran
+            for i in (1, 4):
+                alone[i].close(t_last)
+                batch.close(t_last, int(np.flatnonzero(live == i)[0]))
+            keep = np.array([j for j, i in enumerate(live) if i not in (1, 4)])
+            done = {i: batch.summary(j) for j, i in enumerate(live) if i in (1, 4)}
+            batch.keep(keep)
+            live = live[keep]
+        for i in range(n):
+            if k < 25 or i not in (1, 4):
+                alone[i].update(t, f[i], roll[i], dcm[i], angle[i], load[i])
+        batch.update(t, f[live], roll[live], dcm[live], angle[live], load[live])
+    t_end = ticks[-1][0]
+    for j, i in enumerate(live):
+        alone[i].close(t_end)
+        batch.close(t_end, j)
+        done[i] = batch.summary(j)
+    events = 0
+    for i in range(n):
+        assert done[i] == alone[i].summary()
+        last = n_ticks if i not in (1, 4) else 25
+        lift = [max(abs(f[i, 1] - feet0[i, 0, 2]), abs(f[i, 3] - feet0[i, 1, 2])) for _, f, *_ in ticks[:last]]
+        slip = [max(abs(f[i, 0] - feet0[i, 0, 0] - 0.015 * (r[i, 0] - roll0[i, 0])),
+                    abs(f[i, 2] - feet0[i, 1, 0] - 0.015 * (r[i, 1] - roll0[i, 1]))) for _, f, r, *_ in ticks[:last]]
+        tilt = [abs(a[i]) for *_, a, _ in ticks[:last]]
+        out = [not min(f[i, 0], f[i, 2]) <= d[i] <= max(f[i, 0], f[i, 2]) for _, f, _, d, _, _ in ticks[:last]]
+        times = [t for t, *_ in ticks[:last]]
+
+        def first(flags):
+            return next((t for t, x in zip(times, flags, strict=True) if x), None)
+        s = done[i]
+        assert s["contact_loss_time_s"] == first([x > 0.005 for x in lift])
+        assert s["slip_time_s"] == first([x > 0.002 for x in slip])
+        assert s["trunk_tilt_time_s"] == first([x > np.radians(20) for x in tilt])
+        assert s["dcm_outside_support_time_s"] == first(out)
+        assert s["max_foot_lift_m"] == max(lift) and s["max_foot_slip_m"] == max(slip)
+        assert s["max_trunk_angle_deg"] == np.degrees(max(tilt))
+        events += sum(v is not None for k, v in s.items() if k.endswith("_time_s"))
+        want = []  # under 0.5 N from the tick it falls below to the tick it is back (or the episode's end)
+        for side, foot in enumerate(("left", "right")):
+            since = None
+            for t, *_, load in ticks[:last]:
+                if load[i, side] < 0.5 and since is None:
+                    since = t
+                elif load[i, side] >= 0.5 and since is not None:
+                    want.append({"foot": foot, "start_s": since, "duration_s": t - since})
+                    since = None
+            if since is not None:
+                want.append({"foot": foot, "start_s": since, "duration_s": times[-1] - since})
+        key = lambda iv: (iv["start_s"], iv["foot"])  # noqa: E731
+        assert sorted(s["unloaded_intervals"], key=key) == sorted(want, key=key) and want
+    assert events >= 2 * n  # the readings did cross thresholds: the comparison checked the criteria

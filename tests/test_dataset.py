@@ -226,3 +226,32 @@ def test_splits_are_drawn_per_episode_80_10_10_from_the_seed():
     assert [split_of(1, i) for i in range(4)] == ["train", "valid", "test", "train"]
     assert draws == [split_of(5, i) for i in range(20000)]
     assert [split_of(6, i) for i in range(200)] != draws[:200]
+
+
+def test_info_counts_episodes_samples_losses_and_splits_and_gives_each_columns_statistics(tmp_path):
+    """``dataset info`` in-process: every number recomputed here from the arrays that were written."""
+    from bipedbc.data.dataset import DatasetWriter, split_of
+
+    rng = np.random.default_rng(5)
+    path = tmp_path / "info.h5"
+    w = DatasetWriter(path, {"seed": 3, "sample_period_s": 0.0018, "pushes": "mixed"})
+    written = []
+    for i, n in enumerate((4, 7, 5, 3)):
+        arrays = {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 1, (n, 9)), "F_ext": rng.normal(0, 5, n),
+                  "xi_R": rng.normal(0, 1, (n, 3)), "xi_H": rng.normal(0, 1, (n, 3)), "W_H": rng.normal(0, 1, (n, 3)),
+                  "W_D": rng.normal(0, 1, (n, 3)), "xi_ref": rng.normal(0, 1, (n, 3)),
+                  "W_ref": rng.normal(0, 1, (n, 3)), "felt_wrench": rng.normal(0, 1, (n, 2))}
+        w.write_episode(i, arrays, {"seed": i, "balance_lost": i in (1, 3)})
+        written.append(arrays)
+    w.close()
+    r = info(path)
+    assert (r["episodes"], r["samples"], r["seed"], r["pushes"]) == (4, 19, 3, "mixed")
+    assert r["duration_s"] == pytest.approx(19 * 0.0018, abs=1e-12) and r["sample_period_s"] == 0.0018
+    assert r["episodes_ending_in_loss"] == 2
+    want = {s: sum(split_of(3, i) == s for i in range(4)) for s in ("train", "valid", "test")}
+    assert r["splits"] == want and sum(want.values()) == 4
+    for key in ("F_ext", "W_ref", "robot_features", "felt_wrench"):
+        arr = np.concatenate([np.asarray(a[key]).reshape(len(a["t"]), -1) for a in written])
+        got = r["columns"][key]
+        for stat, f in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
+            np.testing.assert_allclose(got[stat], f(arr, axis=0), rtol=1e-12, atol=1e-12)

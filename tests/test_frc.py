@@ -152,3 +152,39 @@ def test_frc_controllers_batch_together_only_with_the_same_gains_and_name():
     assert a.batch_of([a, FRCController(FRC_GAINS, "other")]) is None
     softer = FRCGains(kp=tuple(0.5 * k for k in FRC_GAINS.kp), kd=FRC_GAINS.kd)
     assert a.batch_of([a, FRCController(softer, "frc")]) is None
+
+
+def test_the_produced_wrench_is_the_wrench_of_the_last_foot_forces_about_the_estimated_com():
+    """What the observers take as produced (the QP's achievement, not the request), restated: F = sum f,
+    M_y = sum (z_i - c_z) f_x,i - (x_i - c_x) f_z,i with the estimate's contact points and CoM; for a wrench the
+    feet can make, the request itself. Batched FRC gives each robot's own."""
+    from bipedbc.control.frc import FRCController
+    from bipedbc.core.types import Measurement
+    from bipedbc.robot.mjcf import nominal_stance
+
+    q = np.array(nominal_stance().joints)
+    rng = np.random.default_rng(2)
+    meas = [Measurement(float(rng.normal(0, 0.003)), float(rng.normal(0, 0.02)), q + rng.normal(0, 0.003, 6),
+                        rng.normal(0, 0.02, 6)) for _ in range(3)]
+    produced = []
+    for m in meas:
+        ctl = FRCController()
+        ctl.reset()
+        ctl.step(m)
+        f, est = ctl.last_grf, ctl.last_estimate
+        (xl, _, zl), (xr, _, zr) = est.contact_points
+        cx, _, cz = est.com3
+        want = (f[0] + f[2], f[1] + f[3], (zl - cz) * f[0] - (xl - cx) * f[1] + (zr - cz) * f[2] - (xr - cx) * f[3])
+        np.testing.assert_allclose(ctl.produced_wrench(), want, atol=1e-12)
+        np.testing.assert_allclose(want, ctl.last_wrench, atol=1e-6)  # a standing robot's wrench is feasible
+        produced.append(want)
+    batch = FRCController().batch_of([FRCController() for _ in meas])
+    batch.reset()
+    batch.step(Measurement(np.array([m.imu_angle for m in meas]), np.array([m.gyro for m in meas]),
+                           np.array([m.q for m in meas]), np.array([m.qd for m in meas])))
+    np.testing.assert_allclose(batch.produced_wrench(), produced, atol=1e-9)
+    assert batch.name == "frc"
+    from bipedbc.rollout.controllers import make_controller
+
+    integral = [make_controller("frc_i") for _ in range(2)]
+    assert integral[0].batch_of(integral).name == "frc_i"  # a batch keeps its controller's name and gains

@@ -34,6 +34,14 @@ def test_kinematics_match_mujoco(seed):
         mujoco.mj_jac(m, d, jac, None, contact, robot.foot_bodies[i])
         np.testing.assert_allclose(np.array(leg.jac_contact), jac[:, 3 + 3 * i:6 + 3 * i], atol=1e-12)
         np.testing.assert_allclose(leg.jac_contact_theta, jac[:, 2], atol=1e-12)
+        # d(mass moment of the leg)/dq: the leg's mass times MuJoCo's Jacobian of the leg subtree's CoM
+        thigh = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, ("left_thigh", "right_thigh")[i])
+        jcom = np.zeros((3, m.nv))
+        mujoco.mj_jacSubtreeCom(m, d, jcom, thigh)
+        leg_mass = m.body_subtreemass[thigh]
+        np.testing.assert_allclose(np.array(leg.jac_com_moment), (leg_mass * jcom[:, 3 + 3 * i:6 + 3 * i]).T,
+                                   atol=1e-12)
+        np.testing.assert_allclose(leg.gravity, 9.81 * leg_mass * jcom[2, 3 + 3 * i:6 + 3 * i], atol=1e-12)
         xm = d.xmat[robot.foot_bodies[i]]
         assert leg.roll == pytest.approx(np.arctan2(xm[2], xm[8]), abs=1e-12)
     com = np.array(kin.com(legs)) + origin

@@ -76,3 +76,63 @@ def test_a_brute_force_pendulum_agrees_with_the_reference_policy_on_a_square_pul
         lo, hi = (mid, hi) if survives(mid) else (lo, mid)
     r = reference_limit(parse_push("square:amp=1,width=0.1,start=1"))
     assert r["reference_limit_N"] == pytest.approx(lo, abs=0.3)
+
+
+@pytest.mark.parametrize("spec", ["square:amp=1,width=0.1,start=1,count=3,interval=0.3",
+                                  "ramp:peak=1,rise=1,hold=1,start=0.5",
+                                  "irregular:impulse=1,duration=0.3,start=0.5,seed=2"])
+def test_a_brute_force_pendulum_with_the_documented_policy_agrees_on_series_ramps_and_irregular_pushes(spec):
+    """The reference policy restated from the module's docstring and integrated by explicit Euler at 20 us:
+    under the force the CoP is placed at xi + u + 30 (xi - target) (u = F / (m w^2), target = the lean 0.07 m
+    against the force), clipped to the support; without force it brings the DCM back with the same gain
+    (target 0). Lost when the DCM leaves the support line. Same limit within 0.3 N."""
+    import math
+
+    import numpy as np
+
+    m, g, h, b, lean, gain = 6.0, 9.81, 0.40, 0.09, 0.07, 30.0
+    w = math.sqrt(g / h)
+    push = parse_push(spec)
+    dt = 2e-5
+    t = np.arange(push.start, push.end + 1e-9, dt)
+    shape = push.shape(t)
+
+    def survives(amp: float) -> bool:
+        xi = 0.0
+        for s in shape:
+            f = amp * s
+            u = f / (m * w * w)
+            target = -lean if f > 0 else 0.0
+            p = min(b, max(-b, xi + u + gain * (xi - target)))
+            xi += dt * w * (xi - p + u)
+            if abs(xi) > b:
+                return False
+        return True
+
+    lo, hi = 5.0, 80.0
+    while hi - lo > 0.05:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if survives(mid) else (lo, mid)
+    r = reference_limit(push)
+    assert r["reference_limit_N"] == pytest.approx(lo, abs=0.3)
+
+
+def test_the_limit_reports_its_push_impulse_geometry_and_closed_form_only_for_one_square_pulse():
+    r = reference_limit(parse_push("square:amp=30,width=0.1,start=1"))
+    assert r["reference_limit_impulse_Ns"] == pytest.approx(r["reference_limit_N"] * 0.1, rel=1e-3)
+    assert r["support_width_m"] == pytest.approx(0.18, abs=1e-12)
+    assert (r["mass_kg"], r["height_m"]) == (pytest.approx(6.0, abs=1e-12), pytest.approx(0.40, abs=1e-12))
+    assert r["push"] == "square:amp=30,width=0.1,start=1" and r["kind"] == "square"
+    ramp = reference_limit(parse_push("ramp:peak=12,rise=1,hold=1,start=1"))
+    assert ramp["reference_limit_impulse_Ns"] == pytest.approx(ramp["reference_limit_N"] * 1.5, rel=1e-3)
+    assert "closed_form_square_N" not in ramp
+    assert "closed_form_square_N" not in reference_limit(parse_push("square:amp=1,width=0.1,count=2,interval=0.3"))
+
+
+def test_a_push_that_never_pushes_has_no_limit():
+    """A ramp with no rise and no hold applies no force (a spec refuses it; built directly it can exist): there is
+    no amplitude at which it is lost."""
+    from bipedbc.sim.pushes import Push
+
+    r = reference_limit(Push("ramp", 5.0, start=1.0, width=0.0, hold=0.0))
+    assert r["reference_limit_N"] is None and r["reference_limit_impulse_Ns"] is None

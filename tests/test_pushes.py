@@ -85,6 +85,7 @@ def test_unknown_kind():
     ("square:amp=5,width=0.1,start=-0.1", "field 'start' must be >= 0, got -0.1"),
     ("ramp:peak=5,rise=-1", "field 'rise' must be >= 0"),
     ("ramp:peak=5,rise=1,hold=-1", "field 'hold' must be >= 0"),
+    ("ramp:peak=5,rise=0,hold=0", "fields 'rise' and 'hold' are both 0"),
     ("irregular:impulse=2,duration=0", "field 'duration' must be > 0"),
     ("irregular:impulse=2,duration=0.3,seed=-1", "field 'seed' must be >= 0"),
     ("square:amp=5,width=0.1,point=0.1:0.2:0.3", "field 'point' must be X:Z in m"),
@@ -103,7 +104,7 @@ def test_each_malformed_spec_is_refused_with_its_own_reason(spec, message):
     "square:amp=5,width=0.1,start=0",                       # start may be 0
     "square:amp=5,width=0.1,count=2,interval=0.1",          # back to back: interval == width
     "square:amp=5,width=0.5,interval=0.1",                  # one pulse: the interval does not matter
-    "ramp:peak=5,rise=0,hold=0",                            # a step, released at once
+    "ramp:peak=5,rise=0,hold=0.5",                          # a step
     "square:amp=5,width=0.1,point=0.5:-0.5",                # the edge of the allowed box
     " square: amp = 5 , width = 0.1 ",                      # spaces around fields
     "irregular:impulse=2,duration=0.3,seed=0",

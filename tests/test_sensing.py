@@ -61,3 +61,57 @@ def test_realistic_sensing_is_noisy_with_the_stated_spread_and_ideal_is_exact():
     assert m.imu_angle == 0.01 and m.gyro == 0.2
     np.testing.assert_array_equal(m.q, np.arange(6) * 0.1)
     np.testing.assert_array_equal(m.qd, np.arange(6) * 0.5)
+
+
+def test_joint_velocity_is_the_low_passed_difference_of_the_readings_at_150_hz():
+    """Noise off: a joint turning at a constant rate reads that rate once the filter has settled, and the
+    filter's response to the first difference is a = 1 - exp(-2 pi 150 Hz x 1.8 ms) of it (first-order low-pass,
+    restated); the difference is divided by the 1.8 ms tick."""
+    rate = 3.0
+    dt = 0.0018
+    a = 1 - np.exp(-2 * np.pi * 150.0 * dt)
+    sensors = SensorArray("realistic", seeds=(0,), params=SILENT)
+    readings = []
+    for k in range(60):
+        q = np.full(6, 0.2) + rate * dt * k * np.array([1, -1, 0.5, 2, -2, 0])
+        readings.append(sensors.measure(np.array([0.0]), np.array([0.0]), q[None], np.zeros((1, 6))).qd[0])
+    want = rate * np.array([1, -1, 0.5, 2, -2, 0])
+    quantum = 2 * np.pi / (16384 * 6)
+    np.testing.assert_allclose(readings[-1], want, atol=2 * quantum / dt)  # settled, within the quantisation
+    first = readings[2]  # tick 1's sample (one tick late): one difference through the filter
+    np.testing.assert_allclose(first, a * want, atol=2 * quantum / dt)
+
+
+def test_each_bias_and_noise_has_its_data_sheet_spread_and_the_draws_are_independent():
+    """Over 400 seeds, with the IMU still and level and the joints at rest: the tilt error's constant part (the
+    bias) has the spread 0.0017 rad and its tick-to-tick part 0.0009 rad; the gyro's bias 0.0017 rad/s and its
+    noise 0.004 rad/s; the encoders' offsets 0.002 rad. Each bias is its own draw (uncorrelated with the
+    others), constant over the episode."""
+    seeds = tuple(range(400))
+    sensors = SensorArray("realistic", seeds=seeds)
+    n = len(seeds)
+    angle, gyro, q = [], [], []
+    for _ in range(40):
+        m = sensors.measure(np.zeros(n), np.zeros(n), np.full((n, 6), 0.3), np.zeros((n, 6)))
+        angle.append(m.imu_angle)
+        gyro.append(m.gyro)
+        q.append(m.q - 0.3)
+    angle, gyro, q = np.array(angle[1:]), np.array(gyro[1:]), np.array(q[1:])  # (ticks, seeds)
+    angle_bias, gyro_bias, enc = angle.mean(axis=0), gyro.mean(axis=0), q.mean(axis=0)
+    assert np.std(angle_bias) == pytest.approx(0.0017, rel=0.12)
+    assert np.std(angle - angle_bias) == pytest.approx(0.0009, rel=0.1)
+    assert np.std(gyro_bias) == pytest.approx(0.0017, rel=0.15)
+    assert np.std(gyro - gyro_bias) == pytest.approx(0.004, rel=0.1)
+    assert np.std(enc) == pytest.approx(0.002, rel=0.1)
+    assert np.std(q - enc, axis=0).max() < 2e-4  # the offsets are constant; what varies is noise and steps
+    for x, y in ((angle_bias, gyro_bias), (angle_bias, enc[:, 0]), (gyro_bias, enc[:, 0]), (enc[:, 0], enc[:, 1])):
+        assert abs(np.corrcoef(x, y)[0, 1]) < 0.2
+
+
+def test_an_unknown_sensing_condition_is_refused_by_name():
+    from bipedbc.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="sensing must be one of .*'realistic'.*not 'perfect'"):
+        SensorArray("perfect")
+    a, b = SensorModel("realistic"), SensorModel("realistic", seed=0)  # the default seed is 0
+    assert a.measure(*_ramp(3)).imu_angle == b.measure(*_ramp(3)).imu_angle

@@ -166,3 +166,41 @@ def test_replay_operator_reads_hdf5(tmp_path):
     rep.reset()
     for k in range(1, 50):
         np.testing.assert_allclose(rep.step(BFIFeedback()).wrench, rows[k, 1:4])
+
+
+def test_the_momentum_observer_finds_a_constant_external_force_and_moment_at_4_hz():
+    """A rigid body of the robot's mass and inertia, already moving, under a constant external force and moment
+    plus what its feet produce: the observer's estimate starts at 0, reaches 1 - 1/e of the truth after one time
+    constant 1 / (2 pi 4 Hz) and the truth after five; B robots at once give each one's own estimate, and a
+    reset starts over from the current velocity."""
+    from bipedbc.control.coupling import ExternalWrenchEstimator
+    from bipedbc.core.ops import ARRAY
+
+    m = 6.0
+    inertia = robot_inertia()
+    dt = 0.0018
+    tau = 1 / (2 * np.pi * 4.0)
+    f_ext, m_ext = np.array([7.0, -3.0]), np.array([0.4, 0.9])
+    produced = np.array([[-2.0, m * 9.81, 0.1], [1.0, m * 9.81, -0.3]])  # F_x, F_z, M_y the feet make
+    v, w = np.array([0.2, -0.1]), np.array([0.5, -1.0])
+    serial = [ExternalWrenchEstimator() for _ in range(2)]
+    batch = ExternalWrenchEstimator(ops=ARRAY)
+    out = []
+    for k in range(int(round(5 * tau / dt)) + 1):
+        est = [serial[i].update(v[i], w[i], produced[i]) for i in range(2)]
+        fb, mb = batch.update(v.copy(), w.copy(), produced)
+        np.testing.assert_allclose(fb, [e[0] for e in est], atol=1e-12)
+        np.testing.assert_allclose(mb, [e[1] for e in est], atol=1e-12)
+        out.append(np.array(est))
+        if k == 0:  # no motion seen yet: r = L (0 - produced dt), the first step of the discrete observer
+            L = 2 * np.pi * 4.0
+            np.testing.assert_allclose(out[0], -L * dt * produced[:, [0, 2]], atol=1e-12)
+        v = v + dt * (f_ext + produced[:, 0]) / m
+        w = w + dt * (m_ext + produced[:, 2]) / inertia
+    one = out[int(round(tau / dt))]
+    np.testing.assert_allclose(one[:, 0], (1 - np.exp(-1)) * f_ext, rtol=0.04)
+    np.testing.assert_allclose(one[:, 1], (1 - np.exp(-1)) * m_ext, rtol=0.04)
+    np.testing.assert_allclose(out[-1][:, 0], (1 - np.exp(-5)) * f_ext, rtol=0.02)
+    np.testing.assert_allclose(out[-1][:, 1], (1 - np.exp(-5)) * m_ext, rtol=0.02)
+    serial[0].reset()
+    np.testing.assert_allclose(serial[0].update(v[0], w[0], produced[0]), -L * dt * produced[0, [0, 2]], atol=1e-12)

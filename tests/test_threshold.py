@@ -139,7 +139,61 @@ def test_a_k_ary_search_asks_k_new_amplitudes_a_round_and_finds_the_linear_scan_
             rounds_k += len(rounds)
             rounds_1 += len(rounds_one)
     assert rounds_k < 0.8 * rounds_1
-    assert drive(threshold_search(), lambda a: {"failed": a >= 37, "foot_slip": a >= 20}) == \
-        {"contact_loss": 37, "foot_slip": 20}  # the generator's defaults: start 8, cap 2000, slip searched
-    never = drive(threshold_search(), lambda a: {"failed": False, "foot_slip": a >= 1500})
+    assert drive(threshold_search(8, 2000, width=width), lambda a: {"failed": a >= 37, "foot_slip": a >= 20}) == \
+        {"contact_loss": 37, "foot_slip": 20}  # slip searched unless told not to
+    never = drive(threshold_search(8, 2000, width=width), lambda a: {"failed": False, "foot_slip": a >= 1500})
     assert never == {"contact_loss": None, "foot_slip": 1500}  # no contact loss: slip searched up to the cap
+    # a round climbs by doubling: the first round from 8 is 8, 16, 32, ... (width of them)
+    assert _rounds(8, 10**6, width, top=10**6)[1][0] == [8 * 2 ** i for i in range(width)]
+
+
+def test_a_4_ary_search_asks_the_rounds_restated_and_slip_is_searched_only_below_the_contact_loss():
+    """Rounds restated by hand for a contact loss at 37 N and slip at 20 N, 4 amplitudes a round: the climb 8,
+    16, 32, 64, then the four points splitting (32, 64) into five parts, (32, 38) likewise, then 37; the slip
+    search reuses those episodes and splits (16, 32), then (19, 22)."""
+    from bipedbc.evaluation.threshold import search_thresholds
+
+    asked = []
+
+    def run(a):
+        asked.append(a)
+        return {"failed": a >= 37, "foot_slip": a >= 20}
+
+    assert search_thresholds(run, width=4) == {"contact_loss": 37, "foot_slip": 20}
+    assert asked == [8, 16, 32, 64, 38, 44, 51, 57, 33, 34, 35, 36, 37, 19, 22, 25, 28, 20, 21]
+    # slip only above the contact loss is no slip threshold: the slip search stops at the contact loss
+    assert search_thresholds(lambda a: {"failed": a >= 37, "foot_slip": a >= 50}) == \
+        {"contact_loss": 37, "foot_slip": None}
+    asked.clear()
+    assert search_thresholds(lambda a: asked.append(a) or {"failed": False, "foot_slip": False}) == \
+        {"contact_loss": None, "foot_slip": None}
+    assert max(asked) == 2000 and len(asked) == len(set(asked))  # the default cap
+
+
+def test_a_driver_that_returns_the_wrong_number_of_outcomes_is_an_error():
+    """The batched evaluation sends one outcome per amplitude asked: a driver that loses one must fail loudly,
+    not pair the outcomes with the wrong amplitudes."""
+    from bipedbc.evaluation.threshold import threshold_search
+
+    search = threshold_search(8, 2000, width=3)
+    first = next(search)
+    assert first == [8, 16, 32]
+    with pytest.raises(ValueError):
+        search.send([{"failed": False, "foot_slip": False}] * 2)
+
+
+def test_contact_and_slip_thresholds_are_the_first_failing_amplitudes_of_the_push():
+    """``bipedbc threshold``'s search in-process: at the contact-loss threshold the push is lost and 1 N below it
+    is not; the same for foot slip (which comes no later than the loss); every amplitude ran once."""
+    from bipedbc.evaluation.threshold import contact_and_slip_thresholds
+
+    push = parse_push("square:amp=1,width=0.1,start=0.3")
+    r = contact_and_slip_thresholds("frc", push, "ideal", 0, start=8, max_amp=120)
+    contact, slip = r["contact_loss_N"], r["foot_slip_N"]
+    assert contact is not None and 20 < contact < 120
+    assert failed(push_outcome("frc", push.scaled(float(contact)), "ideal", 0))
+    assert not failed(push_outcome("frc", push.scaled(float(contact - 1)), "ideal", 0))
+    assert slip is not None and slip <= contact
+    assert push_outcome("frc", push.scaled(float(slip)), "ideal", 0)["foot_slip"]
+    assert not push_outcome("frc", push.scaled(float(slip - 1)), "ideal", 0)["foot_slip"]
+    assert 6 <= r["episodes"] <= 20

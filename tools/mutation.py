@@ -38,6 +38,8 @@ during a mutation run (built once from the unmutated code, copied for each mutan
 FIXTURE_TESTS = ["tests/test_learning.py", "tests/test_bc.py", "tests/test_distill.py"]
 REPORT = ROOT / "docs" / "mutation.md"
 STATS = ROOT / "mutants" / "mutmut-stats.json"
+FALLBACK = 3
+"""How many of the quickest reaching tests a function gets when none of its module's own test files reaches it."""
 FIRST_PASS = "bipedbc.evaluation.threshold.x_push_outcome__mutmut_*"
 """The mutants of the first mutmut pass, which exists to collect the stats (which tests reach which function) before
 they are narrowed to each module's own tests: a small function whose tests take a second."""
@@ -75,23 +77,27 @@ def selection() -> dict[str, list[str]]:
     return config["tool"]["bipedbc"]["mutation"]["tests"]
 
 
-def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]]) -> list[str]:
-    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files."""
+def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], duration: dict[str, float]) -> list[str]:
+    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files; for a function
+    that none of them reaches, the FALLBACK quickest of the others (so that no reachable mutant goes unchecked)."""
     module = module_of(function)
     prefixes = [p for p in chosen if module.startswith(p)]
     if not prefixes:
         sys.exit(f"mutation: no test selection for {module} under [tool.bipedbc.mutation] in pyproject.toml")
     files = {f"tests/{name}" for name in chosen[max(prefixes, key=len)]}
-    return sorted(t for t in tests if t.split("::")[0] in files)
+    own = sorted(t for t in tests if t.split("::")[0] in files)
+    return own or sorted(sorted(tests, key=lambda t: (duration.get(t, 0.0), t))[:FALLBACK])
 
 
 def narrow_stats() -> tuple[int, int]:
     """Rewrite mutmut's stats so that every function keeps only its module's own tests; (before, after) counts."""
     data = json.loads(STATS.read_text())
+    STATS.with_name("mutmut-stats.all-tests.json").write_text(STATS.read_text())  # kept to look into the selection
     chosen = selection()
     by_function = data["tests_by_mangled_function_name"]
     before = sum(len(v) for v in by_function.values())
-    data["tests_by_mangled_function_name"] = {f: own_tests(f, v, chosen) for f, v in by_function.items()}
+    data["tests_by_mangled_function_name"] = {f: own_tests(f, v, chosen, data["duration_by_test"])
+                                              for f, v in by_function.items()}
     STATS.write_text(json.dumps(data, indent=4))
     return before, sum(len(v) for v in data["tests_by_mangled_function_name"].values())
 

@@ -43,11 +43,11 @@ class GRFQP:
         big = 1e6
         self.bupper = np.array([big, params.fz_max, big, params.fz_max, 0.0, 0.0, 0.0, 0.0])
         self.blower = np.array([-big, params.fz_min, -big, params.fz_min, -big, -big, -big, -big])
-        self.sense = np.zeros(8, dtype=np.int32)
         self.w = tuple(float(v) for v in params.wrench_weights)
         self.eps = params.force_regularisation
         self.eps_t = params.tangential_regularisation
-        self.last_exitflag = 1
+        self.daqp_calls = 0
+        """How many problems went to DAQP (the unconstrained minimiser answers the others)."""
 
     @staticmethod
     def moment_row(contact_points, com) -> tuple[float, float, float, float]:
@@ -116,8 +116,8 @@ class GRFQP:
     def _daqp(self, h: tuple, g: tuple) -> np.ndarray:
         h00, h01, h02, h03, h11, h12, h13, h22, h23, h33 = h
         H = np.array(((h00, h01, h02, h03), (h01, h11, h12, h13), (h02, h12, h22, h23), (h03, h13, h23, h33)))
-        x, _, exitflag, _ = daqp.solve(H, np.array(g), self.C, self.bupper, self.blower, self.sense)
-        self.last_exitflag = exitflag
+        self.daqp_calls += 1
+        x, _, exitflag, _ = daqp.solve(H, np.array(g), self.C, self.bupper, self.blower)
         if exitflag < 1:
             raise RuntimeError(f"GRF QP failed (daqp exit flag {exitflag})")
         return x
@@ -132,7 +132,6 @@ class GRFQP:
         x = self._unconstrained(h, g)
         if any(self._violations(x)):
             return self._daqp(h, g)
-        self.last_exitflag = 1
         return np.array(x)
 
     def solve_batch(self, moment_rows: np.ndarray, wrenches: np.ndarray) -> np.ndarray:

@@ -50,10 +50,8 @@ class PlanarKinematics:
     """Kinematics of the planar-base robot built from :class:`RobotParams`."""
 
     def __init__(self, p: RobotParams = ROBOT):
-        self.p = p
         self.hips = ((-p.hip_lateral_offset, p.hip_vertical_offset), (p.hip_lateral_offset, p.hip_vertical_offset))
         self.l1, self.l2 = p.thigh_length, p.shank_length
-        self.m_trunk = p.trunk_mass
         self.m1, self.m2, self.m3 = p.thigh_mass, p.shank_mass, p.foot_mass
         self.mass = p.total_mass
         self.radius = p.foot_radius

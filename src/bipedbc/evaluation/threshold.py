@@ -46,6 +46,12 @@ measured on 2 workers (the shipped model, all four controllers), bisection 2235 
 bracketing 3834 episodes in 230 s. Wider searches pay where few searches run at once."""
 
 
+DEFAULT_START = 8
+"""Where a search without a reference limit starts (N): it doubles from here."""
+DEFAULT_CAP = 2000
+"""Where a search without a reference limit gives up (N): no failure up to here is reported as None."""
+
+
 def search_bounds(limit: float) -> tuple[int, int]:
     """(start, cap) of the search, in grid steps, for a push whose reference limit is ``limit`` grid steps."""
     return max(2, int(SEARCH_START_FRACTION * limit)), int(SEARCH_CAP_FACTOR * limit) + SEARCH_CAP_MARGIN
@@ -76,15 +82,15 @@ def linear_scan(fails: Callable[[int], bool], max_amp: int) -> int | None:
     return None
 
 
-def first_failing_amplitude(fails: Callable[[int], bool], start: int = 8, max_amp: int = 2000,
-                            width: int = 1) -> int | None:
+def first_failing_amplitude(fails: Callable[[int], bool], start: int = DEFAULT_START,
+                            max_amp: int = DEFAULT_CAP, width: int = 1) -> int | None:
     """Same answer as :func:`linear_scan` for a monotone outcome, in O(log) evaluations.
 
     ``fails(a)`` runs the episode at integer amplitude ``a``; each amplitude is run at most once."""
     return drive(_bracket(bool, start, max_amp, {}, width), fails)
 
 
-def _bracket(test, start: int, top: int, outcomes: dict, width: int = 1):
+def _bracket(test, start: int, top: int, outcomes: dict, width: int):
     """Generator of the search: double from ``start`` until ``test(outcome)`` holds (or ``top`` is reached:
     None), then narrow the bracket on the integer grid, ``width`` amplitudes per round. Yields a round (a list
     of amplitudes), is sent their outcomes (a list, kept in ``outcomes``, so a second search over the same
@@ -129,7 +135,7 @@ def _ask(amplitudes: list[int], outcomes: dict):
         outcomes.update(zip(new, got, strict=True))
 
 
-def threshold_search(start: int = 8, max_amp: int = 2000, slip: bool = True, width: int = 1):
+def threshold_search(start: int, max_amp: int, slip: bool = True, *, width: int):
     """The searches of :func:`search_thresholds` as a generator, so that many of them can advance in
     lockstep (the batched evaluation): it yields the next round of integer amplitudes to run (a list), is sent
     those episodes' outcomes (a list of summaries, or of ``{"failed", "foot_slip"}``), and returns the
@@ -139,7 +145,7 @@ def threshold_search(start: int = 8, max_amp: int = 2000, slip: bool = True, wid
     out = {"contact_loss": contact, "foot_slip": None}
     if slip:
         bound = contact if contact is not None else max_amp
-        out["foot_slip"] = yield from _bracket(lambda o: o["foot_slip"], max(1, min(start, bound)), bound,
+        out["foot_slip"] = yield from _bracket(lambda o: o["foot_slip"], min(start, bound), bound,
                                                outcomes, width)
     return out
 
@@ -154,15 +160,16 @@ def drive(search, run: Callable[[int], dict]):
         return stop.value
 
 
-def search_thresholds(run: Callable[[int], dict], start: int = 8, max_amp: int = 2000, slip: bool = True,
-                      width: int = 1) -> dict:
+def search_thresholds(run: Callable[[int], dict], start: int = DEFAULT_START, max_amp: int = DEFAULT_CAP,
+                      slip: bool = True, width: int = 1) -> dict:
     """First failing grid amplitude (contact loss or fall) and, if ``slip``, first with foot slip, from
     ``run(a)`` -> episode summary."""
-    return drive(threshold_search(start, max_amp, slip, width), run)
+    return drive(threshold_search(start, max_amp, slip, width=width), run)
 
 
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
-                                seed: int = 0, start: int = 8, max_amp: int = 2000, model_dir=None) -> dict:
+                                seed: int = 0, start: int = DEFAULT_START, max_amp: int = DEFAULT_CAP,
+                                model_dir=None) -> dict:
     """First amplitudes (N, 1 N grid) with loss of foot contact (or a fall) and with foot slip for
     ``push``'s shape."""
     outcomes: dict[int, dict] = {}

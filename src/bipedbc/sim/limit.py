@@ -92,24 +92,26 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
     # the force's last sample: with no force, the policy (CoP at xi (1 + gain), or at the support's edge on the
     # side of xi) moves the DCM monotonically back to 0, so a DCM on the support line then stays on it
     nonzero = np.flatnonzero(shape != 0.0)
-    shape = shape[nonzero[0]:nonzero[-1] + 1] if len(nonzero) else shape[:0]
-    lo, hi = 0.0, 4.0 * model.static_lean / max(float(np.max(np.abs(shape))) if len(shape) else 1.0, 1e-9)
-    while _survives(model, hi * shape):
-        hi *= 2.0
-        if hi > 1e6:
-            break
-    while hi - lo > 0.01:
-        mid = 0.5 * (lo + hi)
-        if _survives(model, mid * shape):
-            lo = mid
-        else:
-            hi = mid
+    if len(nonzero):
+        shape = shape[nonzero[0]:nonzero[-1] + 1]
+        lo, hi = 0.0, 4.0 * model.static_lean / float(np.max(np.abs(shape)))
+        while _survives(model, hi * shape):
+            hi *= 2.0
+        while hi - lo > 0.01:
+            mid = 0.5 * (lo + hi)
+            if _survives(model, mid * shape):
+                lo = mid
+            else:
+                hi = mid
+        limit: float | None = lo
+    else:  # no force at any amplitude: no limit
+        limit = None
     unit = push.scaled(1.0)
     out = {
         "push": format_push(push),
         "kind": push.kind,
-        "reference_limit_N": lo,
-        "reference_limit_impulse_Ns": lo * unit.impulse,
+        "reference_limit_N": limit,
+        "reference_limit_impulse_Ns": None if limit is None else limit * unit.impulse,
         "static_no_lean_N": model.static_no_lean,
         "static_lean_N": model.static_lean,
         "lean_m": model.lean,

@@ -181,8 +181,10 @@ def parse_push(spec: str) -> Push:
         return Push("square", num("amp", 0.0), start=start, width=width, count=int(count_f),
                     interval=interval, point=point)
     if kind == "ramp":
-        return Push("ramp", num("peak", 0.0), start=start, width=num("rise", 0.0, nonneg=True),
-                    hold=num("hold", 2.0, nonneg=True), point=point)
+        rise, hold = num("rise", 0.0, nonneg=True), num("hold", 2.0, nonneg=True)
+        if rise + hold <= 0:
+            raise PushSpecError(f"push spec {spec!r}: fields 'rise' and 'hold' are both 0: the ramp never pushes")
+        return Push("ramp", num("peak", 0.0), start=start, width=rise, hold=hold, point=point)
     seed_f = num("seed", 0.0, nonneg=True)
     if seed_f != int(seed_f):
         raise PushSpecError(f"push spec {spec!r}: field 'seed' must be a whole number, got {values['seed']}")

@@ -34,7 +34,6 @@ class SensorArray:
     def __init__(self, condition: str = "realistic", seeds=(0,), params: SensingParams = SENSING):
         if condition not in SENSING_CONDITIONS:
             raise ConfigError(f"sensing must be one of {SENSING_CONDITIONS}, not {condition!r}")
-        self.condition = condition
         self.p = p = params
         realistic = condition == "realistic"
         self.realistic = realistic
@@ -112,8 +111,6 @@ class SensorModel:
 
     def __init__(self, condition: str = "realistic", seed: int = 0, params: SensingParams = SENSING):
         self.array = SensorArray(condition, (seed,), params)
-        self.condition = condition
-        self.latency = self.array.latency
 
     def measure(self, angle: float, rate: float, q: np.ndarray, qd: np.ndarray) -> Measurement:
         m = self.array.measure(np.array([angle]), np.array([rate]), q[None], qd[None])
