@@ -155,7 +155,7 @@ def test_batched_monitors_equal_each_robots_own_monitor_and_the_criteria_restate
         out = [not min(f[i, 0], f[i, 2]) <= d[i] <= max(f[i, 0], f[i, 2]) for _, f, _, d, _, _ in ticks[:last]]
         times = [t for t, *_ in ticks[:last]]
 
-        def first(flags):
+        def first(flags, times=times):
             return next((t for t, x in zip(times, flags, strict=True) if x), None)
         s = done[i]
         assert s["contact_loss_time_s"] == first([x > 0.005 for x in lift])
