@@ -198,7 +198,23 @@ def test_validate_names_each_kind_of_damage(tmp_path):
         "names a missing episode ep_000009":
             lambda f: (f["mask"].__delitem__("test"), f["mask"].create_dataset("test", data=np.array([b"ep_000009"]))),
         "no /mask group (splits)": lambda f: f.__delitem__("mask"),
+        "ep_000001: unreadable or incomplete": lambda f: f["data"]["ep_000001"].__delitem__("xi_ref"),
+        "splits do not cover every episode":
+            lambda f: (f["mask"].__delitem__("train"), f["mask"].create_dataset("train", data=np.array([], "S"))),
     }
+    with h5py.File(good, "r") as f:
+        first_split = f["data"]["ep_000000"].attrs["split"]
+    other = next(s for s in ("train", "valid", "test") if s != first_split)
+
+    def listed_twice(f):
+        names = [x for x in f["mask"][other][()]] + [b"ep_000000"]
+        del f["mask"][other]
+        f["mask"].create_dataset(other, data=np.array(names, dtype="S"))
+    a, b = sorted([first_split, other], key=("train", "valid", "test").index)  # the order validate reads them
+    cases[f"episode ep_000000 is in both {a} and {b}"] = listed_twice
+    # 5 parts per million off the 1.8 ms period is a wrong sample period (the tolerance is 1 ppm)
+    cases["ep_000001: samples not 1.8 ms apart"] = lambda f: replace(f, "t", np.arange(6) * 0.0018 * (1 + 5e-6),
+                                                                    "ep_000001")
     for message, change in cases.items():
         problems = validate(damaged(message[:12].replace("/", "_").replace(" ", "_"), change))
         assert any(message in p for p in problems), (message, problems)
@@ -255,3 +271,51 @@ def test_info_counts_episodes_samples_losses_and_splits_and_gives_each_columns_s
         got = r["columns"][key]
         for stat, f in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
             np.testing.assert_allclose(got[stat], f(arr, axis=0), rtol=1e-12, atol=1e-12)
+
+
+def test_the_writer_creates_refuses_and_resumes_files_as_documented(tmp_path):
+    """A new file in a new directory; an existing file refused unless resumed; resume=True on a missing file
+    creates it; a resumed file keeps its episodes and takes more; header values of any type round-trip (dicts
+    and lists as JSON, numbers as numbers); arrays are stored as float64 whatever they came as; an array of the
+    wrong shape is refused by name."""
+    from bipedbc.core.errors import DataError
+    from bipedbc.data.dataset import DatasetWriter
+
+    nested = tmp_path / "a" / "b" / "new.h5"
+    _tiny_file(nested, episodes=2)
+    assert validate(nested) == []
+    header = {"seed": 1, "sample_period_s": 0.0018}
+    with pytest.raises(DatasetError, match="exists: resume it, or write to another file"):
+        DatasetWriter(nested, header)
+    w = DatasetWriter(nested, header, resume=True)
+    assert w.done() == {0, 1}
+    n = 4
+    arrays = {"t": np.arange(n) * 0.0018, "robot_features": np.zeros((n, 9), dtype=np.int32), "F_ext": np.zeros(n),
+              "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)), "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
+              "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)), "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)),
+              "felt_wrench": np.zeros((n, 2))}
+    w.write_episode(7, arrays, {"seed": 7, "push": ["square:amp=3,width=0.1"], "note": None})
+    for key, bad in (("felt_wrench", np.zeros((n, 3))), ("robot_features", np.zeros(n))):
+        with pytest.raises(DataError, match=f"episode ep_000008: array {key} has shape"):
+            w.write_episode(8, {**arrays, key: bad}, {"seed": 8})
+    assert w.done() >= {0, 1, 7}
+    w.close()
+    with h5py.File(nested, "r") as f:
+        g = f["data"]["ep_000007"]
+        assert g["robot_features"].dtype == np.float64
+        assert json.loads(g.attrs["push"]) == ["square:amp=3,width=0.1"] and json.loads(g.attrs["note"]) is None
+        assert g.attrs["seed"] == 7
+    fresh = tmp_path / "fresh.h5"
+    w = DatasetWriter(fresh, {"seed": 2, "sample_period_s": 0.0018, "pushes": {"kind": "mixed"}}, resume=True)
+    w.close()
+    with h5py.File(fresh, "r") as f:
+        assert f.attrs["seed"] == 2 and json.loads(f.attrs["pushes"]) == {"kind": "mixed"}
+
+
+def test_files_that_cannot_be_read_are_named_for_what_they_are(tmp_path):
+    with pytest.raises(DatasetError, match=r"missing[.]h5: no such dataset file"):
+        open_dataset(tmp_path / "missing.h5")
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(b"not hdf5 at all" * 100)
+    with pytest.raises(DatasetError, match=r"junk[.]h5: not a readable HDF5 file"):
+        open_dataset(junk)
