@@ -26,6 +26,8 @@ SMALL = {
 }
 FAST = TrainConfig("mse", "adam", 3e-3, 1e-4, 256, epochs=2, patience=5, seed=0, max_train_windows=4000,
                    max_val_windows=2000)
+QUICK = TrainConfig(**{**FAST.__dict__, "epochs": 1, "max_train_windows": 512, "max_val_windows": 256})
+"""For tests that need a trained model of each kind, not a good one: one short epoch."""
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +72,7 @@ def test_each_architecture_trains_and_lowers_its_loss(dataset, arch, tmp_path):
 def test_save_load_round_trip_and_onnx_parity(dataset, tmp_path):
     for arch in SMALL:
         d = tmp_path / arch
-        train(dataset, "dcm", SMALL[arch], FAST, d, progress=False)
+        train(dataset, "dcm", SMALL[arch], QUICK, d, progress=False)
         net = load_net(d)
         split = load_split(dataset, "train", "dcm")
         norm = net.norm
@@ -93,7 +95,7 @@ def test_save_load_round_trip_and_onnx_parity(dataset, tmp_path):
 
 
 def test_mismatched_model_is_refused(dataset, tmp_path):
-    train(dataset, "w", SMALL["mlp"], FAST, tmp_path / "m", progress=False)
+    train(dataset, "w", SMALL["mlp"], QUICK, tmp_path / "m", progress=False)
     with pytest.raises(ModelMismatchError, match="window"):
         load_net(tmp_path / "m", window=50)
     with pytest.raises(ModelMismatchError, match="period"):
@@ -106,7 +108,7 @@ def test_mismatched_model_is_refused(dataset, tmp_path):
     with pytest.raises(ModelMismatchError, match="weights"):
         load_net(tmp_path / "m")
     with pytest.raises(ValueError, match="not empty"):
-        train(dataset, "w", SMALL["mlp"], FAST, tmp_path / "m", progress=False)
+        train(dataset, "w", SMALL["mlp"], QUICK, tmp_path / "m", progress=False)
 
 
 def test_resume_continues_the_same_run(dataset, tmp_path):

@@ -115,6 +115,42 @@ def results() -> dict[str, str]:
     return found
 
 
+DIFFS = ROOT / "mutants" / "bipedbc_diffs.json"
+
+
+def diff_of(name: str) -> dict:
+    """A mutant as its function and changed lines: {"function", "from", "to"} (stripped lines, joined by
+    newlines). Unlike the mutant's number it survives edits elsewhere in the function."""
+    out = subprocess.run([str(MUTMUT), "show", name], cwd=ROOT, capture_output=True, text=True).stdout
+    lines = [ln for ln in out.splitlines() if ln[:1] in "+-" and not ln.startswith(("---", "+++"))]
+    return {"function": name.split("__mutmut_")[0],
+            "from": "\n".join(ln[1:].strip() for ln in lines if ln[0] == "-"),
+            "to": "\n".join(ln[1:].strip() for ln in lines if ln[0] == "+")}
+
+
+def diffs(names: list[str]) -> dict[str, dict]:
+    """:func:`diff_of` for ``names``, cached in mutants/ (a mutant's diff does not change within a run)."""
+    cache = json.loads(DIFFS.read_text()) if DIFFS.exists() else {}
+    for n in names:
+        if n not in cache:
+            cache[n] = diff_of(n)
+    if DIFFS.parent.exists():
+        DIFFS.write_text(json.dumps(cache, indent=1, ensure_ascii=False))
+    return {n: cache[n] for n in names}
+
+
+def equivalents() -> list[dict]:
+    """tools/mutation_equivalent.json: a list of {"function", "from", "to", "why"}."""
+    return json.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else []
+
+
+def equivalent_reason(d: dict, listed: list[dict]) -> str | None:
+    for e in listed:
+        if e["function"] == d["function"] and e["from"] == d["from"] and e["to"] == d["to"]:
+            return e["why"]
+    return None
+
+
 def module_of(name: str) -> str:
     """bipedbc.control.frc.xǁFRCControllerǁwrench__mutmut_3 -> control/frc.py"""
     mod = re.split(r"\.xǁ|\.x_", name, maxsplit=1)[0]
@@ -122,7 +158,10 @@ def module_of(name: str) -> str:
 
 
 def report(found: dict[str, str]) -> str:
-    equivalent = json.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else {}
+    listed = equivalents()
+    alive = [n for n, st in found.items() if st in ("survived", "timeout")]
+    diff = diffs(alive)
+    equivalent = {n: r for n in alive if (r := equivalent_reason(diff[n], listed))}
     per_module: dict[str, Counter] = defaultdict(Counter)
     gaps, equiv_hit = [], []
     for name, status in sorted(found.items()):
@@ -182,11 +221,15 @@ def report(found: dict[str, str]) -> str:
         alive = [n for n in checked if found[n] == "survived" and n not in equivalent]
         lines.append(f"| {label} | {len(names)} | {len(checked)} | {len(killed)} | {len(alive)} |")
     lines += ["", f"## Surviving mutants not known to be equivalent ({len(gaps)})", ""]
-    lines += [f"- `{n}`" for n in gaps] or ["None."]
-    stale = sorted(set(equivalent) - set(equiv_hit))
+    lines += [f"- `{n}`: `{diff[n]['from']}` -> `{diff[n]['to']}`".replace("\n", " / ") for n in gaps] or ["None."]
+    lines += ["", f"## Equivalent mutants ({len(equiv_hit)}), with the reason", ""]
+    lines += [f"- `{n}`: `{diff[n]['to']}`: {equivalent[n]}".replace("\n", " / ") for n in sorted(equiv_hit)] \
+        or ["None."]
+    used = {(diff[n]["function"], diff[n]["from"], diff[n]["to"]) for n in equiv_hit}
+    stale = [e for e in listed if (e["function"], e["from"], e["to"]) not in used]
     if stale:
-        lines += ["", "Listed as equivalent but not a survivor of this run (renumbered by a code change?): "
-                  + ", ".join(f"`{n}`" for n in stale)]
+        lines += ["", f"Listed as equivalent but not a survivor of this run ({len(stale)}; the code changed, or a "
+                  "test now kills it): " + ", ".join(f"`{e['function']}`: `{e['to']}`" for e in stale)]
     lines += ["", "Show one with `.venv/bin/mutmut show NAME`; rerun after a test change with "
               "`.venv/bin/mutmut run NAME`."]
     return "\n".join(lines) + "\n"
