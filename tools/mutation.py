@@ -16,7 +16,9 @@ checked by function: none of their mutants may survive.
 from __future__ import annotations
 
 import argparse
+import ast
 import datetime
+import difflib
 import json
 import os
 import re
@@ -38,6 +40,9 @@ during a mutation run (built once from the unmutated code, copied for each mutan
 FIXTURE_TESTS = ["tests/test_learning.py", "tests/test_bc.py", "tests/test_distill.py"]
 REPORT = ROOT / "docs" / "mutation.md"
 STATS = ROOT / "mutants" / "mutmut-stats.json"
+BUDGET_S = 3.0
+"""Per function, its module's own tests are taken quickest first up to this many seconds (at least one); the
+functions of the GUARDED classes of bug keep all of them."""
 FALLBACK = 3
 """How many of the quickest reaching tests a function gets when none of its module's own test files reaches it."""
 FIRST_PASS = "bipedbc.evaluation.threshold.x_push_outcome__mutmut_*"
@@ -78,15 +83,29 @@ def selection() -> dict[str, list[str]]:
 
 
 def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], duration: dict[str, float]) -> list[str]:
-    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files; for a function
-    that none of them reaches, the FALLBACK quickest of the others (so that no reachable mutant goes unchecked)."""
+    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files, quickest first
+    up to BUDGET_S (all of them for a GUARDED function); for a function that none of them reaches, the FALLBACK
+    quickest of the others (so that no reachable mutant goes unchecked)."""
     module = module_of(function)
     prefixes = [p for p in chosen if module.startswith(p)]
     if not prefixes:
         sys.exit(f"mutation: no test selection for {module} under [tool.bipedbc.mutation] in pyproject.toml")
     files = {f"tests/{name}" for name in chosen[max(prefixes, key=len)]}
-    own = sorted(t for t in tests if t.split("::")[0] in files)
-    return own or sorted(sorted(tests, key=lambda t: (duration.get(t, 0.0), t))[:FALLBACK])
+
+    def quickest(ts):
+        return sorted(ts, key=lambda t: (duration.get(t, 0.0), t))
+    own = quickest(t for t in tests if t.split("::")[0] in files)
+    if not own:
+        return quickest(tests)[:FALLBACK]
+    if any(function.removeprefix("bipedbc.").startswith(p) for ps in GUARDED.values() for p in ps):
+        return own
+    kept, spent = [], 0.0
+    for t in own:
+        if kept and spent + duration.get(t, 0.0) > BUDGET_S:
+            break
+        kept.append(t)
+        spent += duration.get(t, 0.0)
+    return kept
 
 
 def narrow_stats() -> tuple[int, int]:
@@ -118,22 +137,47 @@ def results() -> dict[str, str]:
 DIFFS = ROOT / "mutants" / "bipedbc_diffs.json"
 
 
-def diff_of(name: str) -> dict:
+def _functions(path: Path) -> dict[str, str]:
+    """Every function's source in one of mutmut's mutated files, by name (methods included)."""
+    text = path.read_text()
+    return {n.name: ast.get_source_segment(text, n) or "" for n in ast.walk(ast.parse(text))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
+
+
+def diff_of(name: str, sources: dict[Path, dict[str, str]] | None = None) -> dict:
     """A mutant as its function and changed lines: {"function", "from", "to"} (stripped lines, joined by
-    newlines). Unlike the mutant's number it survives edits elsewhere in the function."""
-    out = subprocess.run([str(MUTMUT), "show", name], cwd=ROOT, capture_output=True, text=True).stdout
-    lines = [ln for ln in out.splitlines() if ln[:1] in "+-" and not ln.startswith(("---", "+++"))]
-    return {"function": name.split("__mutmut_")[0],
-            "from": "\n".join(ln[1:].strip() for ln in lines if ln[0] == "-"),
-            "to": "\n".join(ln[1:].strip() for ln in lines if ln[0] == "+")}
+    newlines), from mutmut's mutated copy of the module. Unlike the mutant's number it survives edits elsewhere
+    in the function."""
+    sources = {} if sources is None else sources
+    function, number = name.rsplit("__mutmut_", 1)
+    module = re.split(r"\.(?=xǁ|x_)", function, maxsplit=1)[0]
+    local = function[len(module) + 1:]
+    path = ROOT / "mutants" / "src" / (module.replace(".", "/") + ".py")
+    if path not in sources:
+        sources[path] = _functions(path)
+    fns = sources[path]
+    orig = fns[f"{local}__mutmut_orig"].splitlines()[1:]
+    mutant = fns[f"{local}__mutmut_{number}"].splitlines()[1:]
+    if fns[f"{local}__mutmut_orig"].splitlines()[:1] != fns[f"{local}__mutmut_{number}"].splitlines()[:1]:
+        orig, mutant = fns[f"{local}__mutmut_orig"].splitlines(), fns[f"{local}__mutmut_{number}"].splitlines()
+        orig[0] = orig[0].replace("__mutmut_orig", "")
+        mutant[0] = mutant[0].replace(f"__mutmut_{number}", "")
+    removed, added = [], []
+    for line in difflib.ndiff(orig, mutant):
+        if line.startswith("- "):
+            removed.append(line[2:].strip())
+        elif line.startswith("+ "):
+            added.append(line[2:].strip())
+    return {"function": function, "from": "\n".join(removed), "to": "\n".join(added)}
 
 
 def diffs(names: list[str]) -> dict[str, dict]:
     """:func:`diff_of` for ``names``, cached in mutants/ (a mutant's diff does not change within a run)."""
     cache = json.loads(DIFFS.read_text()) if DIFFS.exists() else {}
+    sources: dict[Path, dict[str, str]] = {}
     for n in names:
         if n not in cache:
-            cache[n] = diff_of(n)
+            cache[n] = diff_of(n, sources)
     if DIFFS.parent.exists():
         DIFFS.write_text(json.dumps(cache, indent=1, ensure_ascii=False))
     return {n: cache[n] for n in names}
