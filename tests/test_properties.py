@@ -30,7 +30,7 @@ SQUARE = st.builds(lambda a, w, s, n, gap, pt: (f"square:amp={a:g},width={w:g},s
                                                  + (f",count={n},interval={w + gap:g}" if n > 1 else "") + pt),
                    _num(-300, 300), _num(0.001, 1.0), _num(0, 5), st.integers(1, 6), _num(0, 1), POINT)
 RAMP = st.builds(lambda a, r, h, s, pt: f"ramp:peak={a:g},rise={r:g},hold={h:g},start={s:g}{pt}",
-                 _num(-60, 60), _num(0, 3), _num(0, 3), _num(0, 5), POINT)
+                 _num(-60, 60), _num(0, 3), _num(0.001, 3), _num(0, 5), POINT)  # a ramp with no rise holds
 IRREGULAR = st.builds(lambda i, d, s, seed, pt: f"irregular:impulse={i:g},duration={d:g},start={s:g},seed={seed}{pt}",
                       _num(-8, 8), _num(0.05, 1.0), _num(0, 5), st.integers(0, 10_000), POINT)
 
