@@ -212,8 +212,8 @@ def test_validate_names_each_kind_of_damage(tmp_path):
         f["mask"].create_dataset(other, data=np.array(names, dtype="S"))
     a, b = sorted([first_split, other], key=("train", "valid", "test").index)  # the order validate reads them
     cases[f"episode ep_000000 is in both {a} and {b}"] = listed_twice
-    # 5 parts per million off the 1.8 ms period is a wrong sample period (the tolerance is 1 ppm)
-    cases["ep_000001: samples not 1.8 ms apart"] = lambda f: replace(f, "t", np.arange(6) * 0.0018 * (1 + 5e-6),
+    # 3 parts per million off the 1.8 ms period is a wrong sample period (the tolerance is 1e-9 s + 1 ppm)
+    cases["ep_000001: samples not 1.8 ms apart"] = lambda f: replace(f, "t", np.arange(6) * 0.0018 * (1 + 3e-6),
                                                                     "ep_000001")
     for message, change in cases.items():
         problems = validate(damaged(message[:12].replace("/", "_").replace(" ", "_"), change))

@@ -470,3 +470,19 @@ def test_load_split_refuses_a_file_without_splits_and_skips_empty_episodes(datas
     assert len(skipped.features) == len(full.features) - 1 and len(full.features) >= 2
     np.testing.assert_array_equal(skipped.features[-1], full.features[-1])  # the episodes after it still load
     assert skipped.names == names
+
+
+def test_a_checkpoint_is_read_as_weights_only(dataset, tmp_path):
+    """A checkpoint file is data, never code: one that carries a pickled object is refused on resume (torch's
+    weights_only loading), so a directory someone else wrote cannot run code in a training job."""
+    import pickle
+
+    run = TrainingRun(dataset, "w", SMALL["mlp"], QUICK, tmp_path)
+    run.save_checkpoint()
+    torch.save({"fingerprint": run.fingerprint, "payload": _NotATensor()}, tmp_path / "checkpoint.pt")
+    with pytest.raises(pickle.UnpicklingError):
+        TrainingRun(dataset, "w", SMALL["mlp"], QUICK, tmp_path).load_checkpoint()
+
+
+class _NotATensor:
+    """An arbitrary object: what weights-only loading must refuse."""

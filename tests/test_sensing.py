@@ -115,3 +115,15 @@ def test_an_unknown_sensing_condition_is_refused_by_name():
         SensorArray("perfect")
     a, b = SensorModel("realistic"), SensorModel("realistic", seed=0)  # the default seed is 0
     assert a.measure(*_ramp(3)).imu_angle == b.measure(*_ramp(3)).imu_angle
+
+
+def test_the_noise_keeps_its_spread_beyond_the_first_block_of_draws():
+    """Draws come in blocks of 4096 ticks: 10 000 ticks (18 s) of one robot's tilt noise keep the 0.0009 rad
+    spread in every block and never repeat a block."""
+    sensors = SensorArray("realistic", seeds=(5,))
+    errors = np.array([sensors.measure(np.zeros(1), np.zeros(1), np.zeros((1, 6)), np.zeros((1, 6))).imu_angle[0]
+                       for _ in range(10_000)])
+    blocks = [errors[1:4096], errors[4096:8192], errors[8192:]]
+    for b in blocks:
+        assert np.std(b) == pytest.approx(0.0009, rel=0.1)
+    assert not np.allclose(blocks[0][:1000], blocks[1][:1000])
