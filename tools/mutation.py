@@ -140,7 +140,8 @@ DIFFS = ROOT / "mutants" / "bipedbc_diffs.json"
 def _functions(path: Path) -> dict[str, str]:
     """Every function's source in one of mutmut's mutated files, by name (methods included)."""
     text = path.read_text()
-    return {n.name: ast.get_source_segment(text, n) or "" for n in ast.walk(ast.parse(text))
+    lines = text.splitlines()
+    return {n.name: "\n".join(lines[n.lineno - 1:n.end_lineno]) for n in ast.walk(ast.parse(text))
             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
 
 
