@@ -297,7 +297,10 @@ def main() -> None:
         if not args.resume:
             shutil.rmtree(ROOT / "mutants", ignore_errors=True)
             shutil.rmtree(FIXTURES, ignore_errors=True)
-        env = {**os.environ, "BIPEDBC_FIXTURE_CACHE": str(FIXTURES)}
+        # two mutants run at once on two cores: each test process uses one thread (PyTorch's and BLAS's pools
+        # would otherwise start one thread per core in each, four threads fighting over two cores)
+        env = {**os.environ, "BIPEDBC_FIXTURE_CACHE": str(FIXTURES), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+               "OPENBLAS_NUM_THREADS": "1"}
         commit = previous.get("commit", _commit())
         t0 = time.monotonic()
         print("building the test fixtures' datasets and models once (pytest --setup-only)", flush=True)
