@@ -24,6 +24,7 @@ from bipedbc.rollout.cluster import cluster_from
 from bipedbc.rollout.controllers import controller_names, entry
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.limit import reference_limit
+from bipedbc.sim.mismatch import parse_mismatch
 from bipedbc.sim.pushes import format_push
 from bipedbc.studies.bench import format_table, run_bench
 from bipedbc.studies.demo import run_demo
@@ -57,7 +58,8 @@ def _require_model(args) -> None:
 def cmd_simulate(args) -> int:
     _require_model(args)
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
-                     stop_after_loss=None if args.full else 0.5, model_dir=args.model, operator=args.operator)
+                     stop_after_loss=None if args.full else 0.5, model_dir=args.model, operator=args.operator,
+                     mismatch=args.mismatch)
     ep.write(args.out, figure=not args.no_figure)
     s = ep.summary
     verdict = (f"balance LOST: {s['loss_reason']} at {s['loss_time_s']:.3f} s" if s["balance_lost"]
@@ -74,7 +76,7 @@ def cmd_simulate(args) -> int:
 def cmd_view(args) -> int:
     _require_model(args)
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
-                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator)
+                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator, mismatch=args.mismatch)
     if args.video:
         render_video(ep, args.video)
         print(f"wrote {args.video}")
@@ -104,11 +106,12 @@ def cmd_threshold(args) -> int:
         limit = reference_limit(push)["reference_limit_N"]
         start, cap = search_bounds(limit)
         r = contact_and_slip_thresholds(args.controller, push, args.sensing, args.seed, start=start, max_amp=cap,
-                                        model_dir=args.model)
+                                        model_dir=args.model, mismatch=args.mismatch)
         frac = {k.replace("_N", "_fraction_of_limit"): (v / limit if v is not None else None)
                 for k, v in r.items() if k.endswith("_N")}
         results.append({"controller": args.controller, "push_shape": format_push(push.scaled(1.0)),
-                        "sensing": args.sensing, "seed": args.seed, "reference_limit_N": limit, **r, **frac})
+                        "sensing": args.sensing, "seed": args.seed, "reference_limit_N": limit,
+                        "mismatch": parse_mismatch(args.mismatch).as_dict(), **r, **frac})
         if not args.json:
             x = results[-1]
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from bipedbc import __version__
 from bipedbc.core.params import OPERATOR_NOISE
 from bipedbc.rollout.controllers import controller_names
+from bipedbc.sim.mismatch import KEYS, MismatchError, parse_mismatch
 from bipedbc.sim.pushes import PushSpecError, parse_push
 from bipedbc.sim.sensing import SENSING_CONDITIONS
 
@@ -32,6 +33,18 @@ def push_arg(spec: str):
         return parse_push(spec)
     except PushSpecError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def mismatch_arg(spec: str) -> str:
+    """A mismatch spec, checked and made canonical (``--mismatch``)."""
+    try:
+        return parse_mismatch(spec).spec()
+    except MismatchError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+MISMATCH_HELP = ("the simulated robot differs from the controllers' model of it: KEY=VALUE,... with keys "
+                 + ", ".join(KEYS) + " (units and ranges in docs/robustness.md). Default: none")
 
 
 def positive_float(text: str) -> float:
@@ -107,6 +120,7 @@ def _episode_options(p: argparse.ArgumentParser) -> None:
                         "a recorded operator to replay (CSV/HDF5, schema in docs/teleop.md). Default: human")
     p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4",
                    help="also render the episode offscreen to this MP4 (needs MUJOCO_GL=egl or osmesa)")
+    p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
 
 
 def _add_simulate(sub) -> None:
@@ -146,6 +160,7 @@ def _add_threshold(sub) -> None:
     _sensing(p)
     p.add_argument("--seed", type=int, default=0, help="sensor seed. Default: 0")
     p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
+    p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
     p.add_argument("--json", action="store_true", help="print JSON only")
 
 

@@ -58,11 +58,11 @@ def search_bounds(limit: float) -> tuple[int, int]:
 
 
 def push_outcome(controller: str | Callable, push: Push, sensing: str = "realistic", seed: int = 0,
-                 model_dir=None) -> dict:
+                 model_dir=None, mismatch: str | None = None) -> dict:
     """Run the push once; stop at the first failure event. Returns the episode summary."""
     ctl = controller() if callable(controller) else controller
     ep = run_episode(ctl, [push], duration=push.end + RECOVERY_TIME, seed=seed, sensing=sensing, record=False,
-                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS, model_dir=model_dir)
+                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS, model_dir=model_dir, mismatch=mismatch)
     return ep.summary
 
 
@@ -169,14 +169,14 @@ def search_thresholds(run: Callable[[int], dict], start: int = DEFAULT_START, ma
 
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
                                 seed: int = 0, start: int = DEFAULT_START, max_amp: int = DEFAULT_CAP,
-                                model_dir=None) -> dict:
+                                model_dir=None, mismatch: str | None = None) -> dict:
     """First amplitudes (N, 1 N grid) with loss of foot contact (or a fall) and with foot slip for
-    ``push``'s shape."""
+    ``push``'s shape (on a robot that differs from the controllers' model by ``mismatch``, if given)."""
     outcomes: dict[int, dict] = {}
 
     def run(a: int) -> dict:
         if a not in outcomes:
-            outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir)
+            outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir, mismatch)
         return outcomes[a]
 
     r = search_thresholds(run, start, max_amp)

@@ -70,11 +70,12 @@ class EpisodeRun:
     one tick; ``record_jerk`` keeps the three true velocities the jerk cost needs."""
 
     def __init__(self, ctl: BalanceController, pushes, duration: float, seed: int, sensing: str,
-                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool = False):
+                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool = False,
+                 mismatch: str | None = None):
         self.ctl = ctl
         ctl.reset()
         self.pushes, self.duration, self.seed, self.sensing = list(pushes), duration, seed, sensing
-        self.sim = Simulator(pushes, duration)
+        self.sim = Simulator(pushes, duration, mismatch=mismatch)
         self.sensors = SensorModel(sensing, seed=seed)
         self.monitor = BalanceMonitor(initial_feet=self.sim.foot_positions().copy(),
                                       initial_roll=self.sim.foot_roll_angles())
@@ -91,7 +92,7 @@ class EpisodeRun:
     def measure(self):
         """The sensor sample the controller gets this tick."""
         q, qd = self.sim.joint_state()
-        angle, rate = self.sim.imu_truth()
+        angle, rate = self.sim.imu_reading()
         return self.sensors.measure(angle, rate, q, qd)
 
     def advance(self, tau: np.ndarray) -> None:
@@ -130,12 +131,14 @@ def run_episode(
     stop_on: tuple[str, ...] = STOP_ON,
     model_dir: str | Path | None = None,
     operator: str | None = None,
+    mismatch: str | None = None,
 ) -> Episode:
     """Simulate ``duration`` seconds. The episode ends ``stop_after_loss`` s after the first event in
-    ``stop_on`` (None: never early). ``record`` keeps the per-tick time series."""
+    ``stop_on`` (None: never early). ``record`` keeps the per-tick time series. ``mismatch`` (a spec, see
+    :mod:`bipedbc.sim.mismatch`) makes the simulated robot differ from the controllers' model of it."""
     ctl = (make_controller(controller, model_dir=model_dir, seed=seed, operator=operator)
            if isinstance(controller, str) else controller)
-    run = EpisodeRun(ctl, pushes, duration, seed, sensing, stop_after_loss, stop_on)
+    run = EpisodeRun(ctl, pushes, duration, seed, sensing, stop_after_loss, stop_on, mismatch=mismatch)
     sim, n = run.sim, run.n
     rows = np.zeros((n, len(COLUMNS))) if record else None
     qpos = np.zeros((n, sim.model.nq)) if record else None
@@ -185,6 +188,7 @@ def episode_summary(controller: str, sim: Simulator, balance: dict, stats: dict,
         "simulated_s": sim.time,
         "seed": seed,
         "sensing": sensing,
+        "mismatch": sim.mismatch.as_dict(),
         **balance,
         "wall_time_s": wall,
         "real_time_factor": sim.time / wall if wall > 0 else None,

@@ -14,6 +14,7 @@ import numpy as np
 from bipedbc.core.errors import SimulationError
 from bipedbc.core.params import DCM_TIME_CONSTANT, ROBOT, SIM
 from bipedbc.robot.model import RobotModel, load_model
+from bipedbc.sim.mismatch import Mismatch, Motors, parse_mismatch, robot_for
 from bipedbc.sim.pushes import Push
 
 WARNINGS = {n: int(getattr(mujoco.mjtWarning, n)) for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}
@@ -55,8 +56,15 @@ class Simulator:
     """Advance the robot by one control period at a time with zero-order-hold torques."""
 
     def __init__(self, pushes: list[Push] | tuple[Push, ...] = (), duration: float = 4.0,
-                 robot: RobotModel | None = None):
-        self.robot = robot if robot is not None else load_model("planar")
+                 robot: RobotModel | None = None, mismatch: Mismatch | str | None = None):
+        self.mismatch = parse_mismatch(mismatch)
+        if robot is None:
+            robot = load_model("planar") if self.mismatch.nominal else robot_for(self.mismatch)
+        self.robot = robot
+        self.motors = None if self.mismatch.nominal else Motors(self.mismatch)
+        self.imu_offset = self.mismatch.get("imu_offset") + self.mismatch.get("ground_tilt")
+        """What the IMU adds to the trunk's angle in the model's frame: its mounting offset, and the ground's
+        tilt (gravity, which the IMU's tilt estimate refers to, is tilted by it in the model's frame)."""
         self.model = self.robot.model
         self.data = mujoco.MjData(self.model)
         self.robot.reset(self.data)
@@ -116,7 +124,11 @@ class Simulator:
 
     def step(self, tau) -> None:
         """Apply joint torques ``tau`` (N·m, JOINT_NAMES order) for one control period."""
-        self.advance(self.saturate(tau))
+        if self.motors is None:
+            self.advance(self.saturate(tau))
+        else:
+            self.advance(self.motors.deliver(np.asarray(tau, dtype=float)[None], self.data.qvel[self._jd][None])[0]
+                         .tolist())
 
     def advance(self, tau) -> None:
         """One control period with torques ``tau`` already within the actuator limits (:meth:`saturate`, or
@@ -237,6 +249,12 @@ class Simulator:
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint angles and velocities (for the sensor model)."""
         return self.data.qpos[self._jq].copy(), self.data.qvel[self._jds].copy()
+
+    def imu_reading(self) -> tuple[float, float]:
+        """What the IMU would read without noise: :meth:`imu_truth` plus the mismatch's mounting offset and ground
+        tilt (zero on the nominal robot)."""
+        angle, rate = self.imu_truth()
+        return angle + self.imu_offset, rate
 
     def imu_truth(self) -> tuple[float, float]:
         """True trunk tilt and angular rate about y (for the sensor model), from the current qpos/qvel
