@@ -73,12 +73,9 @@ def test_the_motors_deliver_the_command_late_scaled_and_within_their_speed_line(
     np.testing.assert_allclose(applied[1], 0.0)
     for k in range(2, 5):
         np.testing.assert_allclose(applied[k], 0.5 * commands[k - 2], atol=1e-12)
-    from bipedbc.sim.mismatch import Motors
-
-    motors = Motors(parse_mismatch("speed_scale=0.5"))
-    out = motors.deliver(np.array([[17.0, -17.0, 17.0, 5.0, 0.0, -17.0]]),
-                         np.array([[10.0, 10.0, -10.0, 10.0, 10.0, -10.0]]))
-    np.testing.assert_allclose(out, [[8.5, -17.0, 17.0, 5.0, 0.0, -8.5]])
+    slow = Simulator([], 0.2, mismatch="speed_scale=0.5")
+    slow.data.qvel[slow.robot.joint_dofs] = [10.0, 10.0, -10.0, 10.0, 10.0, -10.0]
+    np.testing.assert_allclose(slow.saturate([17.0, -17.0, 17.0, 5.0, 0.0, -17.0]), [8.5, -17.0, 17.0, 5.0, 0.0, -8.5])
 
 
 def test_the_imu_reads_its_mounting_offset_and_the_ground_tilt():

@@ -13,6 +13,7 @@ travels through episode summaries, caches and cluster tasks.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from bipedbc.core.errors import ConfigError
@@ -187,35 +188,20 @@ def _standing(robot):
 
 
 class Motors:
-    """What the six motors of B robots deliver for the torques commanded: the command of ``latency_ticks`` ago,
-    limited by the torque-speed line of a motor whose no-load speed is ``speed_scale`` x nominal, times
-    ``torque_scale`` (a torque constant off by that factor; the current limit is the nominal peak)."""
+    """What the six motors of a robot deliver besides the torque-speed line (the simulator's ``saturate``, whose
+    no-load speed the mismatch scales): the command of ``latency_ticks`` ago, times ``torque_scale`` (a torque
+    constant off by that factor)."""
 
-    def __init__(self, mismatch: Mismatch, n: int = 1):
-        import numpy as np
-
-        act = ROBOT.actuator
-        self.peak = act.peak_torque
-        self.speed = act.max_speed * mismatch.get("speed_scale")
+    def __init__(self, mismatch: Mismatch):
         self.scale = mismatch.get("torque_scale")
         self.latency = int(mismatch.get("latency_ticks"))
-        self._queue: list = []
-        self._np = np
-        self.n = n
+        self._queue: deque = deque()
 
-    def deliver(self, tau, qvel):
-        """(B, 6) commanded torques and joint velocities -> (B, 6) torques at the joints."""
-        np = self._np
-        tau = np.asarray(tau, dtype=float)
-        if self.latency:
-            if not self._queue:
-                self._queue = [np.zeros_like(tau)] * self.latency  # nothing was commanded before the start
-            self._queue.append(tau)
-            tau = self._queue.pop(0)
-        lim = np.where(tau * qvel > 0.0, self.peak - np.abs(qvel) * (self.peak / self.speed), self.peak)
-        lim = np.maximum(lim, 0.0)
-        return np.clip(tau, -lim, lim) * self.scale
-
-    def keep(self, idx) -> None:
-        """Keep robots ``idx`` (the episodes still running)."""
-        self._queue = [q[idx] for q in self._queue]
+    def delayed(self, tau):
+        """The command of ``latency_ticks`` ago (zero torques before the start)."""
+        if not self.latency:
+            return tau
+        if not self._queue:
+            self._queue.extend([[0.0] * len(tau)] * self.latency)
+        self._queue.append(tau)
+        return self._queue.popleft()

@@ -88,7 +88,7 @@ class Simulator:
         self._pushed_last = False
         act = ROBOT.actuator
         self._tau_peak = act.peak_torque
-        self._speed_max = act.max_speed
+        self._speed_max = act.max_speed * self.mismatch.get("speed_scale")
         self._grf = np.zeros((2, 3))
         self._cf = np.zeros(6)
         self._foot_geoms = tuple(
@@ -127,8 +127,8 @@ class Simulator:
         if self.motors is None:
             self.advance(self.saturate(tau))
         else:
-            self.advance(self.motors.deliver(np.asarray(tau, dtype=float)[None], self.data.qvel[self._jd][None])[0]
-                         .tolist())
+            scale = self.motors.scale
+            self.advance([t * scale for t in self.saturate(self.motors.delayed(tau))])
 
     def advance(self, tau) -> None:
         """One control period with torques ``tau`` already within the actuator limits (:meth:`saturate`, or
