@@ -48,30 +48,21 @@ def test_point_and_round_trip():
     assert parse_push("square:amp=1,width=0.1,point=0.05:-0.02").point == (0.05, -0.02)
 
 
-@pytest.mark.parametrize("spec, field", [
-    ("square:amp=abc,width=0.1", "amp"),
-    ("square:width=0.1", "amp"),
-    ("square:amp=5,width=-0.1", "width"),
-    ("square:amp=5,width=0.1,colour=3", "colour"),
-    ("ramp:peak=5,rise=1,hold=x", "hold"),
-    ("irregular:impulse=2,duration=0.3,seed=1.5", "seed"),
-    ("square:amp=5,width=0.1,point=1", "point"),
-    ("square:amp=5,width=0.1,count=2.5", "count"),
-    ("square:amp=nan,width=0.1", "amp"),
-])
-def test_malformed_spec_names_the_bad_field(spec, field):
-    with pytest.raises(PushSpecError) as e:
-        parse_push(spec)
-    assert f"'{field}'" in str(e.value)
-    assert "\n" not in str(e.value)
-
-
 def test_unknown_kind():
     with pytest.raises(PushSpecError, match="unknown kind"):
         parse_push("kick:amp=3")
 
 
 @pytest.mark.parametrize("spec, message", [
+    ("square:amp=abc,width=0.1", "'amp'"),
+    ("square:width=0.1", "'amp'"),
+    ("square:amp=5,width=-0.1", "'width'"),
+    ("square:amp=5,width=0.1,colour=3", "'colour'"),
+    ("ramp:peak=5,rise=1,hold=x", "'hold'"),
+    ("irregular:impulse=2,duration=0.3,seed=1.5", "'seed'"),
+    ("square:amp=5,width=0.1,point=1", "'point'"),
+    ("square:amp=5,width=0.1,count=2.5", "'count'"),
+    ("square:amp=nan,width=0.1", "'amp'"),
     ("square", "expected 'square:key=value,...'"),
     ("square:  ", "expected 'square:key=value,...'"),
     ("square:amp=5,width", "field 'width' is not key=value"),
@@ -98,6 +89,7 @@ def test_each_malformed_spec_is_refused_with_its_own_reason(spec, message):
     with pytest.raises(PushSpecError) as e:
         parse_push(spec)
     assert message in str(e.value) and f"push spec {spec!r}" in str(e.value)
+    assert "\n" not in str(e.value)
 
 
 @pytest.mark.parametrize("spec", [
