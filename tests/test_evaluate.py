@@ -174,8 +174,10 @@ def test_batched_evaluation_gives_the_one_at_a_time_answers(tmp_path):
     from bipedbc.evaluation.suite import run_cases
 
     cfg = SuiteConfig(controllers=("frc", "bc"), model=PRETRAINED, widths_ms=(100,), series_widths_ms=(),
-                      parts=("pulses", "impulse"), impulse_sets=1, impulse_cases=2)
-    cases = build_cases(cfg)
+                      parts=("pulses", "impulse"), impulse_sets=1, impulse_cases=1)
+    # both controllers on the pulse (bc's batched network call), frc alone on the irregular push (the simulator's
+    # per-substep force path, which does not depend on the controller)
+    cases = [c for c in build_cases(cfg) if not (c.part == "impulse" and c.spec["name"] == "bc")]
     one = run_cases(cases, cfg, tmp_path / "one", workers=1, progress=False, batch=1)
     many = run_cases(cases, cfg, tmp_path / "many", workers=1, progress=False, batch=8)
     keys = ("contact_loss_N", "foot_slip_N", "contact_loss_Ns", "episodes")

@@ -34,10 +34,10 @@ def test_simulate_bc_with_the_shipped_model_without_torch(tmp_path):
 
 @pytest.mark.slow
 def test_the_quick_suite_runs_without_torch(tmp_path):
-    """Its pulses, jerk and ramps parts (every controller, bc's network path; the whole quick suite without torch
-    is ``make test-without-torch``, run by CI)."""
-    r = _cli("evaluate", "--controllers", "frc,frc_i,bc,teleop", "--model", "pretrained", "--quick",
-             "--parts", "pulses,jerk,ramps", "--eval-seeds", "0", "--out", str(tmp_path))
+    """Its pulse searches for bc (the network path on ONNX Runtime alone; the other controllers never touch torch,
+    and the whole quick suite without torch, every controller, is ``make test-without-torch``, run by CI)."""
+    r = _cli("evaluate", "--controllers", "bc", "--model", "pretrained", "--quick",
+             "--parts", "pulses", "--eval-seeds", "0", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((tmp_path / "results.json").read_text())
     bc = [p for p in res["pulses"] if p["controller"] == "bc"]

@@ -59,13 +59,19 @@ def cmd_simulate(args) -> int:
     _require_model(args)
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
                      stop_after_loss=None if args.full else 0.5, model_dir=args.model, operator=args.operator,
-                     mismatch=args.mismatch)
+                     mismatch=args.mismatch, faults=args.fault)
     ep.write(args.out, figure=not args.no_figure)
     s = ep.summary
     verdict = (f"balance LOST: {s['loss_reason']} at {s['loss_time_s']:.3f} s" if s["balance_lost"]
                else "balance kept")
     slip = f", foot slip at {s['slip_time_s']:.3f} s" if s["foot_slip"] else ""
     print(f"{s['controller']}: {verdict}{slip}; max trunk angle {s['max_trunk_angle_deg']:.2f} deg")
+    if s["sim_warning"]:
+        print(f"the simulation diverged at {s['sim_unstable_time_s']:.4f} s: {s['sim_warning']}")
+    f = s["faults"]
+    if f["injected"]:
+        done = ", ".join(f"{k} {v}" for k, v in f.items() if k != "injected" and v) or "nothing"
+        print(f"faults {','.join(f['injected'])}: the guard did {done}")
     print(f"wrote {args.out}/summary.json, timeseries.csv" + ("" if args.no_figure else ", episode.png"))
     if args.video:
         render_video(ep, args.video)
@@ -76,7 +82,8 @@ def cmd_simulate(args) -> int:
 def cmd_view(args) -> int:
     _require_model(args)
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
-                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator, mismatch=args.mismatch)
+                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator, mismatch=args.mismatch,
+                     faults=args.fault)
     if args.video:
         render_video(ep, args.video)
         print(f"wrote {args.video}")
@@ -106,12 +113,13 @@ def cmd_threshold(args) -> int:
         limit = reference_limit(push)["reference_limit_N"]
         start, cap = search_bounds(limit)
         r = contact_and_slip_thresholds(args.controller, push, args.sensing, args.seed, start=start, max_amp=cap,
-                                        model_dir=args.model, mismatch=args.mismatch)
+                                        model_dir=args.model, mismatch=args.mismatch, faults=args.fault)
         frac = {k.replace("_N", "_fraction_of_limit"): (v / limit if v is not None else None)
                 for k, v in r.items() if k.endswith("_N")}
         results.append({"controller": args.controller, "push_shape": format_push(push.scaled(1.0)),
                         "sensing": args.sensing, "seed": args.seed, "reference_limit_N": limit,
-                        "mismatch": parse_mismatch(args.mismatch).as_dict(), **r, **frac})
+                        "mismatch": parse_mismatch(args.mismatch).as_dict(),
+                        "faults": args.fault.split(",") if args.fault else [], **r, **frac})
         if not args.json:
             x = results[-1]
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from bipedbc import __version__
 from bipedbc.core.params import OPERATOR_NOISE
 from bipedbc.rollout.controllers import controller_names
+from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
 from bipedbc.sim.mismatch import KEYS, MismatchError, parse_mismatch
 from bipedbc.sim.pushes import PushSpecError, parse_push
 from bipedbc.sim.sensing import SENSING_CONDITIONS
@@ -41,6 +42,18 @@ def mismatch_arg(spec: str) -> str:
         return parse_mismatch(spec).spec()
     except MismatchError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def fault_arg(spec: str) -> str:
+    """A fault spec, checked and made canonical (``--fault``)."""
+    try:
+        return ",".join(format_fault(f) for f in parse_faults(spec))
+    except FaultError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+FAULT_HELP = ("inject faults: KIND[:ARG]@TIME,... with kinds " + ", ".join(KINDS)
+              + " (for example nan@1.2,freeze:20@1.5; grammar in docs/robustness.md). Default: none")
 
 
 MISMATCH_HELP = ("the simulated robot differs from the controllers' model of it: KEY=VALUE,... with keys "
@@ -121,6 +134,7 @@ def _episode_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4",
                    help="also render the episode offscreen to this MP4 (needs MUJOCO_GL=egl or osmesa)")
     p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
+    p.add_argument("--fault", type=fault_arg, default="", metavar="KIND[:ARG]@TIME,...", help=FAULT_HELP)
 
 
 def _add_simulate(sub) -> None:
@@ -161,6 +175,8 @@ def _add_threshold(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor seed. Default: 0")
     p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
     p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
+    p.add_argument("--fault", type=fault_arg, default="", metavar="KIND[:ARG]@TIME,...",
+                   help=FAULT_HELP + " (times from the episode's start: a push's start is in its spec)")
     p.add_argument("--json", action="store_true", help="print JSON only")
 
 

@@ -58,20 +58,22 @@ def search_bounds(limit: float) -> tuple[int, int]:
 
 
 def push_outcome(controller: str | Callable, push: Push, sensing: str = "realistic", seed: int = 0,
-                 model_dir=None, mismatch: str | None = None) -> dict:
+                 model_dir=None, mismatch: str | None = None, faults: str | tuple = ()) -> dict:
     """Run the push once; stop at the first failure event. Returns the episode summary."""
     ctl = controller() if callable(controller) else controller
     ep = run_episode(ctl, [push], duration=push.end + RECOVERY_TIME, seed=seed, sensing=sensing, record=False,
-                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS, model_dir=model_dir, mismatch=mismatch)
+                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS, model_dir=model_dir, mismatch=mismatch,
+                     faults=faults)
     return ep.summary
 
 
 def failed(summary: dict) -> bool:
-    """A foot lost contact or the robot toppled (see FAILURE_EVENTS). Also accepts an outcome that
-    already says so (``{"failed": bool}``, the evaluation suite's cached form)."""
+    """A foot lost contact or the robot toppled (see FAILURE_EVENTS), or the simulation diverged. Also accepts an
+    outcome that already says so (``{"failed": bool}``, the evaluation suite's cached form)."""
     if "failed" in summary:
         return bool(summary["failed"])
-    return any(summary[f"{e}_time_s"] is not None for e in FAILURE_EVENTS)
+    return summary.get("sim_unstable_time_s") is not None or \
+        any(summary[f"{e}_time_s"] is not None for e in FAILURE_EVENTS)
 
 
 def linear_scan(fails: Callable[[int], bool], max_amp: int) -> int | None:
@@ -169,14 +171,15 @@ def search_thresholds(run: Callable[[int], dict], start: int = DEFAULT_START, ma
 
 def contact_and_slip_thresholds(controller: str | Callable, push: Push, sensing: str = "realistic",
                                 seed: int = 0, start: int = DEFAULT_START, max_amp: int = DEFAULT_CAP,
-                                model_dir=None, mismatch: str | None = None) -> dict:
+                                model_dir=None, mismatch: str | None = None, faults: str | tuple = ()) -> dict:
     """First amplitudes (N, 1 N grid) with loss of foot contact (or a fall) and with foot slip for
-    ``push``'s shape (on a robot that differs from the controllers' model by ``mismatch``, if given)."""
+    ``push``'s shape (on a robot that differs from the controllers' model by ``mismatch``, and with ``faults``
+    in every episode, if given)."""
     outcomes: dict[int, dict] = {}
 
     def run(a: int) -> dict:
         if a not in outcomes:
-            outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir, mismatch)
+            outcomes[a] = push_outcome(controller, push.scaled(float(a)), sensing, seed, model_dir, mismatch, faults)
         return outcomes[a]
 
     r = search_thresholds(run, start, max_amp)

@@ -25,14 +25,16 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from bipedbc.control.safety import SafetyGuard
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.types import Measurement
 from bipedbc.robot.model import load_model
 from bipedbc.rollout.balance import EVENTS, BalanceMonitors
 from bipedbc.rollout.controllers import make_controller
-from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, episode_summary, run_episode
+from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, episode_summary, fault_report, run_episode
 from bipedbc.rollout.jerk import jerk_costs
+from bipedbc.sim.mismatch import parse_mismatch, robot_for
 from bipedbc.sim.sensing import SensorArray
 from bipedbc.sim.simulator import Simulator, balance_readings, saturate_batch
 
@@ -62,9 +64,13 @@ class Lockstep:
     """B episodes' simulators, sensors and balance monitors, advanced one tick at a time together."""
 
     def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
-                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool, threads: int):
-        robot = load_model("planar")
-        self.sims = [Simulator(p, d, robot) for p, d in zip(pushes, durations, strict=True)]
+                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool, threads: int,
+                 mismatch: str | None = None):
+        mismatch = parse_mismatch(mismatch)
+        robot = load_model("planar") if mismatch.nominal else robot_for(mismatch)
+        self.sims = [Simulator(p, d, robot, mismatch) for p, d in zip(pushes, durations, strict=True)]
+        self.per_robot_motors = not mismatch.nominal  # each simulator's own torque-speed line, latency, constant
+        self.imu_offset = self.sims[0].imu_offset if self.sims else 0.0
         n = len(self.sims)
         self.ids = np.arange(n)  # each live row's episode
         self.pushes, self.durations, self.seeds, self.sensing = pushes, durations, seeds, sensing
@@ -90,6 +96,8 @@ class Lockstep:
         self._views = [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in self.sims]
         for i in range(n):
             self._read(i)
+            self.balance[i] = self._views[i][2]
+        self._readings = tuple(r.copy() for r in balance_readings(self.balance, self.truth()[0]))
 
     def _read(self, i: int) -> None:
         """Robot i's state after its last step: what the sensors see next tick (and the jerk cost's velocities)."""
@@ -104,7 +112,10 @@ class Lockstep:
     def _advance(self, rows: range, tau: np.ndarray) -> None:
         for i in rows:
             sim = self.sims[i]
-            sim.advance(tau[i])
+            if self.per_robot_motors:
+                sim.step(tau[i])
+            else:
+                sim.advance(tau[i])
             self.push_now[i] = sim.push_force_now
             self.balance[i] = self._views[i][2]
             self._read(i)
@@ -112,13 +123,23 @@ class Lockstep:
     def truth(self) -> tuple:
         """(angle (B,), rate (B,), q (B, 6), qd (B, 6)): the ground truth the sensors sample."""
         if self.planar:
-            return self.qpos[:, self._rot], self.qvel[:, self._rot], self.qpos[:, self._jq], self.qvel[:, self._jd]
-        imu = np.array([s.imu_truth() for s in self.sims])
-        return imu[:, 0], imu[:, 1], self.qpos[:, self._jq], self.qvel[:, self._jd]
+            angle, rate = self.qpos[:, self._rot], self.qvel[:, self._rot]
+        else:
+            imu = np.array([s.imu_truth() for s in self.sims])
+            angle, rate = imu[:, 0], imu[:, 1]
+        return angle, rate, self.qpos[:, self._jq], self.qvel[:, self._jd]
+
+    def imu(self) -> tuple:
+        """(angle (B,), rate (B,), q (B, 6), qd (B, 6)): what the sensors sample (:meth:`truth` with the
+        mismatch's IMU offset, as :meth:`Simulator.imu_reading`)."""
+        angle, rate, q, qd = self.truth()
+        return (angle + self.imu_offset if self.imu_offset else angle), rate, q, qd
 
     def step(self, tau: np.ndarray) -> None:
         """Apply (B, 6) torques for one control period, check balance, apply the stop rule."""
-        tau = saturate_batch(np.asarray(tau, dtype=float), self.qvel[:, self._jd])
+        tau = np.asarray(tau, dtype=float)
+        if not self.per_robot_motors:
+            tau = saturate_batch(tau, self.qvel[:, self._jd])
         n = len(self.sims)
         if self.threads == 1:
             self._advance(range(n), tau)
@@ -130,7 +151,14 @@ class Lockstep:
                 f.result()
         self.k += 1
         angle = self.truth()[0]
-        self.monitors.update(self.k * self.sims[0].dt, *balance_readings(self.balance, angle))
+        readings = balance_readings(self.balance, angle)
+        unstable = np.array([s.unstable is not None for s in self.sims])
+        if unstable.any():  # a diverged robot's state is MuJoCo's reset, not a reading: it ends before it
+            self.stop_tick[unstable] = self.k
+            readings = tuple(np.where(unstable.reshape((-1,) + (1,) * (r.ndim - 1)), last, r)
+                             for r, last in zip(readings, self._readings, strict=True))
+        self._readings = tuple(r.copy() for r in readings)
+        self.monitors.update(self.k * self.sims[0].dt, *readings)
         if self.stop_after_loss is not None and self._stop_cols:
             lost = ~np.isnan(self.monitors.first[:, self._stop_cols]).all(axis=1)
             newly = lost & (self.stop_tick == self.n_ticks)
@@ -140,11 +168,11 @@ class Lockstep:
         """Rows whose episode has ended."""
         return np.flatnonzero(self.k >= np.minimum(self.n_ticks, self.stop_tick))
 
-    def summary(self, i: int, name: str, stats: dict, wall: float) -> dict:
+    def summary(self, i: int, name: str, stats: dict, wall: float, guard: dict) -> dict:
         e, sim = int(self.ids[i]), self.sims[i]
         self.monitors.close(sim.time, i)
         s = episode_summary(name, sim, self.monitors.summary(i), stats, self.pushes[e], self.durations[e],
-                            self.seeds[e], self.sensing, wall)
+                            self.seeds[e], self.sensing, wall, fault_report((), guard, 0))
         if self.jerk is not None:
             j = self.jerk[e][:sim.tick]
             log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
@@ -158,6 +186,7 @@ class Lockstep:
             setattr(self, name, getattr(self, name)[idx])
         self.sensors.keep(idx)
         self.monitors.keep(idx)
+        self._readings = tuple(r[idx] for r in self._readings)
 
 
 def _controllers(controller, seeds: list[int], model_dir, given: list | None = None):
@@ -176,13 +205,13 @@ def _controllers(controller, seeds: list[int], model_dir, given: list | None = N
 
 
 def _alone(controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on, record_jerk,
-           log) -> dict:
+           log, mismatch=None, faults=()) -> dict:
     """One episode of :func:`run_batch` through :func:`~bipedbc.rollout.episode.run_episode` (``controller``: a
     name or a built controller)."""
     ctl = controller
     record = record_jerk or bool(log)
     ep = run_episode(ctl, pushes, duration, seed=seed, sensing=sensing, record=record, stop_after_loss=stop_after_loss,
-                     stop_on=stop_on, model_dir=model_dir)
+                     stop_on=stop_on, model_dir=model_dir, mismatch=mismatch, faults=faults)
     s = ep.summary
     if record_jerk:
         s["jerk"] = jerk_costs(ep.log, pushes[0].start if pushes else 0.0)
@@ -219,39 +248,44 @@ def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
               sensing: str = "realistic", model_dir=None, batch: int = 64,
               stop_after_loss: float | None = STOP_AFTER_LOSS, stop_on: tuple[str, ...] = STOP_ON,
-              record_jerk: bool = False, threads: int | None = None, log: tuple[str, ...] = ()) -> list[dict]:
+              record_jerk: bool = False, threads: int | None = None, log: tuple[str, ...] = (),
+              mismatch: str | None = None, faults: str | tuple = ()) -> list[dict]:
     """Episode summaries for ``pushes[i]`` (a list of pushes per episode) with ``seeds[i]``, run
     ``batch`` at a time, the physics on ``threads`` threads (default: :func:`default_threads`).
     ``controller`` is a name, a zero-argument factory of one controller, or a list of controllers (one per
     episode); their ``batch_of`` form runs the batch. ``record_jerk`` adds ``summary["jerk"]`` (J_L, J_A from
     the first push's start). ``log`` names per-tick columns to keep, as in ``timeseries.csv`` (``t``,
     ``push_fx``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``), returned in
-    ``summary["log"]`` (name -> array)."""
+    ``summary["log"]`` (name -> array). ``mismatch`` applies to every episode; with ``faults`` every episode runs
+    alone (through :func:`~bipedbc.rollout.episode.run_episode`: a fault is one robot's event)."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
     push_col = log.index("push_fx") if "push_fx" in log else None
     for lo in range(0, len(pushes), batch):
         idx = list(range(lo, min(lo + batch, len(pushes))))
-        if len(idx) == 1:  # one episode: the one-robot path (floats; the same numbers, several times faster)
-            one = controller[lo] if isinstance(controller, list) else controller
-            out[lo] = _alone(one() if callable(one) else one, pushes[lo], durations[lo], seeds[lo], sensing,
-                             model_dir, stop_after_loss, stop_on, record_jerk, log)
+        if len(idx) == 1 or faults:  # the one-robot path (floats; the same numbers, several times faster for one)
+            for i in idx:
+                one = controller[i] if isinstance(controller, list) else controller
+                out[i] = _alone(one() if callable(one) else one, pushes[i], durations[i], seeds[i], sensing,
+                                model_dir, stop_after_loss, stop_on, record_jerk, log, mismatch, faults)
             continue
         t0 = time.perf_counter()
         given = [controller[i] for i in idx] if isinstance(controller, list) else None
         ctl, ctls = _controllers(controller, [seeds[i] for i in idx], model_dir, given)
         run = Lockstep([pushes[i] for i in idx], [durations[i] for i in idx], [seeds[i] for i in idx], sensing,
-                       stop_after_loss, stop_on, record_jerk, threads)
+                       stop_after_loss, stop_on, record_jerk, threads, mismatch)
+        guard = SafetyGuard(batch=len(idx))
         logs = [np.zeros((s.n_ticks, len(log))) for s in run.sims] if log else None
         while len(run.sims):
-            angle, rate, q, qd = run.truth()
-            meas = run.sensors.measure(angle, rate, q, qd)
+            angle, rate, q, qd = run.imu()
+            meas = guard.measurement(run.sensors.measure(angle, rate, q, qd))
             if ctl is not None:
                 tau = ctl.step(meas)
             else:
                 tau = np.array([c.step(Measurement(float(meas.imu_angle[i]), float(meas.gyro[i]), meas.q[i],
                                                    meas.qd[i])) for i, c in enumerate(ctls)])
+            tau = guard.torques(tau)
             k = run.k
             rows = _tick_log(ctl, ctls, log, k * run.sims[0].dt) if log else None
             run.step(tau)
@@ -266,12 +300,13 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                     stats = ctl.episode_stats(int(i)) if ctl is not None else ctls[i].episode_stats()
                     name = ctl.name if ctl is not None else ctls[i].name
                     e = int(run.ids[i])
-                    s = run.summary(int(i), name, stats, 0.0)
+                    s = run.summary(int(i), name, stats, 0.0, guard.stats(int(i)))
                     if log:
                         s["log"] = {c: logs[e][:run.k, j] for j, c in enumerate(log)}
                     out[idx[e]] = s
                 keep = np.setdiff1d(np.arange(len(run.sims)), ended)
                 run.keep(keep)
+                guard.keep(keep)
                 if ctl is not None:
                     ctl.keep(keep)
                 else:

@@ -1,7 +1,9 @@
 """Run one episode: simulator, sensors, controller and balance monitor in lockstep at 1.8 ms.
 
-Per tick: sample the sensors (the controller gets the sample of ``latency`` ticks ago), compute the
-torques, advance the physics one control period, check balance on the new ground truth.
+Per tick: sample the sensors (the controller gets the sample of ``latency`` ticks ago), pass it through the
+faults of the episode (if any) and the safety guard, compute the torques, advance the physics one control
+period, check balance on the new ground truth. An episode whose physics diverges ends there, lost with reason
+``sim_unstable``.
 """
 
 from __future__ import annotations
@@ -15,11 +17,13 @@ import numpy as np
 
 from bipedbc import __version__
 from bipedbc.control.base import BalanceController
+from bipedbc.control.safety import SafetyGuard
 from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.robot.mjcf import JOINT_NAMES
 from bipedbc.rollout.balance import BalanceMonitor
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.jerk import jerk_costs
+from bipedbc.sim.faults import FaultInjector, format_fault, parse_faults
 from bipedbc.sim.pushes import Push, format_push
 from bipedbc.sim.sensing import SensorModel
 from bipedbc.sim.simulator import Simulator
@@ -67,15 +71,21 @@ class EpisodeRun:
     """One episode's machinery: simulator, sensors, balance monitor and the stop rule, for a built
     controller. :func:`run_episode` drives one (and records around it); the batched runner
     (:mod:`bipedbc.rollout.batch`) drives many in lockstep. ``measure()`` then ``advance(tau)`` is
-    one tick; ``record_jerk`` keeps the three true velocities the jerk cost needs."""
+    one tick (:meth:`control` instead of ``measure()`` and the controller's step adds the faults and the safety
+    guard); ``record_jerk`` keeps the three true velocities the jerk cost needs."""
 
     def __init__(self, ctl: BalanceController, pushes, duration: float, seed: int, sensing: str,
                  stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool = False,
-                 mismatch: str | None = None):
+                 mismatch: str | None = None, faults: str | tuple = ()):
         self.ctl = ctl
         ctl.reset()
         self.pushes, self.duration, self.seed, self.sensing = list(pushes), duration, seed, sensing
         self.sim = Simulator(pushes, duration, mismatch=mismatch)
+        self.faults = parse_faults(faults) if isinstance(faults, str) else tuple(faults)
+        self.injector = FaultInjector(self.faults, self.sim.dt) if self.faults else None
+        self.guard = SafetyGuard()
+        self.held = np.zeros(6)
+        self.missed = 0
         self.sensors = SensorModel(sensing, seed=seed)
         self.monitor = BalanceMonitor(initial_feet=self.sim.foot_positions().copy(),
                                       initial_roll=self.sim.foot_roll_angles())
@@ -95,13 +105,32 @@ class EpisodeRun:
         angle, rate = self.sim.imu_reading()
         return self.sensors.measure(angle, rate, q, qd)
 
+    def control(self) -> np.ndarray:
+        """This tick's torque command: the sensors' sample through the faults and the guard to the controller,
+        its command back through the guard (held while a late or skipped tick keeps the controller away)."""
+        m, guard = self.measure(), self.guard
+        if self.injector is None:
+            return guard.torques(self.ctl.step(guard.measurement(m)))
+        k, inj = self.k, self.injector
+        m = inj.measurement(k, m)
+        tau = guard.torques(self.ctl.step(guard.measurement(m))) if inj.controller_runs(k) else None
+        self.missed += tau is None
+        self.held = inj.command(k, tau, self.held)
+        return self.held
+
     def advance(self, tau: np.ndarray) -> None:
         """Apply the torques for one control period; check balance; apply the stop rule."""
         sim = self.sim
         if self.jerk_log is not None:
             f = sim.true_features()
             self.jerk_log[self.k] = (sim.time, f[2], f[3], f[5])
+        if self.injector is not None:
+            self.injector.physical(self.k, sim)
         sim.step(tau)
+        if sim.unstable is not None:
+            self.k += 1
+            self.stop_tick = self.k
+            return
         feet, roll, dcm_x, angle, normal = sim.balance_reading()
         self.monitor.update(sim.time, feet, roll, dcm_x, angle, normal)
         self.k += 1
@@ -112,12 +141,20 @@ class EpisodeRun:
     def summary(self, wall: float) -> dict:
         self.monitor.close(self.sim.time)
         s = episode_summary(self.ctl.name, self.sim, self.monitor.summary(), self.ctl.episode_stats(), self.pushes,
-                            self.duration, self.seed, self.sensing, wall)
+                            self.duration, self.seed, self.sensing, wall, self.fault_report())
         if self.jerk_log is not None:
             j = self.jerk_log[:self.k]
             log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
             s["jerk"] = jerk_costs(log, self.pushes[0].start if self.pushes else 0.0)
         return s
+
+    def fault_report(self) -> dict:
+        """``summary["faults"]``: the faults injected and what the robot's software did about them."""
+        return fault_report(self.faults, self.guard.stats(), self.missed)
+
+
+def fault_report(faults, guard_stats: dict, missed: int) -> dict:
+    return {"injected": [format_fault(f) for f in faults], **guard_stats, "ticks_missed": int(missed)}
 
 
 def run_episode(
@@ -132,13 +169,16 @@ def run_episode(
     model_dir: str | Path | None = None,
     operator: str | None = None,
     mismatch: str | None = None,
+    faults: str | tuple = (),
 ) -> Episode:
     """Simulate ``duration`` seconds. The episode ends ``stop_after_loss`` s after the first event in
     ``stop_on`` (None: never early). ``record`` keeps the per-tick time series. ``mismatch`` (a spec, see
-    :mod:`bipedbc.sim.mismatch`) makes the simulated robot differ from the controllers' model of it."""
+    :mod:`bipedbc.sim.mismatch`) makes the simulated robot differ from the controllers' model of it;
+    ``faults`` (a spec or parsed faults, :mod:`bipedbc.sim.faults`) inject faults at their times."""
     ctl = (make_controller(controller, model_dir=model_dir, seed=seed, operator=operator)
            if isinstance(controller, str) else controller)
-    run = EpisodeRun(ctl, pushes, duration, seed, sensing, stop_after_loss, stop_on, mismatch=mismatch)
+    run = EpisodeRun(ctl, pushes, duration, seed, sensing, stop_after_loss, stop_on, mismatch=mismatch,
+                     faults=faults)
     sim, n = run.sim, run.n
     rows = np.zeros((n, len(COLUMNS))) if record else None
     qpos = np.zeros((n, sim.model.nq)) if record else None
@@ -147,7 +187,7 @@ def run_episode(
     t0 = time.perf_counter()
     while run.running:
         k, t = run.k, sim.time
-        tau = ctl.step(run.measure())
+        tau = run.control()
         if record:
             truth = sim.true_features()
             grf = sim.foot_contact_forces()
@@ -179,8 +219,15 @@ def run_episode(
 
 
 def episode_summary(controller: str, sim: Simulator, balance: dict, stats: dict, pushes, duration: float,
-                    seed: int, sensing: str, wall: float) -> dict:
-    """``summary.json`` of a finished episode: its balance monitor's summary, the controller's ``stats``."""
+                    seed: int, sensing: str, wall: float, faults: dict) -> dict:
+    """``summary.json`` of a finished episode: its balance monitor's summary, the controller's ``stats``, the
+    ``faults`` report. A diverged simulation is a loss with reason ``sim_unstable`` (unless balance was lost
+    before), ``sim_unstable_time_s`` its time and ``sim_warning`` MuJoCo's words."""
+    if sim.unstable is not None:
+        balance = dict(balance)
+        if not balance["balance_lost"]:
+            balance.update(balance_lost=True, loss_reason="sim_unstable", loss_time_s=sim.unstable_time,
+                           loss_time=sim.unstable_time)
     summary = {
         "controller": controller,
         "pushes": [format_push(p) for p in pushes],
@@ -190,6 +237,9 @@ def episode_summary(controller: str, sim: Simulator, balance: dict, stats: dict,
         "sensing": sensing,
         "mismatch": sim.mismatch.as_dict(),
         **balance,
+        "sim_unstable_time_s": sim.unstable_time,
+        "sim_warning": sim.unstable,
+        "faults": faults,
         "wall_time_s": wall,
         "real_time_factor": sim.time / wall if wall > 0 else None,
         "bipedbc_version": __version__,

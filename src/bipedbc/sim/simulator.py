@@ -6,6 +6,7 @@ sensor model. Ground truth read here is for logging, balance-loss detection and 
 
 from __future__ import annotations
 
+import copy
 import math
 
 import mujoco
@@ -106,6 +107,24 @@ class Simulator:
         self._dcm_T = DCM_TIME_CONSTANT
         self._bal = self.robot.balance_sensors
         self.push_force_now = 0.0
+        self.torque_factors: list[float] | None = None
+        """Per-motor factors on the delivered torque (a motor fault, :mod:`bipedbc.sim.faults`); None: all 1."""
+        self.unstable: str | None = None
+        """MuJoCo's warning once the physics diverged (the episode ends there: the state is no longer valid)."""
+        self.unstable_time: float | None = None
+
+    def weaken_motor(self, joint: int, factor: float) -> None:
+        """From now on motor ``joint`` delivers ``factor`` times its torque."""
+        if self.torque_factors is None:
+            self.torque_factors = [1.0] * 6
+        self.torque_factors[joint] *= factor
+
+    def set_foot_friction(self, side: int, mu: float) -> None:
+        """From now on foot ``side`` (0 left, 1 right) meets the ground with friction ``mu`` (this simulator's
+        own copy of the model: the compiled robot is shared)."""
+        if self.model is self.robot.model:
+            self.model = copy.deepcopy(self.model)
+        self.model.geom_friction[self._foot_geoms[side]][0] = mu
 
     @property
     def time(self) -> float:
@@ -125,14 +144,21 @@ class Simulator:
     def step(self, tau) -> None:
         """Apply joint torques ``tau`` (N·m, JOINT_NAMES order) for one control period."""
         if self.motors is None:
-            self.advance(self.saturate(tau))
+            tau = self.saturate(tau)
         else:
             scale = self.motors.scale
-            self.advance([t * scale for t in self.saturate(self.motors.delayed(tau))])
+            tau = [t * scale for t in self.saturate(self.motors.delayed(tau))]
+        if self.torque_factors is not None:
+            tau = [t * f for t, f in zip(tau, self.torque_factors, strict=True)]
+        self.advance(tau)
 
     def advance(self, tau) -> None:
         """One control period with torques ``tau`` already within the actuator limits (:meth:`saturate`, or
-        :func:`saturate_batch` for many simulators at once)."""
+        :func:`saturate_batch` for many simulators at once). After MuJoCo warns (the physics diverged and
+        MuJoCo reset the state), ``unstable`` holds its warning and the episode must end: a further step raises
+        :class:`SimulationError`."""
+        if self.unstable is not None:
+            raise SimulationError(f"simulation stepped after it failed at t={self.time:.4f} s: {self.unstable}")
         d, m = self.data, self.model
         self.applied_torque = tau
         d.ctrl[self._act] = tau
@@ -169,7 +195,8 @@ class Simulator:
         if np.count_nonzero(self._warnings):
             names = [n for n, i in WARNINGS.items() if self._warnings[i]]
             text = _LAST_WARNING[0] if _LAST_WARNING else "non-finite or huge state"
-            raise SimulationError(f"simulation failed at t={self.time:.4f} s: {', '.join(names)}: {text}")
+            self.unstable = f"{', '.join(names)}: {text}"
+            self.unstable_time = self.time
 
     def _apply_push(self, i: int, fx: float) -> None:
         """Add push ``i`` with force ``fx`` (N) to the trunk's applied wrench (about the trunk CoM).
