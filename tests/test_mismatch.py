@@ -111,4 +111,125 @@ def test_the_docs_list_every_key_with_its_unit_and_range():
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "robustness.md").read_text()
     for k, v in KEYS.items():
-        assert f"| `{k}` | {v.what} | {v.unit} | {v.nominal:g} | {v.low:g} .. {v.high:g} |" in text, k
+        assert f"| `{k}` | {v.what} | {v.unit} | {v.nominal:g} | {v.low:g} .. {v.high:g} | {v.grid[0]:g}, " \
+               f"{v.grid[1]:g} |" in text, k
+
+
+def test_the_torque_ripple_follows_the_joint_angle_at_126_cycles_per_radian():
+    """21 pole pairs behind a 6:1 gear: one ripple per electrical cycle, 126 per radian of the joint."""
+    sim = Simulator([], 0.1, mismatch="torque_ripple=0.1,torque_scale=0.9")
+    cmd = np.array([3.0, -2.0, 1.0, 4.0, -5.0, 0.5])
+    q = sim.data.qpos[sim.robot.joint_qpos].copy()
+    sim.step(cmd)
+    np.testing.assert_allclose(sim.applied_torque, cmd * 0.9 * (1 + 0.1 * np.sin(126.0 * q)), rtol=1e-12)
+
+
+def test_the_hardware_variant_combines_documented_mismatches_and_the_given_keys_override_them():
+    from pathlib import Path
+
+    from bipedbc.sim.mismatch import HARDWARE, HARDWARE_SOURCES, robot_mismatch
+
+    hw = robot_mismatch("hardware")
+    assert len(hw.values) >= 8 and robot_mismatch("nominal").nominal
+    assert set(hw.as_dict()) == set(HARDWARE_SOURCES)  # every value says where it comes from
+    assert {"trunk_mass", "friction", "latency_ticks", "torque_scale", "torque_ripple", "contact_stiffness"} <= \
+        set(hw.as_dict())  # a soft contact and a ripple beside the plain mismatches
+    both = robot_mismatch("hardware", "friction=0.9,ground_tilt=0.01").as_dict()
+    assert both["friction"] == 0.9 and both["ground_tilt"] == 0.01 and both["trunk_mass"] == hw.get("trunk_mass")
+    with pytest.raises(MismatchError, match="--robot must be one of nominal, hardware"):
+        robot_mismatch("cheetah")
+    text = (Path(__file__).resolve().parents[1] / "docs" / "robustness.md").read_text()
+    for k, v in parse_mismatch(HARDWARE).as_dict().items():
+        assert f"| `{k}` | {v:g} |" in text, k
+
+
+def test_a_randomised_robot_is_drawn_from_the_grid_by_its_seed_alone():
+    from bipedbc.sim.mismatch import draw_mismatch
+
+    a, b = draw_mismatch(11), draw_mismatch(12)
+    assert a == draw_mismatch(11) and a != b
+    for m in (a, b):
+        for k, v in m.as_dict().items():
+            lo, hi = KEYS[k].grid
+            assert lo <= v <= hi, (k, v)
+    assert all(isinstance(m.as_dict()["latency_ticks"], int) for m in (a, b) if "latency_ticks" in m.as_dict())
+
+
+def test_batched_episodes_on_a_mismatched_robot_equal_one_at_a_time():
+    from conftest import same_summary
+
+    from bipedbc.rollout.batch import run_batch
+
+    spec = "trunk_mass=1.1,latency_ticks=2,torque_scale=0.9,speed_scale=0.8,imu_offset=0.01,torque_ripple=0.05"
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.3")] for a in (10, 25, 40)]
+    batched = run_batch("frc_i", pushes, 1.2, [0, 1, 2], mismatch=spec)
+    for p, seed, s in zip(pushes, (0, 1, 2), batched, strict=True):
+        alone = run_episode("frc_i", p, 1.2, seed=seed, record=False, mismatch=spec).summary
+        assert same_summary(s, alone)
+    assert batched[2]["balance_lost"] and not batched[0]["balance_lost"]  # the batch held different outcomes
+
+
+def test_robustness_measures_each_robot_with_the_thresholds_the_threshold_command_finds(tmp_path):
+    from bipedbc.evaluation.protocol import SuiteConfig, square
+    from bipedbc.evaluation.robustness import run_robustness
+    from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
+    from bipedbc.sim.limit import reference_limit
+    from bipedbc.sim.mismatch import HARDWARE
+
+    cfg = SuiteConfig(controllers=("frc",), evaluation_seeds=(0,))
+    res = run_robustness(cfg, tmp_path, keys=("latency_ticks",), workers=1, progress=False,
+                         measures=("pulse_100ms_N",))
+    rows = {r["variant"]: r for r in res["rows"]}
+    assert list(rows) == ["nominal", "latency_ticks=1", "latency_ticks=3", "hardware"]
+    push = parse_push(square(100, False))
+    start, cap = search_bounds(reference_limit(push)["reference_limit_N"])
+    own = contact_and_slip_thresholds("frc", push, seed=0, start=start, max_amp=cap, mismatch=HARDWARE)
+    assert rows["hardware"]["median"] == own["contact_loss_N"]  # the robot of every key at once, searched alone
+    assert rows["nominal"]["fraction_of_nominal"] == 1.0
+    late = rows["latency_ticks=3"]
+    assert late["fraction_of_nominal"] == late["median"] / rows["nominal"]["median"]
+    for name in ("robustness.json", "robustness.md", "robustness.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    episodes = len(list((tmp_path / "episodes").glob("*.json")))
+    again = run_robustness(cfg, tmp_path, keys=("latency_ticks",), workers=1, progress=False,
+                           measures=("pulse_100ms_N",))
+    assert again["rows"] == res["rows"] and len(list((tmp_path / "episodes").glob("*.json"))) == episodes
+
+
+def test_robustness_and_randomise_options_refuse_bad_combinations_in_one_line(tmp_path):
+    for args, message in ((["evaluate", "--robustness", "--variants", "mass", "--out", str(tmp_path / "a")],
+                           "--variants: unknown mass"),
+                          (["evaluate", "--variants", "friction", "--out", str(tmp_path / "a")],
+                           "options of --robustness"),
+                          (["evaluate", "--robustness", "--robot", "hardware", "--out", str(tmp_path / "a")],
+                           "runs its own grid"),
+                          (["evaluate", "--robustness", "--measures", "pulse_1ms", "--out", str(tmp_path / "a")],
+                           "--measures: unknown pulse_1ms"),
+                          (["collect", "--episodes", "1", "--randomise", "--robot", "hardware", "--out",
+                            str(tmp_path / "d.h5")], "--mismatch or --randomise, not both")):
+        if args[0] == "evaluate":
+            args = [*args, "--controllers", "frc"]
+        r = subprocess.run([sys.executable, "-m", "bipedbc.cli", *args], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+        assert message in r.stderr, (args, r.stderr)
+
+
+def test_randomised_demonstrations_store_each_episodes_robot_and_a_resume_keeps_the_recipe(tmp_path):
+    import json
+
+    import h5py
+
+    from bipedbc.core.errors import DataError
+    from bipedbc.data.collect import collect, episode_seed
+    from bipedbc.data.dataset import validate
+    from bipedbc.sim.mismatch import draw_mismatch
+
+    out = tmp_path / "rand.h5"
+    collect(out, 1, seed=4, workers=1, progress=False, randomise=True)
+    assert validate(out) == []
+    with h5py.File(out) as f:
+        assert json.loads(f.attrs["header"])["randomise"] is True
+        robot = f["data"]["ep_000000"].attrs["mismatch"]
+    assert robot == draw_mismatch(episode_seed(4, 0)).spec() and len(parse_mismatch(robot).values) >= 10
+    with pytest.raises(DataError, match="different randomise"):
+        collect(out, 2, seed=4, workers=1, progress=False, resume=True)  # the nominal robot: another recipe

@@ -17,6 +17,7 @@ from bipedbc.data.dataset import info, validate
 from bipedbc.evaluation.protocol import FULL_SEEDS, QUICK_SEEDS
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import write_results
+from bipedbc.evaluation.robustness import check_keys, check_measures, run_robustness
 from bipedbc.evaluation.suite import SuiteConfig, evaluate
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
 from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
@@ -24,7 +25,7 @@ from bipedbc.rollout.cluster import cluster_from
 from bipedbc.rollout.controllers import controller_names, entry
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.limit import reference_limit
-from bipedbc.sim.mismatch import parse_mismatch
+from bipedbc.sim.mismatch import parse_mismatch, robot_mismatch
 from bipedbc.sim.pushes import format_push
 from bipedbc.studies.bench import format_table, run_bench
 from bipedbc.studies.demo import run_demo
@@ -55,11 +56,16 @@ def _require_model(args) -> None:
                           "bipedbc train), or --model pretrained")
 
 
+def _robot(args) -> str:
+    """The canonical mismatch of ``--robot`` and ``--mismatch`` together ('' for the nominal robot)."""
+    return robot_mismatch(args.robot, args.mismatch).spec()
+
+
 def cmd_simulate(args) -> int:
     _require_model(args)
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
                      stop_after_loss=None if args.full else 0.5, model_dir=args.model, operator=args.operator,
-                     mismatch=args.mismatch, faults=args.fault)
+                     mismatch=_robot(args), faults=args.fault)
     ep.write(args.out, figure=not args.no_figure)
     s = ep.summary
     verdict = (f"balance LOST: {s['loss_reason']} at {s['loss_time_s']:.3f} s" if s["balance_lost"]
@@ -82,7 +88,7 @@ def cmd_simulate(args) -> int:
 def cmd_view(args) -> int:
     _require_model(args)
     ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
-                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator, mismatch=args.mismatch,
+                     stop_after_loss=0.5, model_dir=args.model, operator=args.operator, mismatch=_robot(args),
                      faults=args.fault)
     if args.video:
         render_video(ep, args.video)
@@ -113,12 +119,12 @@ def cmd_threshold(args) -> int:
         limit = reference_limit(push)["reference_limit_N"]
         start, cap = search_bounds(limit)
         r = contact_and_slip_thresholds(args.controller, push, args.sensing, args.seed, start=start, max_amp=cap,
-                                        model_dir=args.model, mismatch=args.mismatch, faults=args.fault)
+                                        model_dir=args.model, mismatch=_robot(args), faults=args.fault)
         frac = {k.replace("_N", "_fraction_of_limit"): (v / limit if v is not None else None)
                 for k, v in r.items() if k.endswith("_N")}
         results.append({"controller": args.controller, "push_shape": format_push(push.scaled(1.0)),
                         "sensing": args.sensing, "seed": args.seed, "reference_limit_N": limit,
-                        "mismatch": parse_mismatch(args.mismatch).as_dict(),
+                        "robot": args.robot, "mismatch": parse_mismatch(_robot(args)).as_dict(),
                         "faults": args.fault.split(",") if args.fault else [], **r, **frac})
         if not args.json:
             x = results[-1]
@@ -142,7 +148,7 @@ def cmd_collect(args) -> int:
         BCController(args.dagger_model)  # a missing or mismatched model fails here, before any episode runs
     stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
                     dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise,
-                    cluster=cluster_from(args.cluster))
+                    cluster=cluster_from(args.cluster), mismatch=_robot(args), randomise=args.randomise)
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)
@@ -301,15 +307,33 @@ def cmd_evaluate(args) -> int:
     if "bc" in controllers and args.model is None:
         raise ConfigError("--controllers includes bc: give --model DIR (or --model pretrained)")
     seeds = args.eval_seeds or tuple(range(args.seed, args.seed + (QUICK_SEEDS if args.quick else FULL_SEEDS)))
+    keys, measures = check_keys(args.variants), check_measures(args.measures)
+    if (args.variants is not None or args.measures is not None) and not args.robustness:
+        raise ConfigError("--variants and --measures are options of --robustness")
+    robot = _robot(args)
+    if args.robustness and (robot or args.fault):
+        raise ConfigError("--robustness runs its own grid of robots: not with --robot hardware, --mismatch or --fault")
     kw = {"controllers": controllers, "model": resolve_model(args.model), "sensing": args.sensing,
-          "seed": args.seed, "parts": parts, "evaluation_seeds": seeds}
+          "seed": args.seed, "parts": parts, "evaluation_seeds": seeds, "mismatch": robot, "faults": args.fault}
     cfg = SuiteConfig.quick(**kw) if args.quick else SuiteConfig(**kw)
     command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
         f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
     try:
-        res = evaluate(cfg, args.out, args.workers, command, batch=args.batch, cluster=cluster_from(args.cluster))
+        if args.robustness:
+            if "bc" in controllers:
+                BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
+            res = run_robustness(cfg, args.out, keys, args.workers, args.batch, cluster=cluster_from(args.cluster),
+                                 command=command, measures=measures)
+        else:
+            res = evaluate(cfg, args.out, args.workers, command, batch=args.batch, cluster=cluster_from(args.cluster))
     except KeyboardInterrupt:
         return _interrupted("evaluate", args.out / "episodes")
+    if args.robustness:
+        for g in res["goals"]:
+            print(f"[{g['verdict']}] {g['goal']}: worst {g['worst_variant']}, estimate {g['estimate']}")
+        print(f"wrote {args.out / 'robustness.json'}, robustness.md and robustness.png "
+              f"({res['timings']['total_s']:.0f} s)")
+        return 0
     for g in res["goals"]:
         print(f"[{_verdict(g)}] {g['goal']}: {g['detail']}")
     print(f"wrote {args.out / 'results.json'} and {args.out / 'report.md'} ({res['timings']['total_s']:.0f} s)")

@@ -9,7 +9,7 @@ from bipedbc import __version__
 from bipedbc.core.params import OPERATOR_NOISE
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
-from bipedbc.sim.mismatch import KEYS, MismatchError, parse_mismatch
+from bipedbc.sim.mismatch import KEYS, ROBOTS, MismatchError, parse_mismatch
 from bipedbc.sim.pushes import PushSpecError, parse_push
 from bipedbc.sim.sensing import SENSING_CONDITIONS
 
@@ -42,6 +42,18 @@ def mismatch_arg(spec: str) -> str:
         return parse_mismatch(spec).spec()
     except MismatchError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _robot_options(p: argparse.ArgumentParser, faults: bool = True) -> None:
+    """--robot, --mismatch (and --fault): the robot the episodes run on, and what goes wrong on it."""
+    p.add_argument("--robot", choices=ROBOTS, default="nominal",
+                   help="nominal: the robot the controllers were designed for; hardware: a hardware-like variant "
+                        "with several plausible mismatches at once (values and sources in docs/robustness.md; "
+                        "--mismatch overrides its keys). Default: nominal")
+    p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
+    if faults:
+        p.add_argument("--fault", type=fault_arg, default="", metavar="KIND[:ARG]@TIME,...",
+                       help=FAULT_HELP + " (times from the episode's start)")
 
 
 def fault_arg(spec: str) -> str:
@@ -133,8 +145,7 @@ def _episode_options(p: argparse.ArgumentParser) -> None:
                         "a recorded operator to replay (CSV/HDF5, schema in docs/teleop.md). Default: human")
     p.add_argument("--video", type=Path, default=None, metavar="FILE.mp4",
                    help="also render the episode offscreen to this MP4 (needs MUJOCO_GL=egl or osmesa)")
-    p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
-    p.add_argument("--fault", type=fault_arg, default="", metavar="KIND[:ARG]@TIME,...", help=FAULT_HELP)
+    _robot_options(p)
 
 
 def _add_simulate(sub) -> None:
@@ -174,9 +185,7 @@ def _add_threshold(sub) -> None:
     _sensing(p)
     p.add_argument("--seed", type=int, default=0, help="sensor seed. Default: 0")
     p.add_argument("--model", type=Path, default=None, help="model directory of a learned controller")
-    p.add_argument("--mismatch", type=mismatch_arg, default="", metavar="KEY=VALUE,...", help=MISMATCH_HELP)
-    p.add_argument("--fault", type=fault_arg, default="", metavar="KIND[:ARG]@TIME,...",
-                   help=FAULT_HELP + " (times from the episode's start: a push's start is in its spec)")
+    _robot_options(p)
     p.add_argument("--json", action="store_true", help="print JSON only")
 
 
@@ -220,6 +229,11 @@ def _add_collect(sub) -> None:
                    help="literature: the synthetic human's motor noise and trial-to-trial spread as documented "
                         "(params.HumanParams); none: a deterministic operator, to measure how much of the cloning "
                         "error is the teacher's own randomness (docs/learning.md). Default: literature")
+    _robot_options(p, faults=False)
+    p.add_argument("--randomise", action="store_true",
+                   help="every episode on a robot of its own, each mismatch key drawn uniformly from its grid range "
+                        "(docs/robustness.md) with the episode's seed; the draw is stored in the episode's "
+                        "'mismatch' attribute. Not with --mismatch or --robot hardware")
 
 
 def _add_evaluate(sub) -> None:
@@ -252,6 +266,18 @@ def _add_evaluate(sub) -> None:
                         "call per tick for all of them); 1: one at a time, the same answers. Default: 64")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
+    _robot_options(p)
+    p.add_argument("--robustness", action="store_true",
+                   help="instead of the suite: every single mismatch of the grid at its low and high value, and the "
+                        "hardware variant, for every controller: the 100 ms and 500 ms pulse thresholds, the 1 s "
+                        "ramp-and-hold peak and the standing torque jitter as fractions of the controller's own "
+                        "nominal value -> OUT/robustness.json, robustness.md, robustness.png (docs/robustness.md)")
+    p.add_argument("--variants", default=None, metavar="KEY,...",
+                   help="with --robustness: only these mismatch keys (the nominal robot and the hardware variant "
+                        "always run). Default: every key")
+    p.add_argument("--measures", default=None, metavar="NAME,...",
+                   help="with --robustness: only these of pulse_100ms_N, pulse_500ms_N, ramp_1s_N, jitter_Nm. "
+                        "Default: all four")
 
 
 def _add_bench(sub) -> None:

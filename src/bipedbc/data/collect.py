@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from bipedbc.control.bc.guard import labels_are_physical
 from bipedbc.control.scaling import scale_factors
+from bipedbc.core.errors import ConfigError
 from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.params import ROBOT, SIM, TELEOP, human_params
 from bipedbc.data.dagger import DAggerController
@@ -25,6 +26,7 @@ from bipedbc.data.schedule import episode_schedule
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.pool import CtrlC, run_jobs
+from bipedbc.sim.mismatch import draw_mismatch
 from bipedbc.sim.pushes import format_push
 
 BATCH = 32
@@ -50,19 +52,27 @@ def _episode_controller(s: int, dagger_model, beta: float, human):
 def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     """Run demonstration episodes in lockstep (the batched engine); return (index, arrays, attrs) for each.
 
-    ``job`` = (indices, seed, pushes_kind, sensing, dagger_model or None, beta, operator_noise). A
-    teleoperated episode keeps the samples before the push that led to a loss; a DAgger episode (BC in
-    the loop, the operator as shadow labeller, :mod:`bipedbc.data.dagger`) keeps every sample up to
-    the loss, since the states on the way to a loss are the ones the networks must learn to answer."""
-    indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise = job
+    ``job`` = (indices, seed, pushes_kind, sensing, dagger_model or None, beta, operator_noise, mismatch,
+    randomise). A teleoperated episode keeps the samples before the push that led to a loss; a DAgger episode (BC
+    in the loop, the operator as shadow labeller, :mod:`bipedbc.data.dagger`) keeps every sample up to the loss,
+    since the states on the way to a loss are the ones the networks must learn to answer. Every episode runs on
+    the robot ``mismatch`` describes or, with ``randomise``, on a robot of its own drawn from the mismatch grid's
+    ranges (:func:`~bipedbc.sim.mismatch.draw_mismatch` of the episode's seed; such episodes run one at a time).
+    The robot is recorded in each episode's ``mismatch`` attribute."""
+    indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise, mismatch, randomise = job
     human = human_params(operator_noise)
     seeds = [episode_seed(seed, i) for i in indices]
     schedules = [episode_schedule(s, pushes_kind) for s in seeds]
     ctls = [_episode_controller(s, dagger_model, beta, human) for s in seeds]
-    summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
-                          batch=len(indices), stop_after_loss=0.0, log=LOG)
-    return [_demonstration(i, s, pushes, summary, dagger_model, beta)
-            for i, s, (pushes, _), summary in zip(indices, seeds, schedules, summaries, strict=True)]
+    robots = [draw_mismatch(s).spec() if randomise else mismatch for s in seeds]
+    if randomise:
+        summaries = [run_batch([c], [p], [d], [s], sensing=sensing, batch=1, stop_after_loss=0.0, log=LOG,
+                               mismatch=r)[0] for c, (p, d), s, r in zip(ctls, schedules, seeds, robots, strict=True)]
+    else:
+        summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
+                              batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=mismatch)
+    return [_demonstration(i, s, pushes, summary, dagger_model, beta, r)
+            for i, s, (pushes, _), summary, r in zip(indices, seeds, schedules, summaries, robots, strict=True)]
 
 
 def collect_episode(job: tuple) -> tuple[int, dict, dict]:
@@ -71,7 +81,8 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
     return collect_episodes(([index], *rest))[0]
 
 
-def _demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta: float) -> tuple[int, dict, dict]:
+def _demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta: float,
+                   mismatch: str = "") -> tuple[int, dict, dict]:
     log = summary["log"]
     t = log["t"]
     kept_until = float(t[-1]) + SIM.control_period
@@ -113,10 +124,13 @@ def _demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta
         "executor": "teleop" if dagger_model is None else f"dagger beta={beta} model={dagger_model}",
         "labels_cut_at_s": labels_cut,
     }
+    if mismatch:
+        attrs["mismatch"] = mismatch
     return index, arrays, attrs
 
 
-def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature") -> dict:
+def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature", mismatch: str = "",
+                   randomise: bool = False) -> dict:
     sf = scale_factors()
     human = human_params(operator_noise)
     header = {
@@ -126,19 +140,29 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
         "alpha": sf.alpha.tolist(), "beta": sf.beta.tolist(), "gamma": sf.gamma.tolist(), "K": list(TELEOP.K),
         "operator_noise": operator_noise,
     }
+    if mismatch:  # only where not nominal: files of the nominal robot keep the header they always had
+        header["mismatch"] = mismatch
+    if randomise:
+        header["randomise"] = True
     return header
 
 
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
             workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
-            beta: float = 0.5, operator_noise: str = "literature", cluster: str | None = None) -> dict:
-    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise), resume=resume)
+            beta: float = 0.5, operator_noise: str = "literature", cluster: str | None = None, mismatch: str = "",
+            randomise: bool = False) -> dict:
+    """Collect ``episodes`` demonstrations into ``out`` (see :func:`collect_episodes`); ``mismatch`` (a canonical
+    spec) or ``randomise`` set the robot the demonstrations are collected on."""
+    if mismatch and randomise:
+        raise ConfigError("collect: give --mismatch or --randomise, not both")
+    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise, mismatch, randomise),
+                           resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
     # batches of up to BATCH episodes, at least one per worker (written in index order as they arrive)
     size = max(1, min(BATCH, -(-len(todo) // max(1, workers))))
     jobs = [(todo[i:i + size], seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta,
-             operator_noise) for i in range(0, len(todo), size)]
+             operator_noise, mismatch, randomise) for i in range(0, len(todo), size)]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
     bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
     interrupted = False

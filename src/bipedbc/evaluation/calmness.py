@@ -15,10 +15,12 @@ STANDING_TIME = 3.0
 SETTLE_TIME = 1.0
 
 
-def standing_torque_jitter(controller: str | BalanceController, seed: int = 1, sensing: str = "realistic") -> float:
+def standing_torque_jitter(controller: str | BalanceController, seed: int = 1, sensing: str = "realistic",
+                          mismatch: str | None = None) -> float:
     """Max over joints of the joint-torque standard deviation while standing 3 s (the last 2 s), N·m;
-    infinite if the robot does not even stand."""
-    ep = run_episode(controller, [], duration=STANDING_TIME, seed=seed, sensing=sensing, stop_after_loss=0.0)
+    infinite if the robot does not even stand (on the robot ``mismatch`` describes, if given)."""
+    ep = run_episode(controller, [], duration=STANDING_TIME, seed=seed, sensing=sensing, stop_after_loss=0.0,
+                     mismatch=mismatch)
     if ep.summary["balance_lost"]:
         return float("inf")
     k0 = int(round(SETTLE_TIME / SIM.control_period))

@@ -59,6 +59,10 @@ class SuiteConfig:
     impulse_sets: int = 10
     impulse_cases: int = 5
     parts: tuple[str, ...] = ("pulses", "jerk", "ramps", "front", "impulse")
+    mismatch: str = ""
+    """The simulated robot's mismatch (a canonical spec, :mod:`bipedbc.sim.mismatch`; '' nominal) in every case."""
+    faults: str = ""
+    """Faults injected into every episode (a canonical spec, :mod:`bipedbc.sim.faults`; '' none)."""
     evaluation_seeds: tuple[int, ...] = ()
     """Every case is measured once per evaluation seed (sensor noise and bias, the operator's randomness);
     empty: the one seed ``seed``. ``seed`` also draws the irregular push set (impulse cases), a separate
@@ -86,9 +90,14 @@ class SuiteConfig:
 
 
 
-def controller_spec(name: str, model: str | None = None) -> dict:
-    """A controller as the suite's cases carry it (picklable, part of every cache key)."""
+def controller_spec(name: str, model: str | None = None, mismatch: str = "", faults: str = "") -> dict:
+    """A controller as the suite's cases carry it (picklable, part of every cache key), with the robot it runs on
+    (``mismatch``) and the faults of its episodes when they are not the nominal ones."""
     spec = {"name": name, "label": name}
+    if mismatch:
+        spec["mismatch"] = mismatch
+    if faults:
+        spec["faults"] = faults
     if entry(name).needs_model:
         spec["model"] = str(model)
         spec["model_id"] = model_id(model)
@@ -166,7 +175,7 @@ def build_cases(cfg: SuiteConfig) -> list[Case]:
 
 
 def _cases_of_one_seed(cfg: SuiteConfig) -> list[Case]:
-    specs = [controller_spec(c, cfg.model) for c in cfg.controllers]
+    specs = [controller_spec(c, cfg.model, cfg.mismatch, cfg.faults) for c in cfg.controllers]
     cases: list[Case] = []
     if "pulses" in cfg.parts:
         for series, widths in ((False, cfg.widths_ms), (True, cfg.series_widths_ms)):
@@ -184,7 +193,8 @@ def _cases_of_one_seed(cfg: SuiteConfig) -> list[Case]:
             cases += [Case("ramps", "threshold", s, push, {"rise_s": rise}) for s in specs]
     if "front" in cfg.parts:
         amp = int(round(FRONT_FRACTION * lim100))
-        for s in family_members(cfg.family_size) + specs:
+        for s in [{**m, **{k: v for k, v in specs[0].items() if k in ("mismatch", "faults")}}
+                  for m in family_members(cfg.family_size)] + specs:
             cases.append(Case("front", "threshold", s, square(100, False)))
             cases.append(Case("front", "jerk", s, f"square:amp={amp},width=0.1,start={PUSH_START:g}"))
     if "impulse" in cfg.parts:

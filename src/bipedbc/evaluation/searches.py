@@ -46,7 +46,8 @@ def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk:
         return hit
     ctl = build_controller(spec, seed)
     ep = run_episode(ctl, [push], duration=episode_duration(push), seed=seed, sensing=sensing, record=jerk,
-                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+                     stop_after_loss=0.0, stop_on=FAILURE_EVENTS, mismatch=spec.get("mismatch"),
+                     faults=spec.get("faults", ""))
     out = _outcome(push, ep.summary, jerk_costs(ep.log, push.start) if jerk else None)
     store.put(out, *key)
     return out
@@ -64,7 +65,8 @@ def run_pushes_batched(cache: Path, spec: dict, pushes: list[Push], sensing: str
     if todo:
         summaries = run_batch([build_controller(spec, seeds[i]) for i in todo], [[pushes[i]] for i in todo],
                               [episode_duration(pushes[i]) for i in todo], [seeds[i] for i in todo], sensing=sensing,
-                              batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk)
+                              batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk,
+                              mismatch=spec.get("mismatch"), faults=spec.get("faults", ""))
         for i, s in zip(todo, summaries, strict=True):
             out[i] = _outcome(pushes[i], s, s.get("jerk"))
             store.put(out[i], *keys[i])

@@ -33,31 +33,62 @@ class Key:
     nominal: float
     low: float
     high: float
+    grid: tuple[float, float]
+    """A low and a high value a real robot of this class plausibly has (a tenth to a fifth of a mass or a torque
+    constant, a centimetre of CoM, a degree of IMU mounting, a tick or three of latency): the robustness grid
+    (``evaluate --robustness``) and the range ``collect --randomise`` draws from."""
     integer: bool = False
 
 
 KEYS: dict[str, Key] = {
     "trunk_mass": Key("factor on the trunk's mass and rotational inertia (1.1 = 10 % heavier)", "factor",
-                      1.0, 0.5, 2.0),
-    "trunk_com_x": Key("lateral shift of the trunk's centre of mass", "m", 0.0, -0.05, 0.05),
-    "trunk_com_z": Key("vertical shift of the trunk's centre of mass", "m", 0.0, -0.05, 0.05),
-    "thigh_length": Key("factor on the hip-to-knee distance", "factor", 1.0, 0.8, 1.2),
-    "shank_length": Key("factor on the knee-to-foot distance", "factor", 1.0, 0.8, 1.2),
-    "friction": Key("foot-ground Coulomb friction coefficient", "coefficient", ROBOT.friction, 0.05, 2.0),
-    "contact_stiffness": Key("factor on the foot-ground contact stiffness", "factor", 1.0, 0.1, 10.0),
-    "contact_damping": Key("factor on the foot-ground contact damping", "factor", 1.0, 0.1, 10.0),
+                      1.0, 0.5, 2.0, (0.9, 1.2)),
+    "trunk_com_x": Key("lateral shift of the trunk's centre of mass", "m", 0.0, -0.05, 0.05, (-0.01, 0.01)),
+    "trunk_com_z": Key("vertical shift of the trunk's centre of mass", "m", 0.0, -0.05, 0.05, (-0.02, 0.02)),
+    "thigh_length": Key("factor on the hip-to-knee distance", "factor", 1.0, 0.8, 1.2, (0.95, 1.05)),
+    "shank_length": Key("factor on the knee-to-foot distance", "factor", 1.0, 0.8, 1.2, (0.95, 1.05)),
+    "friction": Key("foot-ground Coulomb friction coefficient", "coefficient", ROBOT.friction, 0.05, 2.0, (0.4, 1.2)),
+    "contact_stiffness": Key("factor on the foot-ground contact stiffness", "factor", 1.0, 0.1, 10.0, (0.5, 2.0)),
+    "contact_damping": Key("factor on the foot-ground contact damping", "factor", 1.0, 0.1, 10.0, (0.5, 2.0)),
     "torque_scale": Key("factor on the torque every motor delivers for a command (torque constant)", "factor",
-                        1.0, 0.3, 1.5),
-    "speed_scale": Key("factor on the motors' no-load speed (the torque-speed line)", "factor", 1.0, 0.3, 2.0),
-    "joint_friction": Key("Coulomb friction at every leg joint", "N·m", 0.0, 0.0, 2.0),
+                        1.0, 0.3, 1.5, (0.85, 1.1)),
+    "speed_scale": Key("factor on the motors' no-load speed (the torque-speed line)", "factor", 1.0, 0.3, 2.0,
+                       (0.7, 1.3)),
+    "joint_friction": Key("Coulomb friction at every leg joint", "N·m", 0.0, 0.0, 2.0, (0.05, 0.2)),
     "latency_ticks": Key("actuation latency: torques act this many 1.8 ms ticks after they are commanded",
-                         "ticks", 0, 0, 10, integer=True),
+                         "ticks", 0, 0, 10, (1, 3), integer=True),
     "imu_offset": Key("IMU mounting offset about the forward axis (the IMU reads tilt + offset)", "rad",
-                      0.0, -0.2, 0.2),
+                      0.0, -0.2, 0.2, (-0.02, 0.02)),
     "ground_tilt": Key("slope of the ground in the frontal plane (positive: the ground falls towards +x)", "rad",
-                       0.0, -0.1, 0.1),
+                       0.0, -0.1, 0.1, (-0.03, 0.03)),
+    "torque_ripple": Key("amplitude of the motors' torque ripple, relative to the torque (it varies with the joint "
+                         "angle, RIPPLE_CYCLES cycles per radian)", "fraction", 0.0, 0.0, 0.3, (0.05, 0.15)),
 }
 """The mismatch keys, in the order of a canonical spec."""
+
+RIPPLE_CYCLES = 126.0
+"""Torque-ripple cycles per radian of joint travel: one per electrical cycle of a 21-pole-pair motor behind a 6:1
+gear (the MIT mini-cheetah module's numbers, Katz 2018); the ripple's amplitude is ``torque_ripple``."""
+
+HARDWARE = ("trunk_mass=1.1,trunk_com_x=0.005,trunk_com_z=0.01,friction=0.6,contact_stiffness=0.5,torque_scale=0.92,"
+            "speed_scale=0.9,joint_friction=0.08,latency_ticks=1,imu_offset=0.01,torque_ripple=0.05")
+"""``--robot hardware``: several plausible mismatches at once, a small torque-controlled biped as built rather than
+as modelled. The values and where each comes from are in :data:`HARDWARE_SOURCES` (and docs/robustness.md)."""
+HARDWARE_SOURCES = {
+    "trunk_mass": "estimate: cables, fasteners and electronics a CAD model leaves out, 10 %",
+    "trunk_com_x": "estimate: battery and boards off the centre line by 5 mm",
+    "trunk_com_z": "estimate: the same, 10 mm higher than modelled",
+    "friction": "estimate: rubber foot on a lab floor, below the model's 0.8 (0.5-0.8 is the usual range)",
+    "contact_stiffness": "estimate: a rubber foot half as stiff as the model's contact",
+    "torque_scale": "estimate: torque-constant spread of proprietary motor modules, 8 % low",
+    "speed_scale": "estimate: battery sag under load lowers the no-load speed by 10 %",
+    "joint_friction": "estimate: gear, belt and bearing friction of a 6:1 planetary module, 0.08 N·m at the joint",
+    "latency_ticks": "estimate: one 1.8 ms tick of bus latency between the computer and the motor drivers",
+    "imu_offset": "estimate: 0.6 degree of IMU mounting tolerance",
+    "torque_ripple": "estimate: 5 % cogging and commutation ripple of a surface-mount PMSM (RIPPLE_CYCLES)",
+}
+ROBOTS = ("nominal", "hardware")
+"""``--robot``: the model the controllers were designed for, or the hardware-like variant."""
 
 
 @dataclass(frozen=True)
@@ -120,6 +151,29 @@ def parse_mismatch(spec: str | Mismatch | None) -> Mismatch:
                                 f"({k.unit})")
         given[key] = float(int(x)) if k.integer else x
     return Mismatch(tuple((k, given[k]) for k in KEYS if k in given and given[k] != KEYS[k].nominal))
+
+
+def robot_mismatch(robot: str, mismatch: str | Mismatch | None = None) -> Mismatch:
+    """The mismatch of ``--robot ROBOT`` combined with ``--mismatch``: the given keys override the variant's."""
+    if robot not in ROBOTS:
+        raise MismatchError(f"--robot must be one of {', '.join(ROBOTS)}, not {robot!r}")
+    base = dict(parse_mismatch(HARDWARE if robot == "hardware" else "").values)
+    base.update(parse_mismatch(mismatch).values)
+    return Mismatch(tuple((k, base[k]) for k in KEYS if k in base))
+
+
+def draw_mismatch(seed: int) -> Mismatch:
+    """A robot drawn from the grid's ranges (``collect --randomise``): every key uniform between its grid's low and
+    high value (an integer key: a whole number in that range), independently, from ``seed`` alone."""
+    import numpy as np
+
+    rng = np.random.default_rng([seed, 17])
+    spec = []
+    for k, key in KEYS.items():
+        lo, hi = key.grid
+        x = float(rng.integers(int(lo), int(hi) + 1)) if key.integer else round(float(rng.uniform(lo, hi)), 4)
+        spec.append(f"{k}={_fmt(x)}")
+    return parse_mismatch(",".join(spec))
 
 
 _ROBOTS: dict[str, object] = {}
@@ -190,10 +244,11 @@ def _standing(robot):
 class Motors:
     """What the six motors of a robot deliver besides the torque-speed line (the simulator's ``saturate``, whose
     no-load speed the mismatch scales): the command of ``latency_ticks`` ago, times ``torque_scale`` (a torque
-    constant off by that factor)."""
+    constant off by that factor), times the ripple ``1 + torque_ripple sin(RIPPLE_CYCLES q)``."""
 
     def __init__(self, mismatch: Mismatch):
         self.scale = mismatch.get("torque_scale")
+        self.ripple = mismatch.get("torque_ripple")
         self.latency = int(mismatch.get("latency_ticks"))
         self._queue: deque = deque()
 
@@ -205,3 +260,10 @@ class Motors:
             self._queue.extend([[0.0] * len(tau)] * self.latency)
         self._queue.append(tau)
         return self._queue.popleft()
+
+    def delivered(self, tau, q) -> list[float]:
+        """What the motors deliver for the (delayed, saturated) command ``tau`` at joint angles ``q``."""
+        if not self.ripple:
+            return [t * self.scale for t in tau]
+        a, n, s = self.ripple, RIPPLE_CYCLES, self.scale
+        return [t * s * (1.0 + a * math.sin(n * x)) for t, x in zip(tau, q, strict=True)]

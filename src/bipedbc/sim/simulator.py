@@ -146,8 +146,7 @@ class Simulator:
         if self.motors is None:
             tau = self.saturate(tau)
         else:
-            scale = self.motors.scale
-            tau = [t * scale for t in self.saturate(self.motors.delayed(tau))]
+            tau = self.motors.delivered(self.saturate(self.motors.delayed(tau)), self.data.qpos[self._jq].tolist())
         if self.torque_factors is not None:
             tau = [t * f for t, f in zip(tau, self.torque_factors, strict=True)]
         self.advance(tau)
