@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from bipedbc.control.bc.controller import BCController
-from bipedbc.control.bc.model_dir import NETS, ModelDir, net_dirs, resolve_model
+from bipedbc.control.bc.model_dir import NETS, PRETRAINED, ModelDir, net_dirs, resolve_model
 from bipedbc.core.errors import BipedbcError, ConfigError, DataError
 from bipedbc.data.collect import collect
 from bipedbc.data.dataset import info, validate
@@ -374,10 +374,10 @@ def cmd_reproduce(args) -> int:
             if args.install_pretrained:
                 raise ConfigError("--install-pretrained takes one pipeline's model: use --seed, not --seeds")
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
-                                xi_ref_filters=filters, cluster=cluster_from(args.cluster))
+                                xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args))
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
-                          xi_ref_filters=filters, cluster=cluster_from(args.cluster))
+                          xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args))
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     if args.seeds is None:
@@ -390,7 +390,8 @@ def cmd_reproduce(args) -> int:
     for g in r["goals"]:
         print(f"[{_verdict(g)}] {g['goal']}")
     if args.install_pretrained:
-        print(f"installed the final model as {install_pretrained(Path(r['final_model']))}")
+        dest = PRETRAINED.parent / "pretrained_hardware" if args.robot == "hardware" else PRETRAINED
+        print(f"installed the final model as {install_pretrained(Path(r['final_model']), dest)}")
     return 0
 
 

@@ -334,7 +334,9 @@ def _add_reproduce(sub) -> None:
                         "--tiny's 8,0)")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
-                        "the fused bc.onnx), the model behind --model pretrained")
+                        "the fused bc.onnx), the model behind --model pretrained; with --robot hardware into "
+                        "bipedbc/pretrained_hardware, the model behind --model pretrained-hardware")
+    _robot_options(p, faults=False)
 
 
 def _add_teleop_report(sub) -> None:

@@ -116,12 +116,13 @@ def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
 
 
 def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool,
-                 cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES) -> dict:
+                 cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES, mismatch: str = "") -> dict:
     """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
     limit survived on ``pushes`` (default ``tune_frc.TUNING_PUSHES``: widths and a rise time the evaluation
-    never uses), so the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list."""
+    never uses), so the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list.
+    ``mismatch``: the robot the candidates are scored on (the one they were trained for)."""
     rows = []
-    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m)), p) for p in pushes]
+    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m), mismatch), p) for p in pushes]
                       for m in candidates}
     all_cases = [c for cs in cases_by_model.values() for c in cs]
     results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress, cluster=cluster)
@@ -141,11 +142,13 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
-              store: Path | None = None) -> dict:
+              store: Path | None = None, mismatch: str = "") -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
-    episodes and cases (default: its own directory; a multi-seed study shares one)."""
+    episodes and cases (default: its own directory; a multi-seed study shares one). ``mismatch`` (a canonical spec,
+    ``--robot hardware``): the robot every step runs on, demonstrations to evaluation, as a lab would train a model
+    for its own robot."""
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
@@ -165,7 +168,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log(f"[1/5] demonstrations: {size.demos} teleoperated episodes -> {data}")
     t = time.perf_counter()
     s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress,
-                cluster=cluster)
+                cluster=cluster, mismatch=mismatch)
     if s["interrupted"]:
         raise KeyboardInterrupt
     step("collect", t)
@@ -183,7 +186,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         t = time.perf_counter()
         total += episodes
         s = collect(data, total, seed=seed, sensing=sensing, workers=workers, resume=True, progress=progress,
-                    dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster)
+                    dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster, mismatch=mismatch)
         if s["interrupted"]:
             raise KeyboardInterrupt
         _train_round(data, models / f"round{r}", size, seed, log, inputs)
@@ -193,7 +196,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
     selection = select_model(candidates, out / "selection", sensing, seed, workers, progress, cluster,
-                             size.selection_pushes)
+                             size.selection_pushes, mismatch)
     final = Path(selection["chosen"])
     for c in selection["candidates"]:
         log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
@@ -202,12 +205,13 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log("[5/5] evaluation: frc, frc_i, teleop, bc (final model); plain-cloning models on pulses and ramps")
     t = time.perf_counter()
     kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": 0,
-          "evaluation_seeds": tuple(range(size.evaluation_seeds))}
+          "evaluation_seeds": tuple(range(size.evaluation_seeds)), "mismatch": mismatch}
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
     cfg = make(**kw)
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
-               + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}"))
+               + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
+               + (f" --mismatch {mismatch}" if mismatch else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"}
     if inputs != "robot":
@@ -215,12 +219,13 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     res0 = {}
     for name, model in plain.items():
         cfg0 = make(controllers=("bc",), model=str(model), sensing=sensing, seed=0, parts=("pulses", "ramps"),
-                    evaluation_seeds=tuple(range(size.evaluation_seeds)))
+                    evaluation_seeds=tuple(range(size.evaluation_seeds)), mismatch=mismatch)
         res0[name] = evaluate(cfg0, out / f"evaluation_{name}", workers, command + f" ({name} model)", progress,
                               cluster=cluster, store=store)
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
+               "mismatch": mismatch,
                "evaluation_seeds": res["evaluation_seeds"], "final_model": str(final), "selection": selection,
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -274,7 +279,8 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
 
 def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default", workers: int = 2,
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
-                    xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None) -> dict:
+                    xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
+                    mismatch: str = "") -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
@@ -289,13 +295,14 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
-                                cluster, store)
+                                cluster, store, mismatch)
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)
     results = {k: json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text()) for k in done}
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
+             "mismatch": mismatch,
              "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
              "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
              "goals": goals, **provenance(), "total_s": time.perf_counter() - t0,
