@@ -136,3 +136,67 @@ def test_a_push_that_never_pushes_has_no_limit():
 
     r = reference_limit(Push("ramp", 5.0, start=1.0, width=0.0, hold=0.0))
     assert r["reference_limit_N"] is None and r["reference_limit_impulse_Ns"] is None
+
+
+def test_a_push_above_the_com_acts_as_its_force_times_one_plus_its_height_over_h():
+    """The factor from MuJoCo's own stance: the trunk origin's height above the whole-body CoM (subtree_com)."""
+    from bipedbc.sim.simulator import Simulator
+
+    sim = Simulator([], 0.01)
+    trunk = sim.robot.trunk_body
+    above = float(sim.data.xpos[trunk][2] - sim.data.subtree_com[trunk][2])  # 32 mm: the legs lower the CoM
+    assert 0.025 < above < 0.04
+    h = 0.40
+    at_com = reference_limit(parse_push("square:amp=1,width=0.1"))["reference_limit_N"]
+    for z in (-above, 0.0, 0.05, 0.1):
+        r = reference_limit(parse_push(f"square:amp=1,width=0.1,point=0.07:{z:.6f}"))
+        factor = 1 + (above + z) / h
+        assert r["moment_arm_factor"] == pytest.approx(factor, abs=1e-4)
+        assert r["reference_limit_N"] == pytest.approx(at_com / factor, abs=0.03), z
+        assert r["static_lean_N"] == pytest.approx(6.0 * 9.81 * (0.09 + 0.07) / h / factor, rel=1e-3)
+    sideways = reference_limit(parse_push("square:amp=1,width=0.1,point=-0.1:0.1"))["reference_limit_N"]
+    assert sideways == reference_limit(parse_push("square:amp=1,width=0.1,point=0.1:0.1"))["reference_limit_N"]
+
+
+@pytest.mark.parametrize("spec", ["square:amp=1,width=0.1,start=0.5,point=0:0.1",
+                                  "ramp:peak=1,rise=1,hold=2,start=0.5,point=0:0.08"])
+def test_a_brute_force_pendulum_that_balances_the_moment_itself_agrees_off_the_com(spec):
+    """CoM x with the ground's horizontal force from the moment balance about the CoM (angular momentum held):
+    0 = m g (p - x) + h f_x - dz F; m x'' = f_x + F; CoP by the documented policy on the DCM, against the force
+    the CoM feels (its u = (f_x + F - m g (x - p) / h) / (m w^2), read off the dynamics, not from the module).
+    Explicit Euler at 20 us; the same limit within 0.3 N."""
+    import math
+
+    import numpy as np
+
+    from bipedbc.sim.simulator import Simulator
+
+    m, g, h, b, lean, gain = 6.0, 9.81, 0.40, 0.09, 0.07, 30.0
+    sim = Simulator([], 0.01)
+    trunk = sim.robot.trunk_body
+    push = parse_push(spec)
+    dz = float(sim.data.xpos[trunk][2] - sim.data.subtree_com[trunk][2]) + push.point[1]
+    w = math.sqrt(g / h)
+    dt = 2e-5
+    shape = push.shape(np.arange(push.start, push.end + 1e-9, dt))
+
+    def survives(amp: float) -> bool:
+        x = v = 0.0
+        for s in shape:
+            f = amp * s
+            u = (f + dz * f / h) / (m * w * w)  # what the force does to the CoM beyond the CoP's pull
+            xi = x + v / w
+            target = -lean if f > 0 else 0.0
+            p = min(b, max(-b, xi + u + gain * (xi - target)))
+            fx = (m * g * (x - p) + dz * f) / h
+            v += dt * (fx + f) / m
+            x += dt * v
+            if abs(x + v / w) > b:
+                return False
+        return True
+
+    lo, hi = 3.0, 60.0
+    while hi - lo > 0.05:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if survives(mid) else (lo, mid)
+    assert reference_limit(push)["reference_limit_N"] == pytest.approx(lo, abs=0.3)

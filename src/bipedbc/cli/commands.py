@@ -105,6 +105,12 @@ def cmd_limit(args) -> int:
         return 0
     for r in results:
         print(f"{r['push']}")
+        if r["point_above_com_m"] is not None:
+            print(f"  applied {r['point_above_com_m'] * 1000:.0f} mm above the CoM: acts as "
+                  f"{r['moment_arm_factor']:.3f}x its force at the CoM")
+        if r["reference_limit_N"] is None:
+            print("  no limit: the push never pushes (or acts at the feet)")
+            continue
         print(f"  reference limit: {r['reference_limit_N']:.2f} N (impulse {r['reference_limit_impulse_Ns']:.3f} N*s)")
         print(f"  static bound without lean: {r['static_no_lean_N']:.2f} N; with lean "
               f"{r['lean_m'] * 1000:.0f} mm: {r['static_lean_N']:.2f} N")

@@ -5,8 +5,13 @@ fraction of what physics allows.
 Idealisations (the linear inverted pendulum of the whole robot):
 1. The CoM stays at the nominal height h; no stepping; the feet never slip (friction is ample).
 2. The centre of pressure p can be anywhere on the support line [-d/2, d/2] and moves instantly.
-3. Angular momentum about the CoM is not used (no hip strategy); the moment of a push applied away
-   from the CoM is absorbed without cost.
+3. Angular momentum about the CoM is not used (no hip strategy): the feet carry the moment of a push applied
+   away from the CoM. With the angular momentum held constant, the moment balance about the CoM gives the
+   ground's horizontal force f_x = (m g (x - p) + dz F) / h for a force F applied dz above the CoM, so
+   m x'' = m g (x - p) / h + F (1 + dz / h): the push acts as a force (1 + dz/h) F at the CoM. Above the CoM
+   (dz > 0, where a task's forces act) the limit falls by that factor; below it rises; a sideways offset of
+   the point changes nothing (its arm is vertical). dz is measured on the upright nominal stance: the
+   point's height in the trunk frame plus the trunk origin's height above the whole-body CoM.
 4. The robot is at rest upright when the push begins and knows nothing of it beforehand (causal):
    from the first instant of the force it drives its DCM xi = x + dx/dt / omega towards a lean
    target -sign(F) * lean (lean = d/2 - margin) as fast as the CoP allows, i.e. the CoP sits at the
@@ -30,12 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from bipedbc.core.params import GRAVITY, LIMIT, ROBOT
+from bipedbc.robot.mjcf import nominal_stance
 from bipedbc.sim.pushes import Push, format_push
 
 ASSUMPTIONS = (
     "linear inverted pendulum: CoM at the nominal height, no stepping, feet do not slip",
     "centre of pressure anywhere on the support line between the feet, moved instantly",
-    "no use of angular momentum; the moment of an off-CoM push costs nothing",
+    "no use of angular momentum: a push dz above the CoM acts as (1 + dz/h) times its force at the CoM",
     "causal: from the first instant of the force the CoP goes to the far foot and the DCM is driven "
     "towards a lean of d/2 - margin into the push, held while the force lasts",
     "survived if the DCM stays on the support line at all times",
@@ -48,7 +54,14 @@ class PendulumModel:
     height: float = ROBOT.com_height
     half_support: float = ROBOT.stance_width / 2
     lean: float = ROBOT.stance_width / 2 - LIMIT.lean_margin
+    trunk_above_com: float = nominal_stance(ROBOT).trunk_height - ROBOT.com_height
+    """Height of the trunk frame's origin above the whole-body CoM on the nominal stance (m): where a push at
+    ``point=X:0`` acts."""
     dt: float = 1e-4
+
+    def arm_factor(self, point: tuple[float, float] | None) -> float:
+        """1 + dz/h for a push at ``point`` (trunk frame; None: the whole-body CoM, factor 1)."""
+        return 1.0 if point is None else 1.0 + (self.trunk_above_com + point[1]) / self.height
 
     @property
     def omega(self) -> float:
@@ -92,8 +105,11 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
     # the force's last sample: with no force, the policy (CoP at xi (1 + gain), or at the support's edge on the
     # side of xi) moves the DCM monotonically back to 0, so a DCM on the support line then stays on it
     nonzero = np.flatnonzero(shape != 0.0)
+    arm = model.arm_factor(push.point)
+    if arm <= 0.0:  # at or below the ground: the feet take it all (and friction, idealised away, would decide)
+        nonzero = nonzero[:0]
     if len(nonzero):
-        shape = shape[nonzero[0]:nonzero[-1] + 1]
+        shape = arm * shape[nonzero[0]:nonzero[-1] + 1]  # the force a CoM push would need to act alike
         lo, hi = 0.0, 4.0 * model.static_lean / float(np.max(np.abs(shape)))
         while _survives(model, hi * shape):
             hi *= 2.0
@@ -112,8 +128,10 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
         "kind": push.kind,
         "reference_limit_N": limit,
         "reference_limit_impulse_Ns": None if limit is None else limit * unit.impulse,
-        "static_no_lean_N": model.static_no_lean,
-        "static_lean_N": model.static_lean,
+        "static_no_lean_N": model.static_no_lean / arm if arm > 0 else None,
+        "static_lean_N": model.static_lean / arm if arm > 0 else None,
+        "point_above_com_m": None if push.point is None else (arm - 1.0) * model.height,
+        "moment_arm_factor": arm,
         "lean_m": model.lean,
         "mass_kg": model.mass,
         "height_m": model.height,
@@ -122,5 +140,5 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
     }
     if push.kind == "square" and push.count == 1:
         w = model.omega
-        out["closed_form_square_N"] = model.static_no_lean / (1.0 - math.exp(-w * push.width))
+        out["closed_form_square_N"] = model.static_no_lean / arm / (1.0 - math.exp(-w * push.width))
     return out
