@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from conftest import wait_for_progress
 
-from bipedbc.data.collect import collect
-from bipedbc.data.dataset import DatasetError, info, open_dataset, validate
+from bipedbc.data.collect import collect, collect_episode
+from bipedbc.data.dataset import DatasetError, episode_name, info, open_dataset, validate
 from bipedbc.data.schedule import AMPLITUDE_RANGES, _limit, episode_schedule
 
 
@@ -81,7 +81,7 @@ def test_deterministic_operator_is_recorded_and_not_mixed_on_resume(tmp_path):
 def test_interrupted_collection_keeps_finished_episodes_and_resumes(tmp_path):
     out = tmp_path / "demo.h5"
     cmd = [sys.executable, "-m", "bipedbc.cli", "collect", "--episodes", "40", "--out", str(out), "--seed", "2",
-           "--workers", "1"]
+           "--workers", "1", "--batch", "2"]  # jobs of two episodes: the file grows two at a time
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     wait_for_progress(proc, 2)  # two episodes written
     proc.send_signal(signal.SIGINT)
@@ -94,12 +94,11 @@ def test_interrupted_collection_keeps_finished_episodes_and_resumes(tmp_path):
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert info(out)["episodes"] == kept + 2 and validate(out) == []
-    # the resumed episodes are the ones an uninterrupted collection would have written
-    ref = tmp_path / "ref.h5"
-    collect(ref, kept + 2, seed=2, workers=1, progress=False)
-    with h5py.File(out) as fo, h5py.File(ref) as fr:
-        last = f"ep_{kept + 1:06d}"
-        np.testing.assert_array_equal(fo["data"][last]["W_ref"][()], fr["data"][last]["W_ref"][()])
+    # the resumed episodes are the ones an uninterrupted collection would have written: each episode depends on
+    # its index and the dataset seed alone, so the last one, collected by itself, is the same
+    index, arrays, _ = collect_episode((kept + 1, 2, "mixed", "realistic", None, 0.5, "literature", "", False))
+    with h5py.File(out) as fo:
+        np.testing.assert_array_equal(fo["data"][episode_name(index)]["W_ref"][()], arrays["W_ref"])
 
 
 def test_corrupt_truncated_and_foreign_files_are_rejected(tmp_path):

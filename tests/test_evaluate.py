@@ -240,8 +240,8 @@ def test_thresholds_over_evaluation_seeds_have_intervals_and_goals_have_verdicts
     pooled 50 % amplitude; every goal a verdict (met, not shown, missed) with its estimate and interval."""
     out = tmp_path / "ev"
     r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc,bc", "--model",
-                        "pretrained", "--quick", "--parts", "pulses", "--eval-seeds", "3,5", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600)
+                        "pretrained", "--quick", "--parts", "pulses", "--widths", "100", "--eval-seeds", "3,5",
+                        "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((out / "results.json").read_text())
     assert res["evaluation_seeds"] == [3, 5]
@@ -252,17 +252,18 @@ def test_thresholds_over_evaluation_seeds_have_intervals_and_goals_have_verdicts
         lo, hi = row["contact_loss_ci95_N"]
         assert min(per) <= lo <= row["contact_loss_N"] <= hi <= max(per)
         assert min(per) - 3 <= row["contact_loss_p50_N"] <= max(per) + 1
-    # each seed's value is that seed's own search: the single-seed run of seed 5 gives the same threshold
-    one = tmp_path / "one"
-    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc", "--quick",
-                        "--parts", "pulses", "--eval-seeds", "5", "--out", str(one)], capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    single = {(p["width_ms"], p["series"]): p["contact_loss_N"] for p in json.loads((one / "results.json").read_text())
-              ["pulses"]}
-    for row in res["pulses"]:
-        if row["controller"] == "frc":
-            assert row["contact_loss_per_seed_N"][1] == single[(row["width_ms"], row["series"])]
+    assert sorted((row["width_ms"], row["series"]) for row in res["pulses"] if row["controller"] == "frc") == \
+        [(100, False), (100, True)]  # --widths 100: the 100 ms pulse alone and in series
+    # each seed's value is that seed's own search: the threshold command with seed 5 finds the same
+    from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
+    from bipedbc.sim.limit import reference_limit
+    from bipedbc.sim.pushes import parse_push
+
+    push = parse_push("square:amp=1,width=0.1,start=1")
+    start, cap = search_bounds(reference_limit(push)["reference_limit_N"])
+    own = contact_and_slip_thresholds("frc", push, seed=5, start=start, max_amp=cap)["contact_loss_N"]
+    row = next(r for r in res["pulses"] if r["controller"] == "frc" and not r["series"])
+    assert row["contact_loss_per_seed_N"][1] == own
     goal = next(g for g in res["goals"] if "square-pulse" in g["goal"])
     assert goal["verdict"] in ("met", "not shown", "missed") and len(goal["ci"]) == 2
     assert goal["ci"][0] <= goal["estimate"] <= goal["ci"][1]

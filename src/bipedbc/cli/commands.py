@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from bipedbc.control.bc.controller import BCController
@@ -154,7 +155,8 @@ def cmd_collect(args) -> int:
         BCController(args.dagger_model)  # a missing or mismatched model fails here, before any episode runs
     stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
                     dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise,
-                    cluster=cluster_from(args.cluster), mismatch=_robot(args), randomise=args.randomise)
+                    cluster=cluster_from(args.cluster), mismatch=_robot(args), randomise=args.randomise,
+                    batch=args.batch)
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)
@@ -322,6 +324,9 @@ def cmd_evaluate(args) -> int:
     kw = {"controllers": controllers, "model": resolve_model(args.model), "sensing": args.sensing,
           "seed": args.seed, "parts": parts, "evaluation_seeds": seeds, "mismatch": robot, "faults": args.fault}
     cfg = SuiteConfig.quick(**kw) if args.quick else SuiteConfig(**kw)
+    if args.widths is not None:
+        cfg = replace(cfg, widths_ms=args.widths, series_widths_ms=tuple(w for w in cfg.series_widths_ms
+                                                                        if w in args.widths))
     command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
         f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
     try:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from bipedbc import __version__
 from bipedbc.core.params import OPERATOR_NOISE
+from bipedbc.data.collect import BATCH as COLLECT_BATCH
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
 from bipedbc.sim.mismatch import KEYS, ROBOTS, MismatchError, parse_mismatch
@@ -80,6 +81,17 @@ def positive_float(text: str) -> float:
     if not x > 0 or x != x or x == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
     return x
+
+
+def width_list(text: str) -> tuple[int, ...]:
+    """``100,500``: pulse widths in whole milliseconds (``--widths``)."""
+    try:
+        widths = tuple(int(w) for w in text.split(",") if w.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected widths in whole ms like 100,500, got {text!r}") from None
+    if not widths or any(not 1 <= w <= 5000 for w in widths):
+        raise argparse.ArgumentTypeError(f"expected widths in 1..5000 ms, got {text!r}")
+    return widths
 
 
 def seed_list(text: str) -> tuple[int, ...]:
@@ -229,6 +241,9 @@ def _add_collect(sub) -> None:
                    help="literature: the synthetic human's motor noise and trial-to-trial spread as documented "
                         "(params.HumanParams); none: a deterministic operator, to measure how much of the cloning "
                         "error is the teacher's own randomness (docs/learning.md). Default: literature")
+    p.add_argument("--batch", type=positive_int, default=COLLECT_BATCH,
+                   help="episodes advanced together in one job (the batched engine); the file and the progress bar "
+                        f"advance a job at a time. Default: {COLLECT_BATCH}")
     _robot_options(p, faults=False)
     p.add_argument("--randomise", action="store_true",
                    help="every episode on a robot of its own, each mismatch key drawn uniformly from its grid range "
@@ -266,6 +281,9 @@ def _add_evaluate(sub) -> None:
                         "call per tick for all of them); 1: one at a time, the same answers. Default: 64")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
+    p.add_argument("--widths", type=width_list, default=None, metavar="MS,...",
+                   help="pulse widths of the pulses part (ms): single pulses of these "
+                        "widths, series of those among them the suite also runs as series. Default: the suite's")
     _robot_options(p)
     p.add_argument("--robustness", action="store_true",
                    help="instead of the suite: every single mismatch of the grid at its low and high value, and the "
