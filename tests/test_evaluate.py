@@ -268,3 +268,39 @@ def test_thresholds_over_evaluation_seeds_have_intervals_and_goals_have_verdicts
     assert goal["verdict"] in ("met", "not shown", "missed") and len(goal["ci"]) == 2
     assert goal["ci"][0] <= goal["estimate"] <= goal["ci"][1]
     assert "verdict" in (out / "report.md").read_text()
+
+
+def test_the_points_part_measures_each_push_at_its_point_against_that_points_limit_with_the_hold_sway(tmp_path):
+    from bipedbc.evaluation.protocol import SuiteConfig
+    from bipedbc.evaluation.suite import evaluate
+    from bipedbc.sim.limit import reference_limit
+    from bipedbc.sim.pushes import parse_push
+
+    cfg = SuiteConfig(controllers=("frc",), parts=("points",), points=((0.0, 0.1),),
+                      point_pushes=("pulse_100ms", "ramp_1s"), evaluation_seeds=(0,))
+    res = evaluate(cfg, tmp_path, workers=1, progress=False)
+    rows = {r["shape"]: r for r in res["points"]}
+    assert set(rows) == {"pulse_100ms", "ramp_1s"} and all(r["point"] == [0.0, 0.1] for r in rows.values())
+    pulse, ramp = rows["pulse_100ms"], rows["ramp_1s"]
+    top = reference_limit(parse_push("square:amp=1,width=0.1,start=1,point=0:0.1"))["reference_limit_N"]
+    assert pulse["reference_limit_N"] == top and pulse["contact_loss_fraction"] == pulse["contact_loss_N"] / top
+    assert pulse["hold_sway_m"] is None  # a pulse has no hold
+    # the sway of the largest amplitude survived, one below the first failing one on the 1 N grid
+    assert ramp["hold_sway_amplitude_N"] == ramp["contact_loss_N"] - 1
+    assert 0.0 <= ramp["hold_sway_m"] < 0.005  # FRC leans (or stands) still while the force is held
+    text = (tmp_path / "report.md").read_text()
+    assert "## Pushes away from the CoM" in text and "| 0:0.1 |" in text and (tmp_path / "points.png").exists()
+
+
+def test_the_batched_engine_logs_the_true_com_as_one_robot_alone_records_it():
+    from bipedbc.rollout.batch import run_batch
+    from bipedbc.rollout.episode import run_episode
+    from bipedbc.sim.pushes import parse_push
+
+    pushes = [[parse_push("ramp:peak=8,rise=0.3,hold=0.3,start=0.2,point=0:0.1")],
+              [parse_push("square:amp=12,width=0.1,start=0.2")]]
+    batched = run_batch("frc", pushes, 1.0, [0, 1], log=("t", "true_com_x"))
+    for p, seed, s in zip(pushes, (0, 1), batched, strict=True):
+        alone = run_episode("frc", p, 1.0, seed=seed).log
+        np.testing.assert_array_equal(s["log"]["true_com_x"], alone["true_com_x"])
+        assert np.ptp(alone["true_com_x"]) > 1e-4  # the push moved the CoM: the column is not a constant

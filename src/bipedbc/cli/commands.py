@@ -309,7 +309,7 @@ def cmd_evaluate(args) -> int:
         raise ConfigError(f"--controllers: unknown {', '.join(bad) or '(empty)'}; "
                           f"choose from {', '.join(controller_names())}")
     parts = tuple(p.strip() for p in args.parts.split(",") if p.strip())
-    known = ("pulses", "jerk", "ramps", "front", "impulse")
+    known = ("pulses", "jerk", "ramps", "front", "impulse", "points")
     if not parts or any(p not in known for p in parts):
         raise ConfigError(f"--parts: choose from {', '.join(known)}")
     if "bc" in controllers and args.model is None:

@@ -280,7 +280,9 @@ def _add_evaluate(sub) -> None:
                    help="episodes advanced together per worker (the batched engine: one controller and network "
                         "call per tick for all of them); 1: one at a time, the same answers. Default: 64")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
-                   help="comma-separated subset of pulses,jerk,ramps,front,impulse. Default: all")
+                   help="comma-separated subset of pulses,jerk,ramps,front,impulse,points (points: 100 and 500 ms "
+                        "pulses and 1 s and 2 s ramp-and-hold forces at six points of the trunk, with the CoM's sway "
+                        "during the hold; docs/evaluation.md). Default: pulses,jerk,ramps,front,impulse")
     p.add_argument("--widths", type=width_list, default=None, metavar="MS,...",
                    help="pulse widths of the pulses part (ms): single pulses of these "
                         "widths, series of those among them the suite also runs as series. Default: the suite's")

@@ -51,6 +51,13 @@ def assemble(cases: list[Case], results: dict[str, dict], cfg, meta: dict) -> di
                                                           "contact_loss_static_lean_fraction", "bc_fallbacks")},
                      "bc_fallbacks_survived": r["bc_fallbacks_survived"], **_spread(r)}
                     for c, r in by_part.get("ramps", [])]
+    out["points"] = [{"controller": c.spec["label"], "point": c.meta["point"], "shape": c.meta["shape"],
+                      "push": c.push, **{k: r.get(k) for k in ("reference_limit_N", "contact_loss_N", "foot_slip_N",
+                                                               "contact_loss_fraction", "hold_sway_m",
+                                                               "hold_sway_amplitude_N", "bc_fallbacks")},
+                      **_spread(r), **({"hold_sway_per_seed_m": r["hold_sway_per_seed_m"]}
+                                       if "hold_sway_per_seed_m" in r else {})}
+                     for c, r in by_part.get("points", [])]
     out["front"] = _front(by_part.get("front", []))
     out["impulse"] = _impulse(by_part.get("impulse", []))
     out["goals"] = goals(out)

@@ -38,6 +38,23 @@ IMPULSE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 """Impulse ranges (N·s) over which figure 15's jerk costs are averaged."""
 
 
+POINTS = ((0.0, 0.1), (0.0, 0.05), None, (0.0, -0.08), (-0.11, 0.0), (0.11, 0.0))
+"""Where the ``points`` part applies its pushes (trunk frame X:Z, m; None: the whole-body CoM): the top of the
+trunk (where arms would attach), half-way up, the CoM, below it, and either side of the trunk origin."""
+POINT_PUSHES = {
+    "pulse_100ms": f"square:amp=1,width=0.1,start={PUSH_START:g}",
+    "pulse_500ms": f"square:amp=1,width=0.5,start={PUSH_START:g}",
+    "ramp_1s": f"ramp:peak=1,rise=1,hold=2,start={PUSH_START:g}",
+    "ramp_2s": f"ramp:peak=1,rise=2,hold=2,start={PUSH_START:g}",
+}
+"""The pushes of the ``points`` part, at every point (the ramps also measure the CoM's sway during the hold)."""
+
+
+def at_point(push: str, point: tuple[float, float] | None) -> str:
+    """A push spec applied at ``point`` (None: unchanged, at the CoM)."""
+    return push if point is None else f"{push},point={point[0]:g}:{point[1]:g}"
+
+
 QUICK_SEEDS = 5
 FULL_SEEDS = 10
 """Evaluation seeds ``bipedbc evaluate`` uses by default for the quick and the full suite."""
@@ -59,6 +76,10 @@ class SuiteConfig:
     impulse_sets: int = 10
     impulse_cases: int = 5
     parts: tuple[str, ...] = ("pulses", "jerk", "ramps", "front", "impulse")
+    """The parts to run; ``points`` (pulses and ramps at POINTS) is run when asked for."""
+    points: tuple[tuple[float, float] | None, ...] = POINTS
+    point_pushes: tuple[str, ...] = tuple(POINT_PUSHES)
+    """The shapes of POINT_PUSHES the ``points`` part runs at every point."""
     mismatch: str = ""
     """The simulated robot's mismatch (a canonical spec, :mod:`bipedbc.sim.mismatch`; '' nominal) in every case."""
     faults: str = ""
@@ -197,6 +218,13 @@ def _cases_of_one_seed(cfg: SuiteConfig) -> list[Case]:
                   for m in family_members(cfg.family_size)] + specs:
             cases.append(Case("front", "threshold", s, square(100, False)))
             cases.append(Case("front", "jerk", s, f"square:amp={amp},width=0.1,start={PUSH_START:g}"))
+    if "points" in cfg.parts:
+        for point in cfg.points:
+            for shape in cfg.point_pushes:
+                push = POINT_PUSHES[shape]
+                cases += [Case("points", "threshold", s, at_point(push, point),
+                               {"point": None if point is None else list(point), "shape": shape,
+                                "sway": push.startswith("ramp")}) for s in specs]
     if "impulse" in cfg.parts:
         for i in range(cfg.impulse_sets):
             for j in range(cfg.impulse_cases):

@@ -23,7 +23,8 @@ def write_report(res: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     figs = make_figures(res, out)
-    ctls = list(dict.fromkeys([r["controller"] for r in res["pulses"] + res["ramps"] + res["jerk"]]))
+    ctls = list(dict.fromkeys([r["controller"] for r in res["pulses"] + res["ramps"] + res["jerk"]
+                                + res.get("points", [])]))
     L = ["# bipedbc evaluation", "",
          f"Command: `{res['command']}`  ", f"Seed {res['seed']}, sensing **{res['sensing']}**"
          + (" (noise, bias, quantisation, 1-tick latency)" if res["sensing"] == "realistic"
@@ -88,6 +89,8 @@ def write_report(res: dict, out: Path) -> None:
                              f"{_fmt(r['contact_loss_static_lean_fraction'], 2)})")
             L.append(f"| {rise:g} s | {lim:.1f} N | {st:.1f} N | " + " | ".join(cells) + " |")
         L += ["", f"![ramps]({figs['ramps']})"]
+    if res.get("points"):
+        L += points_section(res, ctls, figs)
     fr = res["front"]
     if fr["points"]:
         L += ["", "## 4. Resistance against smoothness", "",
@@ -152,6 +155,50 @@ def _seed_points(ax, groups: list, labels: list[str], row, tick_labels: list[str
     ax.set_xticks(x, tick_labels)
 
 
+def point_label(point) -> str:
+    """A push point as the tables and figures name it (trunk frame X:Z, or the CoM)."""
+    return "CoM" if point is None else f"{point[0]:g}:{point[1]:g}"
+
+
+def points_section(res: dict, ctls: list[str], figs: dict) -> list[str]:
+    """The ``points`` part: per push shape, each point's threshold per controller (median [95 % interval],
+    fraction of that point's reference limit) and, for the ramps, the CoM's sway over the last second of the hold
+    at the largest amplitude survived."""
+    rows = res["points"]
+    L = ["", "## Pushes away from the CoM", "",
+         "Pulses and ramp-and-hold forces applied at points of the trunk (trunk frame X:Z, m; the reference limit "
+         "divides by 1 + dz/h for a point dz above the CoM, docs/model.md). Cell: first failing amplitude (N) "
+         "[95 % interval] (fraction of the point's limit); ramps also: the CoM's peak-to-peak sway (mm) over the "
+         "last second of the hold at the largest amplitude survived.", ""]
+    points = list(dict.fromkeys(json_point(r["point"]) for r in rows))
+    for shape in dict.fromkeys(r["shape"] for r in rows):
+        L += [f"### {shape}", "", "| point | limit | " + " | ".join(ctls) + " |", "|---|---|" + "---|" * len(ctls)]
+        for pt in points:
+            cells, lim = [], None
+            for c in ctls:
+                r = next((x for x in rows if x["controller"] == c and x["shape"] == shape
+                          and json_point(x["point"]) == pt), None)
+                if r is None:
+                    cells.append("")
+                    continue
+                lim = r["reference_limit_N"]
+                ci = r.get("contact_loss_ci95_N")
+                cell = f"{_fmt(r['contact_loss_N'])}" + (f" [{ci[0]:g}, {ci[1]:g}]" if ci else "") + \
+                    f" ({_fmt(r['contact_loss_fraction'], 2)})"
+                if r.get("hold_sway_m") is not None:
+                    cell += f", sway {1000 * r['hold_sway_m']:.1f} mm"
+                cells.append(cell)
+            L.append(f"| {point_label(pt)} | {_fmt(lim, 1)} N | " + " | ".join(cells) + " |")
+        L.append("")
+    L += [f"![points]({figs['points']})"]
+    return L
+
+
+def json_point(point):
+    """A row's point as a hashable value (JSON gives lists)."""
+    return None if point is None else tuple(point)
+
+
 def _save(fig, out: Path, name: str) -> str:
 
     fig.tight_layout()
@@ -163,7 +210,8 @@ def _save(fig, out: Path, name: str) -> str:
 def make_figures(res: dict, out: Path) -> dict:
 
     figs = {}
-    ctls = list(dict.fromkeys([r["controller"] for r in res["pulses"] + res["ramps"] + res["jerk"]]))
+    ctls = list(dict.fromkeys([r["controller"] for r in res["pulses"] + res["ramps"] + res["jerk"]
+                                + res.get("points", [])]))
     if res["pulses"]:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=False)
         for ax, series in zip(axes, (False, True), strict=True):
@@ -183,6 +231,20 @@ def make_figures(res: dict, out: Path) -> dict:
         ax.set_ylabel("first failing peak / reference limit")
         ax.legend(fontsize=8)
         figs["ramps"] = _save(fig, out, "ramps.png")
+    if res.get("points"):
+        shapes = list(dict.fromkeys(r["shape"] for r in res["points"]))
+        points = list(dict.fromkeys(json_point(r["point"]) for r in res["points"]))
+        fig, axes = plt.subplots(1, len(shapes), figsize=(4.5 * len(shapes), 4), squeeze=False)
+        for ax, shape in zip(axes[0], shapes, strict=True):
+            _seed_points(ax, points, ctls, lambda c, pt, shape=shape: next(
+                (r for r in res["points"] if r["controller"] == c and r["shape"] == shape
+                 and json_point(r["point"]) == pt), None), [point_label(pt) for pt in points])
+            ax.set_title(shape)
+            ax.set_xlabel("push point (trunk frame X:Z, m)")
+            ax.tick_params(axis="x", labelsize=7)
+        axes[0][0].set_ylabel("first failing amplitude / the point's reference limit")
+        axes[0][0].legend(fontsize=7)
+        figs["points"] = _save(fig, out, "points.png")
     fr = res["front"]
     if fr["points"]:
         fig, ax = plt.subplots(figsize=(6, 4.5))

@@ -8,6 +8,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from bipedbc.evaluation.protocol import IMPULSE_GRID, Case, build_controller, episode_duration, spec_key
 from bipedbc.evaluation.threshold import (
     FAILURE_EVENTS,
@@ -24,51 +26,68 @@ from bipedbc.rollout.jerk import jerk_costs
 from bipedbc.sim.limit import reference_limit
 from bipedbc.sim.pushes import Push, format_push, irregular_push, parse_push
 
+SWAY_WINDOW = 1.0
+"""The last this many seconds of a ramp's hold, over which the CoM's peak-to-peak sway is measured (s)."""
 
-def _outcome(push: Push, s: dict, jerk: dict | None) -> dict:
+
+def hold_sway(push: Push, t: np.ndarray, com_x: np.ndarray) -> float:
+    """Peak-to-peak of the true CoM x over the last SWAY_WINDOW s of a ramp's hold (m): a robot leaning steadily
+    into a held force has none; one that rocks back and forth has its amplitude twice."""
+    end = push.start + push.width + push.hold
+    sel = (t >= end - SWAY_WINDOW) & (t < end)
+    return float(np.ptp(com_x[sel])) if sel.any() else 0.0
+
+
+def _outcome(push: Push, s: dict, jerk: dict | None, log: dict | None = None) -> dict:
     out = {"push": format_push(push), "failed": failed(s), "foot_slip": bool(s["foot_slip"]),
            "contact_loss": s["contact_loss_time_s"] is not None, "max_trunk_angle_deg": s["max_trunk_angle_deg"],
            "bc_fallbacks": s.get("bc_fallbacks", 0)}
     if jerk is not None and not out["failed"]:
         out.update({k: jerk[k] for k in ("J_L", "J_A")})
+    if log is not None:
+        out["hold_sway_m"] = None if out["failed"] else hold_sway(push, log["t"], log["true_com_x"])
     return out
 
 
-def _episode_key(spec: dict, push: Push, sensing: str, seed: int, jerk: bool) -> tuple:
-    return spec_key(spec), format_push(push), sensing, seed, jerk
+def _episode_key(spec: dict, push: Push, sensing: str, seed: int, jerk: bool, sway: bool = False) -> tuple:
+    key = spec_key(spec), format_push(push), sensing, seed, jerk
+    return (*key, "sway") if sway else key
 
 
-def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk: bool = False) -> dict:
-    """Outcome of one push episode (and its jerk costs if ``jerk`` and survived), cached in ``cache``."""
-    store, key = EpisodeCache(cache), _episode_key(spec, push, sensing, seed, jerk)
+def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk: bool = False,
+             sway: bool = False) -> dict:
+    """Outcome of one push episode (and its jerk costs if ``jerk``, a ramp's hold sway if ``sway``, when survived),
+    cached in ``cache``."""
+    store, key = EpisodeCache(cache), _episode_key(spec, push, sensing, seed, jerk, sway)
     hit = store.get(*key)
     if hit is not None:
         return hit
     ctl = build_controller(spec, seed)
-    ep = run_episode(ctl, [push], duration=episode_duration(push), seed=seed, sensing=sensing, record=jerk,
+    ep = run_episode(ctl, [push], duration=episode_duration(push), seed=seed, sensing=sensing, record=jerk or sway,
                      stop_after_loss=0.0, stop_on=FAILURE_EVENTS, mismatch=spec.get("mismatch"),
                      faults=spec.get("faults", ""))
-    out = _outcome(push, ep.summary, jerk_costs(ep.log, push.start) if jerk else None)
+    out = _outcome(push, ep.summary, jerk_costs(ep.log, push.start) if jerk else None, ep.log if sway else None)
     store.put(out, *key)
     return out
 
 
 def run_pushes_batched(cache: Path, spec: dict, pushes: list[Push], sensing: str, seeds: list[int], jerk: bool,
-                       batch: int) -> list[dict]:
+                       batch: int, sway: bool = False) -> list[dict]:
     """Outcomes of many push episodes of one controller (episode i with evaluation seed ``seeds[i]``), the
     uncached ones advanced together (:func:`bipedbc.rollout.batch.run_batch`); same cache and same outcomes as
     :func:`run_push`."""
     store = EpisodeCache(cache)
-    keys = [_episode_key(spec, p, sensing, s, jerk) for p, s in zip(pushes, seeds, strict=True)]
+    keys = [_episode_key(spec, p, sensing, s, jerk, sway) for p, s in zip(pushes, seeds, strict=True)]
     out = [store.get(*k) for k in keys]
     todo = [i for i, o in enumerate(out) if o is None]
     if todo:
         summaries = run_batch([build_controller(spec, seeds[i]) for i in todo], [[pushes[i]] for i in todo],
                               [episode_duration(pushes[i]) for i in todo], [seeds[i] for i in todo], sensing=sensing,
                               batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk,
-                              mismatch=spec.get("mismatch"), faults=spec.get("faults", ""))
+                              mismatch=spec.get("mismatch"), faults=spec.get("faults", ""),
+                              log=("t", "true_com_x") if sway else ())
         for i, s in zip(todo, summaries, strict=True):
-            out[i] = _outcome(pushes[i], s, s.get("jerk"))
+            out[i] = _outcome(pushes[i], s, s.get("jerk"), s.get("log") if sway else None)
             store.put(out[i], *keys[i])
     return out
 
@@ -82,6 +101,7 @@ class _Plan:
     push_at: object
     jerk: bool
     finish: object
+    sway: bool = False
 
 
 def _plan(case: Case) -> _Plan:
@@ -89,10 +109,16 @@ def _plan(case: Case) -> _Plan:
         push = parse_push(case.push)
         lim = reference_limit(push)
         limit = lim["reference_limit_N"]
+        sway = bool(case.meta.get("sway"))
 
         def finish(r: dict, runs: dict) -> dict:
             c, sl = r["contact_loss"], r["foot_slip"]
-            return {"reference_limit_N": limit, "static_lean_N": lim["static_lean_N"],
+            extra = {}
+            if sway:  # the sway at the largest amplitude the search saw survived
+                held = [a for a, x in runs.items() if not x["failed"]]
+                extra = {"hold_sway_amplitude_N": max(held) if held else None,
+                         "hold_sway_m": runs[max(held)]["hold_sway_m"] if held else None}
+            return {**extra, "reference_limit_N": limit, "static_lean_N": lim["static_lean_N"],
                     "contact_loss_N": c, "foot_slip_N": sl,
                     "contact_loss_fraction": None if c is None else c / limit,
                     "foot_slip_fraction": None if sl is None else sl / limit,
@@ -102,7 +128,7 @@ def _plan(case: Case) -> _Plan:
                     "bc_fallbacks_survived": int(sum(x["bc_fallbacks"] for x in runs.values() if not x["failed"]))}
 
         return _Plan(threshold_search(*search_bounds(limit), width=SUITE_SEARCH_WIDTH),
-                     lambda a: push.scaled(float(a)), False, finish)
+                     lambda a: push.scaled(float(a)), False, finish, sway)
     if case.kind == "impulse":
         unit = parse_push(case.push)
         sign = case.meta["sign"]
@@ -159,7 +185,7 @@ def run_case(job: tuple[Case, str, str]) -> tuple[str, dict]:
 
     def run(a) -> dict:
         if a not in runs:
-            runs[a] = run_push(cache, case.spec, plan.push_at(a), sensing, seed, jerk=plan.jerk)
+            runs[a] = run_push(cache, case.spec, plan.push_at(a), sensing, seed, jerk=plan.jerk, sway=plan.sway)
         return runs[a]
 
     result = plan.finish(drive(plan.search, run), runs)
@@ -188,13 +214,13 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
     while live:
         spec = live[0][0].spec
         answers: dict[tuple[int, int], dict] = {}
-        for jerk in (False, True):
-            asks = [(id(it), a) for it in live if it[1].jerk == jerk for a in it[3]]
+        for jerk, sway in ((False, False), (True, False), (False, True)):
+            asks = [(id(it), a) for it in live if (it[1].jerk, it[1].sway) == (jerk, sway) for a in it[3]]
             if asks:
                 by_id = {id(it): it for it in live}
                 pushes = [by_id[i][1].push_at(a) for i, a in asks]
                 seeds = [by_id[i][0].seed for i, _ in asks]
-                answers.update(zip(asks, run_pushes_batched(cache, spec, pushes, sensing, seeds, jerk, batch),
+                answers.update(zip(asks, run_pushes_batched(cache, spec, pushes, sensing, seeds, jerk, batch, sway),
                                    strict=True))
         still = []
         for it in live:

@@ -131,6 +131,11 @@ def combine(results: dict[int, dict], kind: str) -> dict:
         out["foot_slip_fraction"] = None if sl is None else sl / lim
         if lean:
             out["contact_loss_static_lean_fraction"] = None if c is None else c / lean
+        if "hold_sway_m" in first:  # a ramp at a point: its sway on each seed, and their median
+            sway = [results[s].get("hold_sway_m") for s in seeds]
+            held = [x for x in sway if x is not None]
+            out["hold_sway_per_seed_m"] = sway
+            out["hold_sway_m"] = float(np.median(held)) if held else None
         for key in ("episodes", "bc_fallbacks", "bc_fallbacks_survived"):
             out[key] = int(sum(results[s].get(key, 0) for s in seeds))
     elif kind == "jerk":

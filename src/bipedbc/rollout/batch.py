@@ -234,8 +234,8 @@ def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
     for name in names:
         if name == "t":
             cols.append(np.full(n, t))
-        elif name == "push_fx":
-            cols.append(np.zeros(n))  # filled after the step
+        elif name in ("push_fx", "true_com_x"):
+            cols.append(np.zeros(n))  # filled by the runner (push: after the step; CoM: from the simulators)
         elif name.startswith("est_"):
             cols.append(est[:, FEATURE_NAMES.index(name[4:])])
         elif name.startswith("wrench_"):
@@ -255,13 +255,16 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     ``controller`` is a name, a zero-argument factory of one controller, or a list of controllers (one per
     episode); their ``batch_of`` form runs the batch. ``record_jerk`` adds ``summary["jerk"]`` (J_L, J_A from
     the first push's start). ``log`` names per-tick columns to keep, as in ``timeseries.csv`` (``t``,
-    ``push_fx``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``), returned in
+    ``push_fx``, ``true_com_x``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``),
+    returned in
     ``summary["log"]`` (name -> array). ``mismatch`` applies to every episode; with ``faults`` every episode runs
     alone (through :func:`~bipedbc.rollout.episode.run_episode`: a fault is one robot's event)."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
     push_col = log.index("push_fx") if "push_fx" in log else None
+    com_col = log.index("true_com_x") if "true_com_x" in log else None
+    trunk = load_model("planar").trunk_body
     for lo in range(0, len(pushes), batch):
         idx = list(range(lo, min(lo + batch, len(pushes))))
         if len(idx) == 1 or faults:  # the one-robot path (floats; the same numbers, several times faster for one)
@@ -288,6 +291,8 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
             tau = guard.torques(tau)
             k = run.k
             rows = _tick_log(ctl, ctls, log, k * run.sims[0].dt) if log else None
+            if com_col is not None:  # what the one-robot path records: the CoM of the state before this step
+                rows[:, com_col] = [sim.data.subtree_com[trunk][0] for sim in run.sims]
             run.step(tau)
             if log:
                 if push_col is not None:
