@@ -190,6 +190,11 @@ def test_robustness_measures_each_robot_with_the_thresholds_the_threshold_comman
     assert late["fraction_of_nominal"] == late["median"] / rows["nominal"]["median"]
     for name in ("robustness.json", "robustness.md", "robustness.png"):
         assert (tmp_path / name).stat().st_size > 0
+    from bipedbc.evaluation.robustness import load_robustness, write_robustness_report
+
+    write_robustness_report(load_robustness(tmp_path / "robustness.json"), tmp_path / "docs" / "again.md")
+    assert (tmp_path / "docs" / "again.md").read_text() == \
+        (tmp_path / "robustness.md").read_text().replace("robustness.png", "again.png")  # from the file alone
     episodes = len(list((tmp_path / "episodes").glob("*.json")))
     again = run_robustness(cfg, tmp_path, keys=("latency_ticks",), workers=1, progress=False,
                            measures=("pulse_100ms_N",))

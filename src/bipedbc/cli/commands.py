@@ -18,7 +18,13 @@ from bipedbc.data.dataset import info, validate
 from bipedbc.evaluation.protocol import FULL_SEEDS, QUICK_SEEDS
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import write_results
-from bipedbc.evaluation.robustness import check_keys, check_measures, run_robustness
+from bipedbc.evaluation.robustness import (
+    check_keys,
+    check_measures,
+    load_robustness,
+    run_robustness,
+    write_robustness_report,
+)
 from bipedbc.evaluation.suite import SuiteConfig, evaluate
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
 from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
@@ -427,6 +433,12 @@ def cmd_results(args) -> int:
     return 0
 
 
+def cmd_robustness_report(args) -> int:
+    write_robustness_report(load_robustness(args.results), args.out)
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+    return 0
+
+
 COMMANDS = {
     "simulate": cmd_simulate,
     "view": cmd_view,
@@ -444,6 +456,7 @@ COMMANDS = {
     "demo": cmd_demo,
     "tune-frc": cmd_tune_frc,
     "evaluate": cmd_evaluate,
+    "robustness-report": cmd_robustness_report,
     "bench": cmd_bench,
     "reproduce": cmd_reproduce,
     "results": cmd_results,

@@ -502,6 +502,16 @@ def _add_results(sub) -> None:
     p.add_argument("--no-readme", action="store_true", help="write only --out")
 
 
+def _add_robustness_report(sub) -> None:
+    p = sub.add_parser("robustness-report", help="the robustness tables and heat map from robustness.json",
+                       description="Writes the tables and the heat map of a robustness.json (bipedbc evaluate "
+                                   "--robustness) as Markdown and PNG, with the run's command and seeds. Never edit "
+                                   "those tables by hand.")
+    p.add_argument("results", type=Path, help="robustness.json of bipedbc evaluate --robustness")
+    p.add_argument("--out", type=Path, default=Path("docs/robustness_results.md"),
+                   help="Default: docs/robustness_results.md (and its .png)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="bipedbc", description="Standing balance of a Little-HERMES-class biped in MuJoCo: "
                     "conventional (FRC) and learned balance controllers, pushes, evaluation.")
@@ -526,4 +536,5 @@ def build_parser() -> argparse.ArgumentParser:
     _add_build_model(sub)
     _add_tune_frc(sub)
     _add_results(sub)
+    _add_robustness_report(sub)
     return parser

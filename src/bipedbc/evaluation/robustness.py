@@ -135,7 +135,20 @@ def run_robustness(cfg: SuiteConfig, out: Path, keys: tuple[str, ...] | None = N
            **provenance(), "code_key": code_key(),
            "timings": {"total_s": time.perf_counter() - t0, "cases": len(cases), "jitter_episodes": len(jobs)}}
     (out / "robustness.json").write_text(json.dumps(res, indent=2) + "\n")
-    write_robustness_report(res, out)
+    write_robustness_report(res, out / "robustness.md")
+    return res
+
+
+def load_robustness(path: Path) -> dict:
+    """A robustness.json, checked to be one (a one-line DataError otherwise)."""
+    from bipedbc.core.errors import DataError
+
+    try:
+        res = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        raise DataError(f"{path}: not a readable robustness file ({e})") from None
+    if not isinstance(res, dict) or res.get("schema") != "bipedbc.robustness/1":
+        raise DataError(f"{path}: not a robustness file of bipedbc evaluate --robustness (schema bipedbc.robustness/1)")
     return res
 
 
@@ -206,9 +219,12 @@ def _goals(rows: list[dict], cfg: SuiteConfig) -> list[dict]:
     return goals
 
 
-def write_robustness_report(res: dict, out: Path) -> None:
-    """OUT/robustness.md (a table per measure) and OUT/robustness.png (the heat map), from robustness.json."""
-    heatmap(res, out / "robustness.png")
+def write_robustness_report(res: dict, md: Path) -> None:
+    """The report ``md`` (a table per measure) and its heat map beside it (``md`` with .png), from
+    robustness.json alone (``bipedbc robustness-report`` regenerates both)."""
+    md.parent.mkdir(parents=True, exist_ok=True)
+    png = md.with_suffix(".png")
+    heatmap(res, png)
     rows, ctls = res["rows"], res["controllers"]
     labels = [v["label"] for v in res["variants"]]
     L = ["# bipedbc robustness: model mismatch", "", f"Command: `{res['command']}`  ",
@@ -217,7 +233,7 @@ def write_robustness_report(res: dict, out: Path) -> None:
          "Each cell: the median over the evaluation seeds as a fraction of the controller's own nominal value, "
          "with the 95 % bootstrap interval of the per-seed ratios when there are two seeds or more. "
          "Thresholds: first failing amplitude (N, 1 N grid); jitter: the standing joint-torque standard deviation "
-         "(N·m; above 1 is worse). The hardware variant's values are in docs/robustness.md.", "", "![](robustness.png)",
+         "(N·m; above 1 is worse). The hardware variant's values are in docs/robustness.md.", "", f"![]({png.name})",
          "", "## Goals", "", "| goal | verdict | worst variant | estimate [95 % interval] |", "|---|---|---|---|"]
     for g in res["goals"]:
         ci = "" if g["ci"] is None else f" [{g['ci'][0]:.2f}, {g['ci'][1]:.2f}]"
@@ -236,7 +252,7 @@ def write_robustness_report(res: dict, out: Path) -> None:
                 ci = "" if r["fraction_ci"] is None else f" [{r['fraction_ci'][0]:.2f}, {r['fraction_ci'][1]:.2f}]"
                 cells.append(f"{r['median']:.3g}{frac}{ci}{')' if frac else ''}")
             L.append(f"| {label} | " + " | ".join(cells) + " |")
-    (out / "robustness.md").write_text("\n".join(L) + "\n")
+    md.write_text("\n".join(L) + "\n")
 
 
 def heatmap(res: dict, path: Path) -> None:
