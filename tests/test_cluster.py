@@ -25,7 +25,8 @@ BIN = Path(sys.executable).parent
 RAY = BIN / "ray"
 ENV = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
 """The environment of the cluster's nodes and of every bipedbc run (the cluster fixture sets HOME)."""
-EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses", "--eval-seeds", "0"]
+EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses", "--widths", "100",
+        "--eval-seeds", "0"]
 
 
 def _free_port() -> int:
