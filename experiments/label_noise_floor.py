@@ -63,7 +63,7 @@ def main() -> None:
     w_ref, d_white, d_all = [], [], []
     for i in range(args.episodes):
         RECORD.clear()
-        _, arrays, _ = collect_episode((i, args.seed, "mixed", "realistic", None, 1.0, "literature"))
+        _, arrays, _ = collect_episode((i, args.seed, "mixed", "realistic", None, 1.0, "literature", "", False))
         w = arrays["W_ref"]
         rec = np.array([[r[0], r[1], r[2]] for r in RECORD]) * alpha  # (ticks, 3 variants, 3 axes)
         # one operator step per control tick; the episode's kept samples are the first len(w) ticks

@@ -31,6 +31,8 @@ def _built_once(name: str, build: Callable[[Path], None], tmp_path_factory) -> P
     dest = tmp_path_factory.mktemp(name)
     root = os.environ.get("BIPEDBC_FIXTURE_CACHE")
     if not root:
+        if os.environ.get("PYTEST_XDIST_WORKER"):
+            return _shared_between_workers(name, build, dest, tmp_path_factory)
         build(dest)
         return dest
     cache = Path(root) / name
@@ -43,6 +45,33 @@ def _built_once(name: str, build: Callable[[Path], None], tmp_path_factory) -> P
         shutil.copytree(dest, cache)
         (cache / ".complete").touch()
     return dest
+
+
+def _shared_between_workers(name: str, build: Callable[[Path], None], dest: Path, tmp_path_factory) -> Path:
+    """Under pytest-xdist: the first worker to need ``name`` builds it (holding a file lock) into the session's
+    directory shared by the workers; the others wait for it and copy. One build per session, not per worker."""
+    import fcntl
+
+    shared = tmp_path_factory.getbasetemp().parent / f"built-{name}"
+    with open(shared.parent / f"built-{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (shared / ".complete").exists():
+            build(dest)
+            shutil.rmtree(shared, ignore_errors=True)
+            shutil.copytree(dest, shared)
+            (shared / ".complete").touch()
+            return dest
+    shutil.copytree(shared, dest, dirs_exist_ok=True)
+    return dest
+
+
+@pytest.fixture(scope="session")
+def demos_seed1(built_once) -> Path:
+    """Four teleoperated demonstrations with dataset seed 1 (its episodes fall in train, valid, test, train)."""
+    from bipedbc.data.collect import collect
+
+    return built_once("demos_seed1", lambda d: collect(d / "demos.h5", 4, seed=1, workers=1, progress=False)) \
+        / "demos.h5"
 
 
 @pytest.fixture(scope="session")

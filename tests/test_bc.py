@@ -11,7 +11,6 @@ import torch
 from conftest import same_summary
 
 from bipedbc.control.bc.controller import BCController
-from bipedbc.data.collect import collect
 from bipedbc.learning.artifact import export_fused_onnx
 from bipedbc.learning.config import ArchConfig, TrainConfig
 from bipedbc.learning.onnx_check import export_fused_and_check
@@ -25,10 +24,9 @@ CFG = TrainConfig("mse", "adam", 3e-3, 0.0, 256, epochs=1, patience=2, seed=0, m
 
 
 @pytest.fixture(scope="module")
-def model_dir(built_once):
+def model_dir(built_once, demos_seed1):
     def build(root):
-        data = root / "demos.h5"
-        collect(data, 4, seed=1, workers=1, progress=False)
+        data = demos_seed1
         for net in ("dcm", "w"):
             train(data, net, TINY, CFG, root / "model" / net, progress=False)
         export_fused_and_check(root / "model")
@@ -90,12 +88,12 @@ def test_bc_without_a_model_is_a_one_line_error(tmp_path):
     assert r.returncode == 1 and "dcm/ and w/" in r.stderr
 
 
-def test_a_felt_wrench_model_trains_exports_and_runs_its_own_observer(tmp_path_factory, model_dir):
+def test_a_felt_wrench_model_trains_exports_and_runs_its_own_observer(tmp_path_factory, model_dir, demos_seed1):
     """inputs "robot+felt": 11 input channels; in the loop the controller runs its own momentum
     observer on the wrench it produced, so motion it causes itself is not felt as a push (this tiny
     model drives the robot away within 0.3 s: its felt force must stay near zero meanwhile)."""
 
-    data = model_dir.parent / "demos.h5"
+    data = demos_seed1
     out = tmp_path_factory.mktemp("felt") / "model"
     felt = ArchConfig("mlp", [16], "relu", "linear", inputs="robot+felt")
     for net in ("dcm", "w"):
@@ -221,7 +219,7 @@ def test_shipped_models_by_name_and_the_student_is_the_smaller_one():
         resolve_model("pretrained-nothing")
 
 
-def test_the_controller_normalises_its_inputs_as_training_did(model_dir):
+def test_the_controller_normalises_its_inputs_as_training_did(model_dir, demos_seed1):
     """The normaliser restated from its contract, on the training episodes read straight from the file (the
     episodes whose own split attribute is ``train``): inputs z-scored per feature with the training mean and
     standard deviation; outputs mapped back from [-0.9, 0.9] over the training targets' range. The network
@@ -234,7 +232,7 @@ def test_the_controller_normalises_its_inputs_as_training_did(model_dir):
     from bipedbc.learning.artifact import load_net
     from bipedbc.learning.windows import Normalizer, WindowSet, load_split
 
-    data = model_dir.parent / "demos.h5"
+    data = demos_seed1
     with h5py.File(data, "r") as f:
         eps = [f["data"][n] for n in sorted(f["data"]) if f["data"][n].attrs["split"] == "train"]
         feats = [g["robot_features"][()].astype(np.float32) for g in eps]

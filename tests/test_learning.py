@@ -10,7 +10,6 @@ import pytest
 import torch
 
 from bipedbc.control.bc.model_dir import ModelMismatchError
-from bipedbc.data.collect import collect
 from bipedbc.learning.artifact import load_net
 from bipedbc.learning.config import ArchConfig, ConvBlock, TrainConfig
 from bipedbc.learning.models import build
@@ -31,10 +30,8 @@ QUICK = TrainConfig(**{**FAST.__dict__, "epochs": 1, "max_train_windows": 512, "
 
 
 @pytest.fixture(scope="module")
-def dataset(built_once):
-    def build(d):
-        collect(d / "demos.h5", 4, seed=1, workers=1, progress=False)  # seed 1: splits train, valid, test, train
-    return built_once("learning_data", build) / "demos.h5"
+def dataset(demos_seed1):
+    return demos_seed1  # seed 1: splits train, valid, test, train
 
 
 def test_windows_never_cross_episodes_and_pad_with_the_first_state(dataset):
