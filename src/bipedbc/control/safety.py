@@ -16,6 +16,8 @@ what they were without it. One robot (floats and (6,) arrays) or a batch of B ro
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bipedbc.core.params import ROBOT
@@ -42,6 +44,9 @@ class SafetyGuard:
         self.last_tau = np.zeros((rows, 6))
         self.peak = ROBOT.actuator.peak_torque
         self.counts = {c: np.zeros(rows, dtype=int) for c in COUNTERS}
+        self._fast: list[float] | None = None  # one robot: the last accepted joint angles, as floats
+        self._fresh: Measurement | None = None  # ...and the measurement the float path last passed
+        self._fast_tau = None  # ...and the command the float path last passed
 
     def keep(self, idx: np.ndarray) -> None:
         """Batch only: keep the robots ``idx``."""
@@ -56,6 +61,17 @@ class SafetyGuard:
     def measurement(self, m: Measurement) -> Measurement:
         one = self.batch is None
         if one:
+            # the common case in floats (a few microseconds; the array path below costs ten times more): every
+            # reading finite (their sum is) and no encoder further than ENCODER_JUMP from its last value
+            q = m.q.tolist()
+            if self.started and self._fast is not None and math.isfinite(m.imu_angle + m.gyro + sum(q)
+                                                                          + sum(m.qd.tolist())):
+                last = self._fast
+                if all(-ENCODER_JUMP <= a - b <= ENCODER_JUMP for a, b in zip(q, last, strict=True)):
+                    self._fast = q
+                    self._fresh = m
+                    return m
+            self._sync()
             x = np.concatenate(((m.imu_angle, m.gyro), m.q, m.qd))[None]
         else:
             x = np.column_stack((m.imu_angle, m.gyro, m.q, m.qd))
@@ -67,8 +83,8 @@ class SafetyGuard:
                 self.counts["encoder_jumps_rejected"] += hold.any(axis=1)
                 x[:, 2:8] = np.where(hold, self.last[:, 2:8], x[:, 2:8])
                 changed = bool(hold.any())
-            self.jump_run = np.where(jump, self.jump_run + 1, 0) if jump.any() or self.jump_run.any() \
-                else self.jump_run
+            if jump.any() or self.jump_run.any():
+                self.jump_run = np.where(jump, self.jump_run + 1, 0)
         self.started = True
         bad = ~np.isfinite(x)
         if bad.any():
@@ -76,13 +92,31 @@ class SafetyGuard:
             x = np.where(bad, self.last, x)
             changed = True
         self.last = x
+        if one:
+            self._fast = x[0, 2:8].tolist() if not self.jump_run.any() else None
+            self._fresh = None
         if not changed:
             return m
         if one:
             return Measurement(float(x[0, 0]), float(x[0, 1]), x[0, 2:8].copy(), x[0, 8:14].copy())
         return Measurement(x[:, 0], x[:, 1], x[:, 2:8], x[:, 8:14])
 
+    def _sync(self) -> None:
+        """Bring the arrays up to the last measurement the float path passed (one robot)."""
+        m = self._fresh
+        if m is not None:
+            self.last = np.concatenate(((m.imu_angle, m.gyro), m.q, m.qd))[None]
+            self._fresh = None
+
     def torques(self, tau: np.ndarray) -> np.ndarray:
+        if self.batch is None:
+            tl = tau.tolist() if isinstance(tau, np.ndarray) else list(tau)
+            if math.isfinite(sum(tl)) and max(tl) <= self.peak and min(tl) >= -self.peak:
+                self._fast_tau = tau
+                return tau
+            if self._fast_tau is not None:
+                self.last_tau = np.asarray(self._fast_tau, dtype=float)[None].copy()
+                self._fast_tau = None
         t = np.asarray(tau, dtype=float)
         rows = t[None] if self.batch is None else t
         finite = np.isfinite(rows).all(axis=1)
