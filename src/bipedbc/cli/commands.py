@@ -388,13 +388,16 @@ def cmd_reproduce(args) -> int:
             raise ConfigError(f"--xi-ref-filters: cut-offs must be >= 0 Hz, not {args.xi_ref_filters!r}")
     try:
         if args.seeds is not None:
+            if args.randomise:
+                raise ConfigError("--randomise runs one pipeline: use --seed, not --seeds")
             if args.install_pretrained:
                 raise ConfigError("--install-pretrained takes one pipeline's model: use --seed, not --seeds")
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args))
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
-                          xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args))
+                          xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
+                          randomise=args.randomise)
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     if args.seeds is None:
@@ -407,7 +410,8 @@ def cmd_reproduce(args) -> int:
     for g in r["goals"]:
         print(f"[{_verdict(g)}] {g['goal']}")
     if args.install_pretrained:
-        dest = PRETRAINED.parent / "pretrained_hardware" if args.robot == "hardware" else PRETRAINED
+        dest = PRETRAINED.parent / ("pretrained_hardware" if args.robot == "hardware" else
+                                    "pretrained_randomised" if args.randomise else "pretrained")
         print(f"installed the final model as {install_pretrained(Path(r['final_model']), dest)}")
     return 0
 

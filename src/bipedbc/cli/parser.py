@@ -357,6 +357,9 @@ def _add_reproduce(sub) -> None:
                         "the fused bc.onnx), the model behind --model pretrained; with --robot hardware into "
                         "bipedbc/pretrained_hardware, the model behind --model pretrained-hardware")
     _robot_options(p, faults=False)
+    p.add_argument("--randomise", action="store_true",
+                   help="demonstrations and DAgger rounds on robots drawn from the mismatch grid (collect "
+                        "--randomise); model selection and evaluation on the nominal robot")
 
 
 def _add_teleop_report(sub) -> None:

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from bipedbc.control.bc.model_dir import NETS, PRETRAINED, ModelDir
-from bipedbc.core.errors import BipedbcError
+from bipedbc.core.errors import BipedbcError, ConfigError
 from bipedbc.data.collect import collect
 from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
@@ -142,13 +142,16 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
-              store: Path | None = None, mismatch: str = "") -> dict:
+              store: Path | None = None, mismatch: str = "", randomise: bool = False) -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
     episodes and cases (default: its own directory; a multi-seed study shares one). ``mismatch`` (a canonical spec,
     ``--robot hardware``): the robot every step runs on, demonstrations to evaluation, as a lab would train a model
-    for its own robot."""
+    for its own robot. ``randomise``: demonstrations and DAgger rounds on robots drawn from the mismatch grid
+    (``collect --randomise``), the selection and the evaluation on the nominal robot."""
+    if mismatch and randomise:
+        raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
@@ -168,7 +171,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log(f"[1/5] demonstrations: {size.demos} teleoperated episodes -> {data}")
     t = time.perf_counter()
     s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress,
-                cluster=cluster, mismatch=mismatch)
+                cluster=cluster, mismatch=mismatch, randomise=randomise)
     if s["interrupted"]:
         raise KeyboardInterrupt
     step("collect", t)
@@ -186,7 +189,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         t = time.perf_counter()
         total += episodes
         s = collect(data, total, seed=seed, sensing=sensing, workers=workers, resume=True, progress=progress,
-                    dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster, mismatch=mismatch)
+                    dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster, mismatch=mismatch,
+                    randomise=randomise)
         if s["interrupted"]:
             raise KeyboardInterrupt
         _train_round(data, models / f"round{r}", size, seed, log, inputs)
@@ -211,7 +215,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
-               + (f" --mismatch {mismatch}" if mismatch else ""))
+               + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"}
     if inputs != "robot":
@@ -225,7 +229,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
-               "mismatch": mismatch,
+               "mismatch": mismatch, "randomise": randomise,
                "evaluation_seeds": res["evaluation_seeds"], "final_model": str(final), "selection": selection,
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
