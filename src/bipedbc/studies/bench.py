@@ -2,7 +2,8 @@
 
 - Controller tick, in the closed loop (weights, physics and solver compete for the cache, as on the
   robot): the time of ``controller.step(measurement)`` - state estimate, both networks, equation 4,
-  GRF QP, Jacobians, torques - over a 4 s episode with two pushes, one thread, median and p99.
+  GRF QP, Jacobians, torques - and the safety guard around it, over a 4 s episode with two pushes, one thread,
+  median and p99.
 - Real-time factor of one closed-loop episode per controller (sensors + controller + physics).
 - Evaluation throughput: threshold-style episodes per second for batch sizes 1, 8, 64 and 256 (the batched
   runner, :mod:`bipedbc.rollout.batch`) and for 1 and 2 worker processes, for every controller.
@@ -23,6 +24,7 @@ import time
 import mujoco
 import numpy as np
 
+from bipedbc.control.safety import SafetyGuard
 from bipedbc.core.timing import latency_stats
 from bipedbc.evaluation.results_table import throughput_table
 from bipedbc.rollout.batch import run_batch
@@ -155,12 +157,14 @@ def _one_thread() -> None:
 
 
 def closed_loop(controller: str, model: str | None = None, seed: int = 0) -> dict:
-    """Tick times and real-time factor of one episode (the controller's own clock around ``step``)."""
+    """Tick times and real-time factor of one episode (the controller's own clock around ``step``, with the safety
+    guard that every episode runs around it)."""
     pushes = [parse_push(p) for p in PUSHES]
     sim = Simulator(pushes, DURATION)
     sensors = SensorModel("realistic", seed=seed)
     ctl = make_controller(controller, model_dir=model, seed=seed)
     ctl.reset()
+    guard = SafetyGuard()
     ticks = np.empty(sim.n_ticks)
     clock = time.perf_counter
     t0 = clock()
@@ -169,7 +173,7 @@ def closed_loop(controller: str, model: str | None = None, seed: int = 0) -> dic
         angle, rate = sim.imu_truth()
         meas = sensors.measure(angle, rate, q, qd)
         a = clock()
-        tau = ctl.step(meas)
+        tau = guard.torques(ctl.step(guard.measurement(meas)))
         ticks[k] = clock() - a
         sim.step(tau)
     wall = clock() - t0
