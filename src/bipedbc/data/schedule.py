@@ -42,7 +42,7 @@ _LIMITS: dict[tuple, float] = {}
 
 
 def _limit(p: Push) -> float:
-    key = (p.kind, p.width, p.count, p.interval, p.hold, p.lobes)
+    key = (p.kind, p.width, p.count, p.interval, p.hold, p.lobes, p.point)  # the point: a push above the CoM has less
     if key not in _LIMITS:
         _LIMITS[key] = reference_limit(p.scaled(1.0))["reference_limit_N"]
     return _LIMITS[key]
