@@ -7,7 +7,6 @@ from pathlib import Path
 
 from bipedbc import __version__
 from bipedbc.core.params import OPERATOR_NOISE
-from bipedbc.data.collect import BATCH as COLLECT_BATCH
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
 from bipedbc.sim.mismatch import KEYS, ROBOTS, MismatchError, parse_mismatch
@@ -241,9 +240,9 @@ def _add_collect(sub) -> None:
                    help="literature: the synthetic human's motor noise and trial-to-trial spread as documented "
                         "(params.HumanParams); none: a deterministic operator, to measure how much of the cloning "
                         "error is the teacher's own randomness (docs/learning.md). Default: literature")
-    p.add_argument("--batch", type=positive_int, default=COLLECT_BATCH,
+    p.add_argument("--batch", type=positive_int, default=None,
                    help="episodes advanced together in one job (the batched engine); the file and the progress bar "
-                        f"advance a job at a time. Default: {COLLECT_BATCH}")
+                        "advance a job at a time. Default: the collection's own batch (data/collect.py BATCH)")
     _robot_options(p, faults=False)
     p.add_argument("--randomise", action="store_true",
                    help="every episode on a robot of its own, each mismatch key drawn uniformly from its grid range "

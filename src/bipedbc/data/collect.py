@@ -150,10 +150,10 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
             workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
             beta: float = 0.5, operator_noise: str = "literature", cluster: str | None = None, mismatch: str = "",
-            randomise: bool = False, batch: int = BATCH) -> dict:
+            randomise: bool = False, batch: int | None = None) -> dict:
     """Collect ``episodes`` demonstrations into ``out`` (see :func:`collect_episodes`); ``mismatch`` (a canonical
     spec) or ``randomise`` set the robot the demonstrations are collected on; ``batch``: episodes advanced together
-    in one job (progress and the file advance a job at a time)."""
+    in one job (progress and the file advance a job at a time; None: BATCH)."""
     if mismatch and randomise:
         raise ConfigError("collect: give --mismatch or --randomise, not both")
     writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise, mismatch, randomise),
@@ -161,7 +161,7 @@ def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed",
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
     # batches of up to BATCH episodes, at least one per worker (written in index order as they arrive)
-    size = max(1, min(batch, -(-len(todo) // max(1, workers))))
+    size = max(1, min(batch or BATCH, -(-len(todo) // max(1, workers))))
     jobs = [(todo[i:i + size], seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta,
              operator_noise, mismatch, randomise) for i in range(0, len(todo), size)]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
