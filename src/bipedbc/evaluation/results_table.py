@@ -17,24 +17,26 @@ README_END = "<!-- results:end -->"
 ORDER = ("frc", "frc_i", "teleop", "bc")
 
 
-def load_results(path: Path) -> dict:
+def load_document(path: Path, kind: str, ok, otherwise: str) -> dict:
+    """The JSON object in ``path`` if ``ok(it)``; a one-line DataError naming the file otherwise (unreadable: "not
+    a readable ``kind`` file"; not a JSON object or ``ok`` false: ``otherwise``)."""
     try:
-        res = json.loads(Path(path).read_text())
+        doc = json.loads(Path(path).read_text())
     except (OSError, ValueError) as e:
-        raise DataError(f"{path}: not a readable results file ({e})") from None
-    if not isinstance(res, dict) or res.get("schema") != "bipedbc.evaluate/1":
-        raise DataError(f"{path}: not a bipedbc evaluate results file (schema bipedbc.evaluate/1 expected)")
-    return res
+        raise DataError(f"{path}: not a readable {kind} file ({e})") from None
+    if not isinstance(doc, dict) or not ok(doc):
+        raise DataError(f"{path}: {otherwise}")
+    return doc
+
+
+def load_results(path: Path) -> dict:
+    return load_document(path, "results", lambda d: d.get("schema") == "bipedbc.evaluate/1",
+                         "not a bipedbc evaluate results file (schema bipedbc.evaluate/1 expected)")
 
 
 def load_bench(path: Path) -> dict:
-    try:
-        b = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as e:
-        raise DataError(f"{path}: not a readable bench file ({e})") from None
-    if not isinstance(b, dict) or not {"ratio_to_physics", "physics_only", "tick_ms"} <= set(b):
-        raise DataError(f"{path}: not the JSON of bipedbc bench (ratio_to_physics, physics_only, tick_ms expected)")
-    return b
+    return load_document(path, "bench", lambda d: {"ratio_to_physics", "physics_only", "tick_ms"} <= set(d),
+                         "not the JSON of bipedbc bench (ratio_to_physics, physics_only, tick_ms expected)")
 
 
 def _controllers(res: dict) -> list[str]:

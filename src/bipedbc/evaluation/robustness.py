@@ -18,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bipedbc.core.errors import ConfigError
 from bipedbc.evaluation.calmness import standing_torque_jitter
 from bipedbc.evaluation.protocol import PUSH_START, Case, SuiteConfig, build_controller, controller_spec, square
 from bipedbc.evaluation.provenance import provenance
+from bipedbc.evaluation.results_table import load_document
 from bipedbc.evaluation.seeds import combine_verdicts, interval, verdict
 from bipedbc.evaluation.suite import run_cases
 from bipedbc.rollout.cache import code_key, digest, read_json, write_json
@@ -50,31 +52,27 @@ def variants(keys: tuple[str, ...] | None = None) -> list[tuple[str, str]]:
     return out
 
 
-def check_keys(text: str | None) -> tuple[str, ...] | None:
-    """``--variants KEY,...`` -> the keys (None: all); an unknown key is a one-line ConfigError."""
-    from bipedbc.core.errors import ConfigError
-
+def _subset(option: str, text: str | None, known: tuple[str, ...]) -> tuple[str, ...] | None:
+    """``--OPTION A,B,...`` -> the names, each one of ``known`` (None stays None); anything else is a one-line
+    ConfigError."""
     if text is None:
         return None
-    keys = tuple(k.strip() for k in text.split(",") if k.strip())
-    bad = [k for k in keys if k not in KEYS]
-    if bad or not keys:
-        raise ConfigError(f"--variants: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(KEYS)}")
-    return keys
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    bad = [n for n in names if n not in known]
+    if bad or not names:
+        raise ConfigError(f"--{option}: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(known)}")
+    return names
+
+
+def check_keys(text: str | None) -> tuple[str, ...] | None:
+    """``--variants KEY,...`` -> the keys (None: all)."""
+    return _subset("variants", text, tuple(KEYS))
 
 
 def check_measures(text: str | None) -> tuple[str, ...]:
-    """``--measures NAME,...`` -> the measures (None: all); an unknown one is a one-line ConfigError."""
-    from bipedbc.core.errors import ConfigError
-
+    """``--measures NAME,...`` -> the measures (None: all)."""
     known = (*MEASURES, JITTER)
-    if text is None:
-        return known
-    names = tuple(m.strip() for m in text.split(",") if m.strip())
-    bad = [m for m in names if m not in known]
-    if bad or not names:
-        raise ConfigError(f"--measures: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(known)}")
-    return names
+    return _subset("measures", text, known) or known
 
 
 def build_robustness_cases(cfg: SuiteConfig, grid: list[tuple[str, str]], measures: tuple[str, ...]) -> list[Case]:
@@ -141,15 +139,8 @@ def run_robustness(cfg: SuiteConfig, out: Path, keys: tuple[str, ...] | None = N
 
 def load_robustness(path: Path) -> dict:
     """A robustness.json, checked to be one (a one-line DataError otherwise)."""
-    from bipedbc.core.errors import DataError
-
-    try:
-        res = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as e:
-        raise DataError(f"{path}: not a readable robustness file ({e})") from None
-    if not isinstance(res, dict) or res.get("schema") != "bipedbc.robustness/1":
-        raise DataError(f"{path}: not a robustness file of bipedbc evaluate --robustness (schema bipedbc.robustness/1)")
-    return res
+    return load_document(path, "robustness", lambda d: d.get("schema") == "bipedbc.robustness/1",
+                         "not a robustness file of bipedbc evaluate --robustness (schema bipedbc.robustness/1)")
 
 
 def _num(x) -> float:
