@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e '.[train,video,dev,cluster]'
+	$(VENV)/bin/python -m pip install --quiet -e '.[train,video,dev,cluster,console,export]'
 	touch $(STAMP)
 
 .venv: $(STAMP)

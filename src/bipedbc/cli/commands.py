@@ -187,10 +187,17 @@ def cmd_dataset(args) -> int:
               f"{d['sample_period_s'] * 1000:.1f} ms; pushes {d['pushes']}, seed {d['seed']}; "
               f"{d['episodes_ending_in_loss']} episodes ended in a loss (truncated)")
         print("splits: " + ", ".join(f"{k} {v}" for k, v in d["splits"].items()))
+        print("origins: " + ", ".join(f"{k} {v}" for k, v in d["origins"].items()) + f"; aborted {d['aborted']}")
         for key, st in d["columns"].items():
             mean = ", ".join(f"{v:.4g}" for v in st["mean"])
             std = ", ".join(f"{v:.4g}" for v in st["std"])
             print(f"  {key:<15} mean [{mean}]  std [{std}]")
+        return 0
+    if args.dataset_command == "export":
+        from bipedbc.data.export import export_dataset
+
+        r = export_dataset(args.file, args.format, args.out, operator=args.operator)
+        print(f"{args.out}: {r['episodes']} episodes, {r['frames']} frames as {args.format} ({r['fps']:g} fps)")
         return 0
     problems = validate(args.file)
     if problems:
@@ -221,6 +228,8 @@ def cmd_train(args) -> int:
             t["epochs"] = args.epochs
         if args.seed is not None:
             t["seed"] = args.seed
+        if args.operator is not None:
+            t["operator"] = args.operator
         cfg = TrainConfig.from_dict(t)
         out = args.out / net if args.net == "both" else args.out
         r = train(args.data, net, arch, cfg, out, resume=args.resume)
@@ -437,6 +446,29 @@ def cmd_results(args) -> int:
     return 0
 
 
+def cmd_console(args) -> int:
+    try:
+        from bipedbc.console.app import run_console
+        from bipedbc.console.session import ConsoleConfig
+        from bipedbc.console.viewer import load_recording
+    except ImportError as e:
+        raise ConfigError(f"the console needs aiohttp: pip install 'bipedbc[console]' ({e})") from None
+    if args.view is not None:
+        recording = load_recording(args.view, args.episode)
+        run_console(None, args.host, args.port, not args.no_browser, recording=recording)
+        return 0
+    if args.out is None:
+        raise ConfigError("console: --out DIR is required (or --view a recording)")
+    cfg = ConsoleConfig(out=args.out, device=args.device, pushes=tuple(args.pushes), operator_name=args.operator_name,
+                        seed=args.seed, sensing=args.sensing, time_scale=args.time_scale, board=args.board)
+    status = run_console(cfg, args.host, args.port, not args.no_browser)
+    late = status["lateness_ms"]
+    print(f"bipedbc console: {len(status['episodes'])} episodes in {status['dataset']}; last episode's lateness "
+          f"median {late['median']:.3f} ms, p99 {late['p99']:.3f} ms, {status['ticks_late']} ticks late; "
+          f"{sum(status['refused'].values())} messages refused")
+    return 130 if status.get("interrupted") else 0
+
+
 def cmd_robustness_report(args) -> int:
     write_robustness_report(load_robustness(args.results), args.out)
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
@@ -464,4 +496,5 @@ COMMANDS = {
     "bench": cmd_bench,
     "reproduce": cmd_reproduce,
     "results": cmd_results,
+    "console": cmd_console,
 }

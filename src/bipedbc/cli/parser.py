@@ -382,6 +382,44 @@ def _add_dataset(sub) -> None:
     q.add_argument("--json", action="store_true", help="print JSON only")
     q = dsub.add_parser("validate", help="check shapes, NaN/inf, sample period, units and splits; exit 1 if bad")
     q.add_argument("file", type=Path)
+    q = dsub.add_parser("export", help="write the demonstrations as a LeRobot v3.0 or a robomimic dataset",
+                        description="LeRobot v3.0: parquet data and episode files, meta/info.json, meta/stats.json, "
+                                    "meta/tasks.parquet (needs pyarrow, not lerobot). robomimic: one HDF5 file, "
+                                    "data/demo_N with obs/, actions and the mask/ splits.")
+    q.add_argument("file", type=Path)
+    q.add_argument("--format", choices=("lerobot", "robomimic"), required=True)
+    q.add_argument("--out", type=Path, required=True, help="directory (lerobot) or .hdf5 file (robomimic)")
+    q.add_argument("--operator", choices=("human", "synthetic", "all"), default="all",
+                   help="whose episodes (aborted ones never). Default: all")
+
+
+def _add_console(sub) -> None:
+    p = sub.add_parser("console", help="the live operator console: a person balances the robot in the browser",
+                       description="Starts a local web server and prints its URL on a line of its own; the page is "
+                                   "the operator's console (docs/console.md). The simulation runs in the server at "
+                                   "wall-clock pace; each finished episode is written to OUT/demonstrations.h5 at "
+                                   "once. --view plays a recorded episode or a simulate output instead.")
+    p.add_argument("--out", type=Path, default=None, help="session directory (its demonstrations.h5 resumes)")
+    p.add_argument("--device", default="keyboard",
+                   help="keyboard (or mouse), gamepad, board (a Wii Balance Board through evdev), or a recorded "
+                        "device stream (*.jsonl, *.evdev). Default: keyboard")
+    p.add_argument("--pushes", nargs="+", default=["paper"],
+                   help="paper, mixed (push sets, drawn per episode) or push specs (every episode). Default: paper")
+    p.add_argument("--operator-name", default="anonymous", help="recorded with every episode. Default: anonymous")
+    p.add_argument("--port", type=int, default=8765, help="0: any free port. Default: 8765")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on; any but the loopback requires the token in the printed URL. "
+                        "Default: 127.0.0.1")
+    p.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
+    p.add_argument("--seed", type=int, default=0, help="episode seeds (pushes, sensor noise). Default: 0")
+    p.add_argument("--sensing", choices=("ideal", "realistic"), default="realistic", help="Default: realistic")
+    p.add_argument("--time-scale", type=float, default=None,
+                   help="run simulated time this many times slower than real time (1-8). Default: 1, raised "
+                        "(and recorded) if the machine cannot keep up")
+    p.add_argument("--board", default=None, help="the board's /dev/input/eventN (default: found by its name)")
+    p.add_argument("--view", type=Path, default=None,
+                   help="play a recording instead: a simulate --out directory, a dataset, or a session directory")
+    p.add_argument("--episode", type=int, default=None, help="with --view on a dataset: which episode (default last)")
 
 
 def _add_train(sub) -> None:
@@ -402,6 +440,9 @@ def _add_train(sub) -> None:
     p.add_argument("--inputs", choices=("robot", "robot+felt"), default=None,
                    help="network inputs: robot (nine features) or robot+felt (plus the felt external wrench; "
                         "docs/bc.md). Default: the config's (robot)")
+    p.add_argument("--operator", choices=("human", "synthetic", "all"), default=None,
+                   help="learn from human (bipedbc console), synthetic or all episodes; aborted ones never. "
+                        "Default: the config's (all)")
 
 
 def _add_distill(sub) -> None:
@@ -539,4 +580,5 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tune_frc(sub)
     _add_results(sub)
     _add_robustness_report(sub)
+    _add_console(sub)
     return parser

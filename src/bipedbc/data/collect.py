@@ -71,7 +71,7 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     else:
         summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
                               batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=mismatch)
-    return [_demonstration(i, s, pushes, summary, dagger_model, beta, r)
+    return [demonstration(i, s, pushes, summary, dagger_model, beta, r)
             for i, s, (pushes, _), summary, r in zip(indices, seeds, schedules, summaries, robots, strict=True)]
 
 
@@ -81,7 +81,7 @@ def collect_episode(job: tuple) -> tuple[int, dict, dict]:
     return collect_episodes(([index], *rest))[0]
 
 
-def _demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta: float,
+def demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta: float,
                    mismatch: str = "") -> tuple[int, dict, dict]:
     log = summary["log"]
     t = log["t"]

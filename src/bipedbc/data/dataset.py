@@ -52,6 +52,15 @@ UNITS = {
     "W_H": ["N", "N", "N*m"], "W_ref": ["N", "N", "N*m"], "W_D": ["N", "N", "N*m"], "F_ext": "N",
     "felt_wrench": ["N", "N*m"],
 }
+OPTIONAL_ARRAYS = {"qpos": None, "operator_body": 4}
+"""Arrays a console episode adds (:mod:`bipedbc.console`): the robot's configuration (T, nq) after each tick, for
+the episode viewer, and the operator body (T, 4): CoM x, CoM z (m), trunk angle (rad), CoP x (m)."""
+ORIGINS = ("synthetic", "human")
+DEVICES = ("keyboard", "gamepad", "board", "file")
+HUMAN_ATTRS = ("operator_kind", "device", "operator_name", "recorded_at", "time_scale", "lateness_ms", "ticks_late",
+               "outcome", "aborted")
+"""The attributes of an episode a person recorded at the console: its origin."""
+OUTCOMES = ("survived", "lost", "stopped", "aborted")
 SPLITS = ("train", "valid", "test")
 SPLIT_FRACTIONS = (0.8, 0.1, 0.1)
 
@@ -66,6 +75,21 @@ class DatasetError(DataError):
 
 def episode_name(index: int) -> str:
     return f"ep_{index:06d}"
+
+
+def episode_origin(attrs) -> str:
+    """``human`` for an episode recorded at the console, ``synthetic`` for one of the synthetic operator."""
+    return "human" if attrs.get("operator_kind") == "human" else "synthetic"
+
+
+def trains(attrs, operator: str = "all") -> bool:
+    """Whether an episode with ``attrs`` is used for training with ``--operator`` (human, synthetic, all): never an
+    aborted one."""
+    if operator not in (*ORIGINS, "all"):
+        raise DataError(f"operator must be human, synthetic or all, not {operator!r}")
+    if bool(attrs.get("aborted", False)):
+        return False
+    return operator == "all" or episode_origin(attrs) == operator
 
 
 def split_of(seed: int, index: int) -> str:
@@ -132,10 +156,26 @@ class DatasetWriter:
             if width > 1 and (a.ndim != 2 or a.shape[1] != width):
                 raise DataError(f"episode {name}: array {key} has shape {a.shape}, expected (T, {width})")
             g.create_dataset(key, data=a, compression="gzip", compression_opts=4, shuffle=True)
+        for key, width in OPTIONAL_ARRAYS.items():
+            if key in arrays:
+                a = np.asarray(arrays[key], dtype=np.float64)
+                if a.ndim != 2 or (width is not None and a.shape[1] != width):
+                    raise DataError(f"episode {name}: array {key} has shape {a.shape}, expected (T, {width or 'n'})")
+                g.create_dataset(key, data=a, compression="gzip", compression_opts=4, shuffle=True)
         for k, v in {**attrs, "split": split_of(self.seed, index)}.items():
             g.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) or v is None else v
         self._write_masks()
         self.f.flush()
+
+    def delete_episode(self, index: int) -> bool:
+        """Remove episode ``index`` (a discarded console recording); False if it is not in the file."""
+        name = episode_name(index)
+        if name not in self.f["data"]:
+            return False
+        del self.f["data"][name]
+        self._write_masks()
+        self.f.flush()
+        return True
 
     def _write_masks(self) -> None:
         names = sorted(self.f["data"].keys())
@@ -166,10 +206,47 @@ def info(path: str | Path) -> dict:
                           "min": arr.min(axis=0).tolist(), "max": arr.max(axis=0).tolist()}
         splits = {s: [n.decode() for n in f["mask"][s][()]] if "mask" in f else [] for s in SPLITS}
         lost = sum(bool(data[n].attrs["balance_lost"]) for n in names)
+        origins = {o: 0 for o in ORIGINS}
+        aborted = 0
+        for n in names:
+            origins[episode_origin(data[n].attrs)] += 1
+            aborted += bool(data[n].attrs.get("aborted", False))
         return {"file": str(path), "episodes": len(names), "samples": samples, "duration_s": samples * period,
                 "sample_period_s": period, "episodes_ending_in_loss": lost,
                 "splits": {s: len(v) for s, v in splits.items()}, "columns": stats,
+                "origins": origins, "aborted": aborted,
                 "pushes": json.loads(f.attrs["header"]).get("pushes"), "seed": int(f.attrs["seed"])}
+
+
+def human_attr_problems(attrs) -> list[str]:
+    """What is wrong with the origin attributes of a console episode (empty: nothing)."""
+    problems = [f"lacks attribute {k}" for k in HUMAN_ATTRS if k not in attrs]
+    if problems:
+        return problems
+    if attrs["device"] not in DEVICES:
+        problems.append(f"device {attrs['device']!r} is not one of {', '.join(DEVICES)}")
+    if not isinstance(attrs["operator_name"], str) or not attrs["operator_name"].strip():
+        problems.append("operator_name is empty")
+    try:
+        time.strptime(str(attrs["recorded_at"]), "%Y-%m-%dT%H:%M:%S")
+    except ValueError:
+        problems.append(f"recorded_at {attrs['recorded_at']!r} is not YYYY-MM-DDTHH:MM:SS")
+    scale = float(attrs["time_scale"])
+    if not (np.isfinite(scale) and scale >= 1.0):
+        problems.append(f"time_scale {scale} is not a finite factor >= 1")
+    try:
+        late = json.loads(attrs["lateness_ms"])
+        if not all(np.isfinite(float(late[k])) and float(late[k]) >= 0 for k in ("median", "p99")):
+            problems.append("lateness_ms has a negative or non-finite value")
+    except (ValueError, KeyError, TypeError):
+        problems.append("lateness_ms is not a JSON object with median and p99")
+    if int(attrs["ticks_late"]) < 0:
+        problems.append("ticks_late is negative")
+    if attrs["outcome"] not in OUTCOMES:
+        problems.append(f"outcome {attrs['outcome']!r} is not one of {', '.join(OUTCOMES)}")
+    if bool(attrs["aborted"]) != (attrs["outcome"] == "aborted"):
+        problems.append("aborted and outcome disagree")
+    return problems
 
 
 def validate(path: str | Path) -> list[str]:
@@ -206,8 +283,17 @@ def validate(path: str | Path) -> list[str]:
                 t = g["t"][()]
                 if len(t) > 1 and not np.allclose(np.diff(t), period, rtol=1e-6, atol=1e-9):
                     problems.append(f"{n}: samples not {period * 1000:.1f} ms apart")
+                for key in OPTIONAL_ARRAYS:
+                    if key in g:
+                        a = g[key][()]
+                        if a.ndim != 2 or a.shape[0] not in lengths:
+                            problems.append(f"{n}/{key}: shape {a.shape} does not match the episode's samples")
+                        if not np.isfinite(a).all():
+                            problems.append(f"{n}/{key}: NaN or inf")
                 if g.attrs.get("split") not in SPLITS:
                     problems.append(f"{n}: no valid split attribute")
+                if episode_origin(g.attrs) == "human":
+                    problems.extend(f"{n}: {p}" for p in human_attr_problems(g.attrs))
             except (KeyError, OSError) as e:
                 problems.append(f"{n}: unreadable or incomplete ({e})")
         if "mask" in f:

@@ -154,7 +154,13 @@ class TrainConfig:
     said 0.02 m). Off by default: tried on the 400-episode DAgger set it made standing unstable (the
     learnt residual's error feeds K directly; the robot fell within 0.7 s; CHANGELOG.md, 0.1.0 development record)."""
 
+    operator: str = "all"
+    """Whose demonstrations to learn from: ``human`` (recorded at ``bipedbc console``), ``synthetic`` or ``all``.
+    Aborted episodes never train (:func:`bipedbc.data.dataset.trains`)."""
+
     def validate(self) -> None:
+        if self.operator not in ("human", "synthetic", "all"):
+            raise ConfigError(f"operator must be human, synthetic or all, not {self.operator!r}")
         if self.loss not in LOSSES:
             raise ConfigError(f"loss must be one of {LOSSES}, not {self.loss!r}")
         if self.optimizer not in OPTIMIZERS:

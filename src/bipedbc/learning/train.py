@@ -86,10 +86,11 @@ class TrainingRun:
         self.residual_gamma = None
         if net == "dcm" and cfg.dcm_residual:
             self.residual_gamma = [float(g) for g in scale_factors().gamma]
-        train_split = load_split(self.data, "train", net, self.residual_gamma, arch.inputs)
+        train_split = load_split(self.data, "train", net, self.residual_gamma, arch.inputs, cfg.operator)
         self.norm = Normalizer.fit(train_split)
         self.train_set = WindowSet(train_split, self.norm)
-        self.val_set = WindowSet(load_split(self.data, "valid", net, self.residual_gamma, arch.inputs), self.norm)
+        self.val_set = WindowSet(load_split(self.data, "valid", net, self.residual_gamma, arch.inputs,
+                                              cfg.operator), self.norm)
         if len(self.train_set) == 0 or len(self.val_set) == 0:
             raise DataError(f"{self.data}: train and validation splits both need samples")
         rng = np.random.default_rng(cfg.seed + 1)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bipedbc.data.dataset import DatasetError, open_dataset
+from bipedbc.data.dataset import DatasetError, open_dataset, trains
 from bipedbc.learning.config import WINDOW
 
 TARGETS = {"dcm": "xi_ref", "w": "W_ref"}
@@ -58,15 +58,18 @@ DCM_FEATURES = slice(6, 9)
 """dcm_x, dcm_z, dcm_y in FEATURE_NAMES: the robot's xi_R, in the order of xi_ref's axes."""
 
 
-def load_split(path: str | Path, split: str, net: str, residual_gamma=None, inputs: str = "robot") -> Split:
+def load_split(path: str | Path, split: str, net: str, residual_gamma=None, inputs: str = "robot",
+               operator: str = "all") -> Split:
     """Per-episode inputs and targets. ``inputs``: "robot" (the nine features) or "robot+felt" (plus
-    the felt wrench); with ``residual_gamma`` the target is xi_ref - gamma xi_R."""
+    the felt wrench); with ``residual_gamma`` the target is xi_ref - gamma xi_R. ``operator``: the episodes of
+    whose operator (human, synthetic, all; :func:`~bipedbc.data.dataset.trains`)."""
     key = TARGETS[net]
     with open_dataset(path) as f:
         if "mask" not in f or split not in f["mask"]:
             raise DatasetError(f"{path}: no '{split}' split")
         names = [n.decode() for n in f["mask"][split][()]]
         feats, targs = [], []
+        names = [n for n in names if trains(f["data"][n].attrs, operator)]
         for n in names:
             g = f["data"][n]
             x = g["robot_features"][()].astype(np.float32)

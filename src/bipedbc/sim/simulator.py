@@ -69,23 +69,10 @@ class Simulator:
         self.model = self.robot.model
         self.data = mujoco.MjData(self.model)
         self.robot.reset(self.data)
-        self.pushes = list(pushes)
         self.substeps = SIM.physics_substeps
         self.dt = SIM.control_period
-        self.n_ticks = int(round(duration / self.dt))
         self.tick = 0
-        # Precompute each push's force at every physics step (zero-order hold over one physics step).
-        n_phys = self.n_ticks * self.substeps + 1
-        t_phys = np.arange(n_phys) * self.model.opt.timestep
-        self._push_force = np.array([p.force(t_phys) for p in self.pushes]).reshape(len(self.pushes), n_phys)
-        self._push_points = [p.point for p in self.pushes]
-        # per tick: 0 = no force, 1 = one CoM push constant over the tick (one MuJoCo call), 2 = general
-        ticks = self._push_force[:, :-1].reshape(len(self.pushes), self.n_ticks, self.substeps)
-        active = (ticks != 0.0).any(axis=(0, 2)) if self.pushes else np.zeros(self.n_ticks, dtype=bool)
-        constant = (ticks == ticks[:, :, :1]).all(axis=(0, 2)) if self.pushes else np.ones(self.n_ticks, dtype=bool)
-        simple = len(self.pushes) == 1 and self.pushes[0].point is None
-        self._mode = np.where(~active, 0, np.where(constant & simple, 1, 2)).tolist()
-        self._tick_force = (ticks[:, :, 0].sum(axis=0) if self.pushes else np.zeros(self.n_ticks)).tolist()
+        self.set_pushes(pushes, duration)
         self._pushed_last = False
         act = ROBOT.actuator
         self._tau_peak = act.peak_torque
@@ -112,6 +99,24 @@ class Simulator:
         self.unstable: str | None = None
         """MuJoCo's warning once the physics diverged (the episode ends there: the state is no longer valid)."""
         self.unstable_time: float | None = None
+
+    def set_pushes(self, pushes: list[Push] | tuple[Push, ...], duration: float) -> None:
+        """The pushes and the length of the episode (s), from the next tick on: each push's force at every physics
+        step is tabled once (zero-order hold over one physics step). A live session (the operator console) moves a
+        push that has not started yet; the ticks already simulated are not touched."""
+        self.pushes = list(pushes)
+        self.n_ticks = int(round(duration / self.dt))
+        n_phys = self.n_ticks * self.substeps + 1
+        t_phys = np.arange(n_phys) * self.model.opt.timestep
+        self._push_force = np.array([p.force(t_phys) for p in self.pushes]).reshape(len(self.pushes), n_phys)
+        self._push_points = [p.point for p in self.pushes]
+        # per tick: 0 = no force, 1 = one CoM push constant over the tick (one MuJoCo call), 2 = general
+        ticks = self._push_force[:, :-1].reshape(len(self.pushes), self.n_ticks, self.substeps)
+        active = (ticks != 0.0).any(axis=(0, 2)) if self.pushes else np.zeros(self.n_ticks, dtype=bool)
+        constant = (ticks == ticks[:, :, :1]).all(axis=(0, 2)) if self.pushes else np.ones(self.n_ticks, dtype=bool)
+        simple = len(self.pushes) == 1 and self.pushes[0].point is None
+        self._mode = np.where(~active, 0, np.where(constant & simple, 1, 2)).tolist()
+        self._tick_force = (ticks[:, :, 0].sum(axis=0) if self.pushes else np.zeros(self.n_ticks)).tolist()
 
     def weaken_motor(self, joint: int, factor: float) -> None:
         """From now on motor ``joint`` delivers ``factor`` times its torque."""

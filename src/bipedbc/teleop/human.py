@@ -38,6 +38,32 @@ from bipedbc.core.params import GRAVITY, HUMAN, SIM, HumanParams
 from bipedbc.teleop.operator import BFIFeedback, OperatorOutput
 
 
+def body_step(p: HumanParams, x, vx, z, vz, th, om, cop, force_x, moment_y, dt: float, z_ref=None, th_ref=None):
+    """One control period of the operator's body on the force plate, for a centre of pressure ``cop`` within its
+    feet (m) and the BFI arms' force and moment on its trunk: the plate's reaction (F_x, F_z) and M_y at the CoM
+    (equation 2), then the body's motion. The legs hold the CoM at ``z_ref`` (default: its standing height) and
+    the hip strategy the trunk at ``th_ref`` (default upright). Returns (F_x, F_z, M_y, x, vx, z, vz, th, om);
+    scalars or arrays alike."""
+    m, g = p.mass, GRAVITY
+    h = p.com_height if z_ref is None else z_ref
+    fz = m * g - p.height_stiffness * (z - h) - p.height_damping * vz
+    fz = np.where(fz >= 0.0, fz, 0.0)
+    # hip strategy: a moment about the CoM, realised by tilting the GRF (equation 2)
+    m_hip = -p.trunk_stiffness * (th if th_ref is None else th - th_ref) - p.trunk_damping * om
+    fx = (fz * (x - cop) - m_hip) / z
+    lim = p.friction * fz
+    fx = np.minimum(np.maximum(fx, -lim), lim)
+    my = moment_at_com(fx, fz, cop, x, z)
+    # integrate (semi-implicit Euler; the body's time scales are >> 1.8 ms)
+    vx = vx + dt * (fx + force_x) / m
+    x = x + dt * vx
+    vz = vz + dt * (fz - m * g) / m
+    z = z + dt * vz
+    om = om + dt * (my + moment_y) / p.inertia
+    th = th + dt * om
+    return fx, fz, my, x, vx, z, vz, th, om
+
+
 class SyntheticHumans:
     """B synthetic operators in lockstep, one seeded generator each (the trial-to-trial spread and the noise):
     feedback force and moment (B,) in, W_H (B, 3), xi_H (B, 3) and the logged signals ((B,) each) out. Operator
@@ -141,22 +167,9 @@ class SyntheticHumans:
                + p.intrinsic_stiffness * (self.x - x_d) + p.intrinsic_damping * (self.vx - vx_d)
                + (0.0 + p.cop_noise * noise[:, 1]))
         cop = np.minimum(np.maximum(cop, -self.half), self.half)
-        fz = m * g - p.height_stiffness * (self.z - h) - p.height_damping * self.vz
-        fz = np.where(fz >= 0.0, fz, 0.0)
-        # hip strategy: a moment about the CoM, realised by tilting the GRF (equation 2)
-        m_hip = -p.trunk_stiffness * self.th - p.trunk_damping * self.om
-        fx = (fz * (self.x - cop) - m_hip) / self.z
-        lim = p.friction * fz
-        fx = np.minimum(np.maximum(fx, -lim), lim)
-        my = moment_at_com(fx, fz, cop, self.x, self.z)
-        # integrate (semi-implicit Euler; the body's time scales are >> 1.8 ms)
-        self.vx = self.vx + dt * (fx + force_x) / m
-        self.x = self.x + dt * self.vx
-        self.vz = self.vz + dt * (fz - m * g) / m
-        self.z = self.z + dt * self.vz
-        self.om = self.om + dt * (my + moment_y) / self.I
-        self.th = self.th + dt * self.om
-        self.cop, self.fx, self.fz, self.my = cop, fx, fz, my
+        (self.fx, self.fz, self.my, self.x, self.vx, self.z, self.vz, self.th, self.om) = body_step(
+            p, self.x, self.vx, self.z, self.vz, self.th, self.om, cop, force_x, moment_y, dt)
+        self.cop = cop
         return self.output(force_x, moment_y)
 
 
