@@ -13,10 +13,12 @@ from dataclasses import replace
 import numpy as np
 
 from bipedbc.core.features import FEATURE_NAMES
+from bipedbc.core.params import HUMAN
 from bipedbc.data.collect import LOG, demonstration
 from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, EpisodeRun
 from bipedbc.sim.pushes import Push
 from bipedbc.teleop.bfi import TeleopController
+from bipedbc.teleop.device import com_from_cop
 from bipedbc.viz.outline import Outline
 
 SETTLE = 2.0
@@ -29,11 +31,13 @@ _EST = tuple(f"est_{n}" for n in FEATURE_NAMES)
 
 
 class LiveEpisode:
-    """A teleoperated episode for an operator (a :class:`~bipedbc.teleop.device.DeviceOperator` or
-    :class:`~bipedbc.teleop.device.ForcePlateOperator`): ``tick()`` advances it, ``frame()`` tells what to draw,
-    ``finish(...)`` turns it into a demonstration."""
+    """A teleoperated episode for an operator (a :class:`~bipedbc.teleop.device.DeviceOperator`): ``tick()``
+    advances it, ``frame()`` tells what to draw, ``finish(...)`` turns it into a demonstration. With ``plate``, each
+    tick also records the board's reading (CoP m, load N), and the finished episode the person's CoM estimated
+    from it (:func:`~bipedbc.teleop.device.com_from_cop`)."""
 
-    def __init__(self, index: int, seed: int, pushes: list[Push], operator, sensing: str = "realistic"):
+    def __init__(self, index: int, seed: int, pushes: list[Push], operator, sensing: str = "realistic",
+                 plate: bool = False):
         self.index, self.seed = index, seed
         self.operator = operator
         self.ctl = TeleopController(operator)
@@ -44,6 +48,7 @@ class LiveEpisode:
         n = self.sim.n_ticks
         self.rows = {c: np.zeros(n) for c in (*LOG, *BODY)}
         self.qpos = np.zeros((n, self.sim.model.nq))
+        self.plate = np.zeros((n, 2)) if plate else None
         self.stopped = False
 
     @property
@@ -54,10 +59,12 @@ class LiveEpisode:
     def running(self) -> bool:
         return self.run.running and not self.stopped
 
-    def tick(self) -> None:
+    def tick(self, plate: tuple[float, float] | None = None) -> None:
         """One control period: sensors, the controller with the operator in the loop, physics, balance."""
         run, ctl, sim = self.run, self.ctl, self.sim
         k, t = run.k, sim.time
+        if self.plate is not None and plate is not None:
+            self.plate[k] = plate
         tau = run.control()
         rows = self.rows
         rows["t"][k] = t
@@ -141,5 +148,9 @@ class LiveEpisode:
         n = base["num_samples"]
         arrays["qpos"] = self.qpos[:n]
         arrays["operator_body"] = np.column_stack([self.rows[c][:n] for c in BODY])
+        if self.plate is not None and n:
+            cop = self.plate[:n, 0]
+            com = com_from_cop(cop, self.sim.dt, HUMAN.com_height)
+            arrays["plate"] = np.column_stack([cop, self.plate[:n, 1], com])
         return index, arrays, {**base, **attrs}
 

@@ -26,7 +26,7 @@ from bipedbc.data.collect import dataset_header, episode_seed
 from bipedbc.data.dataset import DatasetWriter
 from bipedbc.data.schedule import PUSH_SETS, episode_schedule
 from bipedbc.sim.pushes import Push, parse_push
-from bipedbc.teleop.device import DeviceCommand, DeviceOperator, ForcePlateOperator
+from bipedbc.teleop.device import DeviceCommand, DeviceOperator
 
 from .devices import BoardCalibration, CommandStream, EvdevParser, command_line, device_kind
 from .live import LiveEpisode
@@ -124,7 +124,7 @@ class ConsoleSession:
             else None
         self.board = self.kind == "board" or config.device.endswith(".evdev")
         self.calibration = BoardCalibration() if self.board else None
-        self.operator = None if self.board else DeviceOperator()
+        self.operator = DeviceOperator()
         pushes_key = self.push_set if isinstance(self.push_set, str) else list(config.pushes)
         header = dataset_header(config.seed, pushes_key, config.sensing)
         header["operator"] = "human (bipedbc console)"
@@ -135,6 +135,8 @@ class ConsoleSession:
         self.pacing = Pacing(scale=config.time_scale or 1.0, auto=config.time_scale is None)
         self.requests: queue.Queue = queue.Queue()
         self.command = DeviceCommand()
+        self.plate: tuple[float, float] | None = None
+        """The board's latest (CoP m, load N), once calibrated."""
         self.live: LiveEpisode | None = None
         self.frame: dict | None = None
         self.frame_seq = 0
@@ -169,18 +171,19 @@ class ConsoleSession:
         self._episode_refused += 1
 
     def board_sample(self, t: float, cells_kg) -> None:
-        """One plate sample from the board reader: calibration first, then the operator's reading."""
+        """One plate sample from the board reader: calibration first; then the measured CoP sets the operator
+        body's (clipped to its lean range), and the live episode records the plate."""
         cal = self.calibration
         if cal.phase != "ready":
             cal.add(t, cells_kg)
             if cal.phase == "ready":
-                self.operator = ForcePlateOperator(cal.mass)
                 self.notices.append(cal.status())
                 if self.kind == "file":  # a recorded board: its episode starts once it is calibrated
                     self.requests.put("start")
             return
         cop, load = cal.reading(cells_kg)
-        self.operator.set_reading(cop, load)
+        self.plate = (cop, load)
+        self.command = DeviceCommand(cop=min(1.0, max(-1.0, cop / self.operator.lean_max)))
 
     def close(self) -> None:
         """End the session: a live episode is written as aborted, the file closed."""
@@ -222,11 +225,10 @@ class ConsoleSession:
                 if notice:
                     self.notices.append(notice)
                 cmd = self.stream.at(k) if self.stream is not None else self.command
-                if cmd is not None and self.operator is not None and hasattr(self.operator, "set_command") and \
-                        cmd != self.operator.command:
+                if cmd is not None and cmd != self.operator.command:
                     self.operator.set_command(cmd)
                     self._device_log.append(command_line(k, cmd))
-                live.tick()
+                live.tick(self.plate)
                 if k % FRAME_TICKS == 0:
                     self._publish(live)
             if self.live is not None:
@@ -271,7 +273,7 @@ class ConsoleSession:
                 live.next_push()
 
     def _begin(self, index: int) -> None:
-        if self.operator is None:
+        if self.board and self.calibration.phase != "ready":
             self.notices.append("the board is not calibrated yet: " + self.calibration.status())
             return
         seed = episode_seed(self.cfg.seed, index)
@@ -279,12 +281,11 @@ class ConsoleSession:
         self.operator.reset()
         if self.stream is not None:
             self.stream.reset()
-        elif hasattr(self.operator, "set_command"):
-            self.operator.set_command(DeviceCommand())
-        self._device_log = [command_line(0, DeviceCommand())] if hasattr(self.operator, "set_command") else []
+        self.operator.set_command(DeviceCommand())
+        self._device_log = [command_line(0, DeviceCommand())]
         self._episode_refused = 0
         self.recorded_at = time.strftime("%Y-%m-%dT%H:%M:%S")
-        self.live = LiveEpisode(index, seed, pushes, self.operator, self.cfg.sensing)
+        self.live = LiveEpisode(index, seed, pushes, self.operator, self.cfg.sensing, plate=self.board)
         self.pacing.changes = []
         self.pacing.start(0)
         self._publish(self.live)
@@ -302,11 +303,10 @@ class ConsoleSession:
                  "time_scale_changes": [list(c) for c in self.pacing.changes],
                  "lateness_ms": self.pacing.stats(), "ticks_late": self.pacing.ticks_late(),
                  "outcome": outcome, "aborted": outcome == "aborted", "refused_messages": self._episode_refused,
-                 "device_stream": f"device/ep_{live.index:06d}.jsonl" if self._device_log else None}
+                 "device_stream": f"device/ep_{live.index:06d}.jsonl"}
         index, arrays, attrs = live.finish(attrs)
         self.writer.write_episode(index, arrays, attrs)
-        if self._device_log:
-            (self.out / "device" / f"ep_{index:06d}.jsonl").write_text("\n".join(self._device_log) + "\n")
+        (self.out / "device" / f"ep_{index:06d}.jsonl").write_text("\n".join(self._device_log) + "\n")
         self.last_index = index
         self.episodes = [e for e in self.episodes if e["index"] != index] + [self._entry(index, attrs)]
         self._publish(live)

@@ -52,9 +52,10 @@ UNITS = {
     "W_H": ["N", "N", "N*m"], "W_ref": ["N", "N", "N*m"], "W_D": ["N", "N", "N*m"], "F_ext": "N",
     "felt_wrench": ["N", "N*m"],
 }
-OPTIONAL_ARRAYS = {"qpos": None, "operator_body": 4}
+OPTIONAL_ARRAYS = {"qpos": None, "operator_body": 4, "plate": 3}
 """Arrays a console episode adds (:mod:`bipedbc.console`): the robot's configuration (T, nq) after each tick, for
-the episode viewer, and the operator body (T, 4): CoM x, CoM z (m), trunk angle (rad), CoP x (m)."""
+the episode viewer; the operator body (T, 4): CoM x, CoM z (m), trunk angle (rad), CoP x (m); for a board, the
+plate (T, 3): the person's CoP (m), vertical load (N) and CoM estimated from the CoP (m)."""
 ORIGINS = ("synthetic", "human")
 DEVICES = ("keyboard", "gamepad", "board", "file")
 HUMAN_ATTRS = ("operator_kind", "device", "operator_name", "recorded_at", "time_scale", "lateness_ms", "ticks_late",

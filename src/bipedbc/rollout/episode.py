@@ -61,6 +61,8 @@ class Episode:
             data = np.column_stack([self.log[c] for c in names])
             np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(names), comments="",
                        fmt="%.7g")
+            if self.qpos is not None:  # the configuration after each tick: the console's episode viewer draws it
+                np.save(out / "qpos.npy", self.qpos.astype(np.float32))
             if figure:
                 from bipedbc.viz.episode_plot import plot_episode  # matplotlib: 0.5 s to import, figures only
 

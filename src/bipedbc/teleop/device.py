@@ -12,10 +12,11 @@ gives W_H = [F_x, F_z, M_y] at its CoM and whose motion gives xi_H. Two kinds:
   there; the voluntary part, leaning into a push that builds up, is the person's. Without it the BFI's
   feedback force carries the body along (it comes to rest at x_ref + F h / (m g k), k the DCM gain). The
   BFI's force and moment act on this body.
-- :class:`ForcePlateOperator` (a force plate or a Wii Balance Board): the person *is* the body. The plate
-  measures the centre of pressure and the vertical load; the CoM is estimated from the CoP as posturography does
-  (:class:`CoMObserver`); F_x follows from the inverted pendulum. The BFI feedback cannot act on the person
-  without BFI arms: it is shown on the console.
+- a force plate or a Wii Balance Board *measures* where the person puts their centre of pressure, and that
+  sets the same body's (``cop`` = the measured CoP over the lean range). A plate that senses only vertical load
+  cannot give the horizontal force or the CoM live: the body's dynamics give them, as for the other devices, and
+  the person's own CoM is estimated after the episode from the CoP record (:func:`com_from_cop`). Without BFI
+  arms the feedback cannot push the person: the console shows it.
 """
 
 from __future__ import annotations
@@ -138,33 +139,18 @@ class DeviceOperator:
              "human_x_ref": x_ref, "bfi_force_x": force_x, "bfi_moment_y": moment_y})
 
 
-class CoMObserver:
-    """The lateral CoM of a standing person from the centre of pressure alone, causally, as posturography does.
-
-    The inverted pendulum ties the two, x'' = omega^2 (x - p) (omega^2 = g / h): the CoP drives a pendulum
-    model, and the observer pulls the model's CoM towards a slow average of the CoP (over a long window the CoM
-    and the CoP coincide, or the person would fall), with gains that put the error's poles at -2 omega twice.
-    This is the double-integration method (Zatsiorsky & King, J Biomech 31 (1998)) with the drift anchored
-    continuously instead of at the zero crossings, so it runs tick by tick."""
-
-    def __init__(self, com_height: float, dt: float = SIM.control_period, anchor_time: float = 1.0):
-        self.w2 = GRAVITY / com_height
-        w = math.sqrt(self.w2)
-        self.l1, self.l2 = 4.0 * w, 5.0 * self.w2
-        self.dt = dt
-        self.anchor_gain = dt / anchor_time
-        self.reset()
-
-    def reset(self, p: float = 0.0) -> None:
-        self.x, self.v, self.p_avg = p, 0.0, p
-
-    def update(self, p: float) -> tuple[float, float]:
-        """One sample of the CoP (m); returns the CoM estimate (m) and its velocity (m/s)."""
-        self.p_avg += self.anchor_gain * (p - self.p_avg)
-        err = self.p_avg - self.x
-        self.v += self.dt * (self.w2 * (self.x - p) + self.l2 * err)
-        self.x += self.dt * (self.v + self.l1 * err)
-        return self.x, self.v
+def com_from_cop(cop, dt: float, com_height: float) -> np.ndarray:
+    """The lateral CoM of a standing person from their centre of pressure, as posturography does (the
+    frequency-domain method of Caron, Faure & Breniere, J Biomech 30 (1997)): the inverted pendulum ties the two,
+    x'' = omega^2 (x - p), so X(f) = P(f) omega^2 / (omega^2 + (2 pi f)^2), a zero-phase low-pass. It needs the whole
+    record (it is not causal), so the console applies it to a finished board episode; live, the board's CoP sets
+    the operator body's (:class:`DeviceOperator`). The record is mirrored at both ends against edge effects."""
+    p = np.asarray(cop, dtype=float)
+    ext = np.concatenate([p[::-1], p, p[::-1]])
+    w2 = GRAVITY / com_height
+    f = np.fft.rfftfreq(len(ext), dt)
+    x = np.fft.irfft(np.fft.rfft(ext) * w2 / (w2 + (2 * np.pi * f) ** 2), len(ext))
+    return x[len(p):2 * len(p)]
 
 
 def board_reading(cells_kg, spacing: float = BOARD_SENSOR_SPACING) -> tuple[float, float]:
@@ -176,43 +162,3 @@ def board_reading(cells_kg, spacing: float = BOARD_SENSOR_SPACING) -> tuple[floa
     if total <= 0.0:
         return 0.0, 0.0
     return spacing / 2 * ((tr + br) - (tl + bl)) / total, total * GRAVITY
-
-
-class ForcePlateOperator:
-    """A person on a force plate (a Wii Balance Board): the plate's CoP and load in, W_H and xi_H out.
-
-    ``set_reading(cop, load)`` gives the latest plate sample (m, N) after calibration (:mod:`bipedbc.console`).
-    F_z is the measured load, F_x = F_z (x - p) / h (the inverted pendulum), M_y = 0 (a plate without shear
-    sensing cannot see a hip strategy)."""
-
-    name = "human"
-
-    def __init__(self, mass: float, params: HumanParams = HUMAN):
-        if not (math.isfinite(mass) and 20.0 <= mass <= 250.0):
-            raise ConfigError(f"the person's mass {mass} kg from the calibration is not plausible (20-250 kg)")
-        self.mass = mass
-        self.h = params.com_height
-        self.T = math.sqrt(self.h / GRAVITY)
-        self.observer = CoMObserver(self.h)
-        self.half = params.foot_distance / 2
-        self.capacity = mass * GRAVITY * self.half / self.h
-        self.cop, self.load = 0.0, mass * GRAVITY
-        self.reset_signals = self.reset().signals
-
-    def set_reading(self, cop: float, load: float) -> None:
-        self.cop, self.load = cop, load
-
-    def reset(self) -> OperatorOutput:
-        self.observer.reset(self.cop)
-        return self._out(0.0, 0.0)
-
-    def step(self, feedback: BFIFeedback) -> OperatorOutput:
-        self.observer.update(self.cop)
-        return self._out(feedback.force_x, feedback.moment_y)
-
-    def _out(self, force_x: float, moment_y: float) -> OperatorOutput:
-        x, v = self.observer.x, self.observer.v
-        fx = self.load * (x - self.cop) / self.h
-        return OperatorOutput(np.array([fx, self.load, 0.0]), np.array([x + self.T * v, self.h, 0.0]), v, 0.0,
-                              {"human_com_x": x, "human_com_z": self.h, "human_angle": 0.0, "human_cop_x": self.cop,
-                               "human_x_ref": 0.0, "bfi_force_x": force_x, "bfi_moment_y": moment_y})
