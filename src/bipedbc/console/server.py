@@ -48,7 +48,8 @@ class ConsoleServer:
         self.refused_total = 0
         self.app = web.Application(middlewares=[self._guard])
         self.app.add_routes([web.get("/", self._index), web.get("/ws", self._ws), web.get("/api/status", self._status),
-                             web.get("/api/recording", self._recording), web.static("/static", STATIC)])
+                             web.get("/api/recording", self._recording), web.get("/favicon.ico", self._no_icon),
+                             web.static("/static", STATIC)])
         self.runner: web.AppRunner | None = None
 
     @property
@@ -64,6 +65,9 @@ class ConsoleServer:
 
     async def _index(self, request: web.Request) -> web.Response:
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
+
+    async def _no_icon(self, request: web.Request) -> web.Response:
+        return web.Response(status=204)
 
     async def _status(self, request: web.Request) -> web.Response:
         return web.json_response(self._status_body())

@@ -3,7 +3,7 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const PUSH_M_PER_N = 0.006;      // push arrow: 6 mm per newton on the robot
+const PUSH_M_PER_N = 0.01;       // push arrow: 1 cm per newton on the robot
 const FEEDBACK_M = 0.6;          // feedback arrow: 0.6 m at the operator's full capacity
 const params = new URLSearchParams(location.search);
 const token = params.get("token");
@@ -39,9 +39,8 @@ function drawRobot(r, push, comX, angle) {
     $("leg-left").setAttribute("points", pts(r.legs[0]));
     $("leg-right").setAttribute("points", pts(r.legs[1]));
     $("robot-com").setAttribute("cx", r.com[0]); $("robot-com").setAttribute("cy", r.com[1]);
-    if (r.feet) {
-      setLine($("robot-support"), r.feet[0][0], 0, r.feet[1][0], 0);
-    }
+    const feet = r.feet || [r.legs[0][r.legs[0].length - 1], r.legs[1][r.legs[1].length - 1]];
+    setLine($("robot-support"), feet[0][0], 0, feet[1][0], 0);
     if (r.dcm_x !== undefined) $("robot-dcm").setAttribute("cx", r.dcm_x);
   } else if (comX !== undefined) {   // a recording without configurations: the trunk around its CoM
     const c = Math.cos(angle || 0), s = Math.sin(angle || 0), hx = 0.09, hz = 0.06, z0 = 0.43;
@@ -107,8 +106,10 @@ function onFrame(f) {
   rumble(f.feedback);
 }
 
+function ms(v) { return v < 1 ? `${(1000 * v).toFixed(1)} \u00b5s` : `${v.toFixed(2)} ms`; }
 function showLateness(l) {
-  $("lateness").textContent = `median ${l.median.toFixed(3)} ms, p99 ${l.p99.toFixed(3)} ms`;
+  $("lateness").textContent = `median ${ms(l.median)}, p99 ${ms(l.p99)}`;
+  $("lateness").dataset.medianMs = l.median; $("lateness").dataset.p99Ms = l.p99;
 }
 
 function onStatus(s) {
@@ -137,12 +138,13 @@ function connect() {
     const m = JSON.parse(ev.data);
     if (m.type === "hello") {
       role = m.role; mode = m.mode;
-      $("role").textContent = role === "operator" ? "operator" : "read-only view";
+      $("role").textContent = mode === "view" ? "viewer" : (role === "operator" ? "operator" : "read-only view");
       $("mode").textContent = mode === "view" ? "episode viewer" : "recording";
       if (m.status && m.status.device) { device = m.status.device; $("device").textContent = device; }
       document.querySelectorAll("#controls button").forEach((b) => { b.disabled = role !== "operator"; });
       if (m.status) onStatus(m.status);
       setHelp();
+      if (mode === "view" && recording === null) loadRecording();
       sent = ""; sendCommand();
     } else if (m.type === "frame") {
       onFrame(m);
@@ -238,6 +240,7 @@ async function loadRecording() {
   recording = await r.json();
   $("viewer").classList.remove("hidden");
   $("controls").classList.add("hidden");
+  if (!recording.frames.some((f) => f.operator)) $("operator-view").closest("section").classList.add("hidden");
   $("source").textContent = recording.source + " " + JSON.stringify(recording.info);
   $("slider").max = recording.frames.length - 1;
   drawPlots();
@@ -284,5 +287,4 @@ $("play").addEventListener("click", () => {
 });
 
 connect();
-loadRecording();
 requestAnimationFrame(pollPad);
