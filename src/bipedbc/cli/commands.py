@@ -453,6 +453,16 @@ def cmd_console(args) -> int:
         from bipedbc.console.viewer import load_recording
     except ImportError as e:
         raise ConfigError(f"the console needs aiohttp: pip install 'bipedbc[console]' ({e})") from None
+    if args.bench:
+        from bipedbc.console.bench import run_console_bench
+
+        r = {**provenance(), "command": "bipedbc " + " ".join(sys.argv[1:]),
+             **run_console_bench(tuple(args.pushes), args.seed, args.sensing)}
+        print(json.dumps(r, indent=2))
+        if args.bench_out is not None:
+            args.bench_out.parent.mkdir(parents=True, exist_ok=True)
+            args.bench_out.write_text(json.dumps(r, indent=2) + "\n")
+        return 0
     if args.view is not None:
         recording = load_recording(args.view, args.episode)
         run_console(None, args.host, args.port, not args.no_browser, recording=recording)

@@ -420,6 +420,10 @@ def _add_console(sub) -> None:
     p.add_argument("--view", type=Path, default=None,
                    help="play a recording instead: a simulate --out directory, a dataset, or a session directory")
     p.add_argument("--episode", type=int, default=None, help="with --view on a dataset: which episode (default last)")
+    p.add_argument("--bench", action="store_true",
+                   help="measure real-time pacing instead: one episode of --pushes with a scripted device and a "
+                        "WebSocket client taking every frame; prints JSON (tick work, lateness, ticks late, frames/s)")
+    p.add_argument("--bench-out", type=Path, default=None, help="with --bench: also write the JSON to this file")
 
 
 def _add_train(sub) -> None:

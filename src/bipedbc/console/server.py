@@ -32,7 +32,8 @@ from bipedbc.core.errors import ConfigError
 from .session import ConsoleSession
 
 STATIC = Path(__file__).parent / "static"
-FRAME_INTERVAL = 1 / 30
+FRAME_INTERVAL = 1 / 60
+"""How often the server looks for a new frame to send (s): more often than frames come, so none waits long."""
 STATUS_INTERVAL = 0.5
 LOCAL = ("127.0.0.1", "localhost", "::1")
 

@@ -31,8 +31,8 @@ from bipedbc.teleop.device import DeviceCommand, DeviceOperator
 from .devices import BoardCalibration, CommandStream, EvdevParser, command_line, device_kind
 from .live import LiveEpisode
 
-FRAME_TICKS = 16
-"""A frame for the page every 16 ticks (28.8 ms: 35 frames per second of simulated time)."""
+FRAME_TICKS = 15
+"""A frame for the page every 15 ticks (27 ms: 37 frames per second of simulated time)."""
 LAG_LIMIT = 0.25
 """Seconds behind wall-clock time after which the session slows simulated time (automatic time scale)..."""
 SLOWDOWN = 1.25
@@ -75,10 +75,13 @@ class Pacing:
     auto: bool = True
     lateness: list = field(default_factory=list)
     changes: list = field(default_factory=list)
+    compute: list = field(default_factory=list)
+    """Seconds each tick's work took (the controller, the operator, the physics, the recording)."""
 
     def start(self, tick: int) -> None:
         self._t0, self._k0 = time.perf_counter(), tick
         self.lateness = []
+        self.compute = []
 
     def wait(self, tick: int) -> str | None:
         """Wait for ``tick``'s due time; record its lateness; a notice if the time scale had to change."""
@@ -100,6 +103,12 @@ class Pacing:
 
     def stats(self) -> dict:
         a = np.asarray(self.lateness) * 1000.0
+        if not len(a):
+            return {"median": 0.0, "p99": 0.0, "max": 0.0}
+        return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+    def compute_stats(self) -> dict:
+        a = np.asarray(self.compute) * 1000.0
         if not len(a):
             return {"median": 0.0, "p99": 0.0, "max": 0.0}
         return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
@@ -228,9 +237,11 @@ class ConsoleSession:
                 if cmd is not None and cmd != self.operator.command:
                     self.operator.set_command(cmd)
                     self._device_log.append(command_line(k, cmd))
+                t0 = time.perf_counter()
                 live.tick(self.plate)
                 if k % FRAME_TICKS == 0:
                     self._publish(live)
+                self.pacing.compute.append(time.perf_counter() - t0)
             if self.live is not None:
                 self._end_live("aborted")
         except Exception as e:  # noqa: BLE001 -- the loop reports any failure to the page and the command, then stops
@@ -302,7 +313,8 @@ class ConsoleSession:
                  "recorded_at": self.recorded_at, "time_scale": float(scale),
                  "time_scale_changes": [list(c) for c in self.pacing.changes],
                  "lateness_ms": self.pacing.stats(), "ticks_late": self.pacing.ticks_late(),
-                 "outcome": outcome, "aborted": outcome == "aborted", "refused_messages": self._episode_refused,
+                 "tick_ms": self.pacing.compute_stats(), "outcome": outcome, "aborted": outcome == "aborted",
+                 "refused_messages": self._episode_refused,
                  "device_stream": f"device/ep_{live.index:06d}.jsonl"}
         index, arrays, attrs = live.finish(attrs)
         self.writer.write_episode(index, arrays, attrs)

@@ -46,13 +46,14 @@ def body_step(p: HumanParams, x, vx, z, vz, th, om, cop, force_x, moment_y, dt: 
     scalars or arrays alike."""
     m, g = p.mass, GRAVITY
     h = p.com_height if z_ref is None else z_ref
+    many = isinstance(z, np.ndarray)  # B operators in arrays, or one in floats (the console's, every 1.8 ms)
     fz = m * g - p.height_stiffness * (z - h) - p.height_damping * vz
-    fz = np.where(fz >= 0.0, fz, 0.0)
+    fz = np.where(fz >= 0.0, fz, 0.0) if many else (fz if fz >= 0.0 else 0.0)
     # hip strategy: a moment about the CoM, realised by tilting the GRF (equation 2)
     m_hip = -p.trunk_stiffness * (th if th_ref is None else th - th_ref) - p.trunk_damping * om
     fx = (fz * (x - cop) - m_hip) / z
     lim = p.friction * fz
-    fx = np.minimum(np.maximum(fx, -lim), lim)
+    fx = np.minimum(np.maximum(fx, -lim), lim) if many else min(max(fx, -lim), lim)
     my = moment_at_com(fx, fz, cop, x, z)
     # integrate (semi-implicit Euler; the body's time scales are >> 1.8 ms)
     vx = vx + dt * (fx + force_x) / m
