@@ -334,3 +334,88 @@ def test_dataset_validate_checks_the_origin_of_a_persons_episode(demos_seed1, tm
 def test_an_unknown_operator_for_training_is_refused():
     with pytest.raises(DataError, match="operator must be"):
         trains({}, "robots")
+
+
+def test_the_controls_stop_discard_rerecord_and_bring_the_next_push_forward(tmp_path):
+    import aiohttp
+
+    server = Server(tmp_path / "c", "--pushes", "square:amp=6,width=0.1,start=20")
+    ws_url = server.url.replace("http://", "ws://") + "ws"
+
+    async def control(ws, action):
+        await ws.send_str(json.dumps({"type": "control", "action": action}))
+
+    async def session():
+        async with aiohttp.ClientSession() as http:
+            op = await http.ws_connect(ws_url)
+            await _next(op, "hello")
+            await control(op, "start")
+            assert (await _next(op, "frame"))["push"]["next_in_s"] > 15
+            await control(op, "next_push")  # the push at 20 s comes 1.5 s from now
+            for _ in range(50):
+                f = await _next(op, "frame")
+                if f["push"]["next_in_s"] is not None and f["push"]["next_in_s"] < 1.6:
+                    break
+            assert f["push"]["next_in_s"] < 1.6 and f["duration"] < 6.0
+            await asyncio.sleep(2.0)  # the push acts
+            await control(op, "stop")
+            await asyncio.sleep(0.8)
+            first = server.status()["episodes"]
+            await control(op, "discard")
+            await asyncio.sleep(0.5)
+            after_discard = server.status()["episodes"]
+            await control(op, "rerecord")  # the discarded episode's seed and pushes again
+            await asyncio.sleep(0.8)
+            await control(op, "stop")
+            await asyncio.sleep(0.8)
+            await op.close()
+            return first, after_discard
+
+    first, after_discard = asyncio.run(session())
+    assert [e["outcome"] for e in first] == ["stopped"] and after_discard == []
+    server.interrupt()
+    with h5py.File(tmp_path / "c" / "demonstrations.h5") as f:
+        assert list(f["data"]) == ["ep_000000"]  # the re-recorded one
+        g = f["data/ep_000000"]
+        assert g.attrs["outcome"] == "stopped" and g["F_ext"][()].max() == 0.0  # stopped before its push
+    assert validate(tmp_path / "c" / "demonstrations.h5") == []
+
+
+def test_a_loop_that_falls_behind_says_so_and_slows_simulated_time_by_a_recorded_factor():
+    import time
+
+    from bipedbc.console.session import LAG_LIMIT, SLOWDOWN, Pacing
+
+    pacing = Pacing()
+    pacing.start(0)
+    assert pacing.wait(0) is None
+    time.sleep(LAG_LIMIT + 0.05)  # a stall: the machine could not keep up
+    notice = pacing.wait(1)
+    assert notice is not None and "slower" in notice and pacing.scale == pytest.approx(SLOWDOWN)
+    assert pacing.changes == [(0.0018, SLOWDOWN)]
+    t0 = time.perf_counter()
+    for k in range(2, 40):
+        pacing.wait(k)
+    # from the change on, a tick takes its period times the new scale of wall-clock time (never less; more only if
+    # the machine is busy): 38 ticks at scale 1 would take 68 ms
+    assert 38 * 0.0018 * SLOWDOWN - 0.002 <= time.perf_counter() - t0 < 1.0
+    fixed = Pacing(scale=2.0, auto=False)
+    fixed.start(0)
+    time.sleep(LAG_LIMIT + 0.05)
+    assert fixed.wait(1) is None and fixed.scale == 2.0  # a fixed --time-scale stays
+
+
+def test_the_viewer_reads_a_console_recording_and_a_collected_episode(demos_seed1, tmp_path):
+    from bipedbc.console.viewer import load_recording
+
+    stream = tmp_path / "s.jsonl"
+    stream.write_text('{"tick": 0, "cop": 0.5}\n')
+    assert _console(tmp_path / "v", str(stream)).returncode == 0
+    rec = load_recording(tmp_path / "v")  # a session directory: its last episode
+    assert rec["frames"][0]["robot"]["legs"] and "operator" in rec["frames"][-1]
+    assert rec["frames"][-1]["t"] == pytest.approx(2.7, abs=0.05)
+    assert max(f["push"] for f in rec["frames"]) == pytest.approx(6.0)
+    collected = load_recording(demos_seed1, episode=2)
+    assert "robot" not in collected["frames"][0] and "com_x" in collected["frames"][0]
+    with pytest.raises(DataError, match="no episode 9"):
+        load_recording(demos_seed1, episode=9)
