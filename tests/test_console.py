@@ -166,6 +166,14 @@ def test_a_replayed_device_stream_reproduces_its_episode_exactly_and_the_file_va
             np.testing.assert_array_equal(ga[key][()], gb[key][()], err_msg=key)
     d = info(data)
     assert d["origins"] == {"synthetic": 0, "human": 1} and d["aborted"] == 0
+    # a session resumes into its file: the next episode is the next index (its own seed), the first untouched
+    assert _console(tmp_path / "a", str(stream), "--operator-name", "tester").returncode == 0
+    with h5py.File(data) as a:
+        assert sorted(a["data"]) == ["ep_000000", "ep_000001"] and a["data/ep_000001"].attrs["seed"] == 1
+        with h5py.File(tmp_path / "b" / "demonstrations.h5") as b:
+            np.testing.assert_array_equal(a["data/ep_000000/W_D"][()], b["data/ep_000000/W_D"][()])
+    r = _console(tmp_path / "a", str(stream), "--seed", "5")
+    assert r.returncode == 1 and "resumed with a different seed" in r.stderr and r.stderr.count("\n") == 1
 
 
 def test_a_recorded_board_drives_an_episode_after_calibration(tmp_path):
