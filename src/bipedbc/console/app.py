@@ -35,9 +35,14 @@ def run_console(config: ConsoleConfig | None, host: str = "127.0.0.1", port: int
             if reader is not None:
                 reader.start()
         until_done = session is not None and session.kind == "file" and not browser
+        told = 0
         try:
             while not ((until_done or session is not None and session.error) and session.done.is_set()):
                 await asyncio.sleep(0.1)
+                if session is not None and len(session.notices) > told:  # what the page says, in the terminal too
+                    for notice in session.notices[told:]:
+                        print(f"bipedbc console: {notice}", file=sys.stderr, flush=True)
+                    told = len(session.notices)
         finally:
             await server.stop()
 

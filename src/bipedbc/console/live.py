@@ -115,6 +115,8 @@ class LiveEpisode:
         feet = sim.foot_positions()
         robot["feet"] = np.round(feet[:, [0, 2]], 4).tolist()
         robot["dcm_x"] = round(float(sim.true_features()[6]), 4)
+        nl, nr = sim.normal_forces()  # the centre of pressure between the point feet, weighted by their loads
+        robot["cop_x"] = round(float((nl * feet[0, 0] + nr * feet[1, 0]) / (nl + nr)), 4) if nl + nr > 1e-6 else None
         coming = [p for p in self.pushes if p.start > now]
         acting = [p for p in self.pushes if p.start <= now < p.end]
         point = acting[0].point if acting else None

@@ -42,6 +42,7 @@ function drawRobot(r, push, comX, angle) {
     const feet = r.feet || [r.legs[0][r.legs[0].length - 1], r.legs[1][r.legs[1].length - 1]];
     setLine($("robot-support"), feet[0][0], 0, feet[1][0], 0);
     if (r.dcm_x !== undefined) $("robot-dcm").setAttribute("cx", r.dcm_x);
+    if (r.cop_x !== undefined && r.cop_x !== null) $("robot-cop").setAttribute("cx", r.cop_x);
   } else if (comX !== undefined) {   // a recording without configurations: the trunk around its CoM
     const c = Math.cos(angle || 0), s = Math.sin(angle || 0), hx = 0.09, hz = 0.06, z0 = 0.43;
     const corner = (x, z) => [comX + c * x + s * z, z0 - s * x + c * z];
