@@ -284,6 +284,12 @@ def test_off_the_loopback_name_the_console_needs_the_token_of_its_printed_url(tm
     assert e.value.code == 403
     with urllib.request.urlopen(server.url, timeout=10) as r:
         assert r.status == 200 and b"bipedbc console" in r.read()
+    script = bare + "static/console.js"
+    with pytest.raises(urllib.error.HTTPError):
+        urllib.request.urlopen(script, timeout=10)
+    browser = urllib.request.build_opener(urllib.request.HTTPCookieProcessor())  # keeps the page's cookie
+    browser.open(server.url, timeout=10).read()
+    assert b"WebSocket" in browser.open(script, timeout=10).read()  # the page's own files load with the cookie
     assert server.status()["mode"] == "record"
     assert server.interrupt().returncode == 130
 

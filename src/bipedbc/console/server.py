@@ -36,6 +36,7 @@ FRAME_INTERVAL = 1 / 60
 """How often the server looks for a new frame to send (s): more often than frames come, so none waits long."""
 STATUS_INTERVAL = 0.5
 LOCAL = ("127.0.0.1", "localhost", "::1")
+COOKIE = "bipedbc_console_token"
 
 
 class ConsoleServer:
@@ -60,9 +61,17 @@ class ConsoleServer:
 
     @web.middleware
     async def _guard(self, request: web.Request, handler):
-        if self.token is not None and not secrets.compare_digest(request.query.get("token", ""), self.token):
+        """Off the loopback name every request needs the token: in the URL (the printed one), or in the cookie the
+        page gets with it (its scripts and styles load without the query)."""
+        if self.token is None:
+            return await handler(request)
+        given = request.query.get("token") or request.cookies.get(COOKIE, "")
+        if not secrets.compare_digest(given, self.token):
             return web.Response(status=403, text="this console needs the token of its printed URL\n")
-        return await handler(request)
+        response = await handler(request)
+        if request.query.get("token") and not isinstance(response, web.WebSocketResponse):
+            response.set_cookie(COOKIE, self.token, httponly=True, samesite="Strict")
+        return response
 
     async def _index(self, request: web.Request) -> web.Response:
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
