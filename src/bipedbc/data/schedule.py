@@ -9,8 +9,9 @@ difficulty, so that a loss costs only the hardest push.
 
 - ``paper``: the paper's protocol in the simulator, square waves of a fixed 180 ms width at the CoM.
 - ``mixed`` (default): square pulses 50-600 ms, series of 2-4 pulses, ramp-and-hold forces (rise
-  0.3-2.5 s, hold 0.5-2 s) at the CoM, and irregular hand-like pushes at random trunk points, so that
-  the demonstrations cover what the evaluation asks.
+  0.3-2.5 s, hold 0.5-2 s), half of them at the CoM and half at a random point of the trunk, and irregular
+  hand-like pushes at random trunk points, so that the demonstrations cover what the evaluation asks. Each push's
+  point is in its spec (``point=X:Z``), stored with the episode.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.params import ROBOT
-from bipedbc.sim.limit import reference_limit
+from bipedbc.sim.limit import PendulumModel, reference_limit
 from bipedbc.sim.pushes import Push, irregular_push
 
 PUSH_SETS = ("paper", "mixed")
@@ -38,34 +39,54 @@ pulses, since that is where the pulse thresholds are measured: with (0.1, 0.7) f
 first version) the cloned controller never saw a recovery from beyond 0.7 of the limit and lost 1-4 N
 to FRC on pulse series (`bipedbc reproduce`; CHANGELOG.md, 0.1.0 development record)."""
 
+POINT_SHARE = 0.5
+"""Of the ``mixed`` set's pulses, series and ramps, the share applied at a point of the trunk rather than at the
+whole-body CoM. A task puts its forces at the hands, above the CoM, where they carry a moment as well (a push dz
+above the CoM acts as (1 + dz/h) times its force, :mod:`bipedbc.sim.limit`); demonstrations drawn at the CoM
+alone never showed the nets such a moment, and the cloned controller fell where its teacher stood
+(docs/bc.md)."""
+
 _LIMITS: dict[tuple, float] = {}
+_PENDULUM = PendulumModel()
 
 
 def _limit(p: Push) -> float:
-    key = (p.kind, p.width, p.count, p.interval, p.hold, p.lobes, p.point)  # the point: a push above the CoM has less
+    """The reference limit of ``p``'s shape at its point: the shape's limit at the CoM over the point's moment-arm
+    factor (the reference model's own rule, so a limit is computed once per shape, not once per drawn point)."""
+    key = (p.kind, p.width, p.count, p.interval, p.hold, p.lobes)
     if key not in _LIMITS:
-        _LIMITS[key] = reference_limit(p.scaled(1.0))["reference_limit_N"]
-    return _LIMITS[key]
+        _LIMITS[key] = reference_limit(replace(p.scaled(1.0), point=None))["reference_limit_N"]
+    return _LIMITS[key] / _PENDULUM.arm_factor(p.point)
+
+
+def _trunk_point(rng: np.random.Generator) -> tuple[float, float]:
+    """A point on the trunk (trunk frame X:Z, m), uniform over its frontal face, to the millimetre."""
+    hx, _, hz = ROBOT.trunk_half_size
+    return round(float(rng.uniform(-hx, hx)), 3), round(float(rng.uniform(-hz, hz)), 3)
 
 
 def _shape(rng: np.random.Generator, kind_set: str) -> tuple[str, Push]:
-    """A push kind and its unit-amplitude shape, starting at 0 (the schedule sets the start)."""
+    """A push kind and its unit-amplitude shape, starting at 0 (the schedule sets the start); in ``mixed``, a pulse,
+    series or ramp lands at a trunk point with probability POINT_SHARE (irregular pushes always do)."""
     start = 0.0
     if kind_set == "paper":
         return "square", Push("square", 1.0, start=start, width=0.18)
     kind = rng.choice(["square", "series", "ramp", "irregular"], p=[0.35, 0.15, 0.3, 0.2])
+    if kind == "irregular":
+        point = _trunk_point(rng)
+        return kind, irregular_push(1.0, round(float(rng.uniform(0.1, 0.5)), 3), start,
+                                    int(rng.integers(0, 2**31 - 1)), point=point)
     if kind == "square":
-        return kind, Push("square", 1.0, start=start, width=round(float(rng.uniform(0.05, 0.6)), 3))
-    if kind == "series":
-        return kind, Push("square", 1.0, start=start, width=round(float(rng.uniform(0.05, 0.2)), 3),
-                          count=int(rng.integers(2, 5)), interval=0.4)
-    if kind == "ramp":
-        return kind, Push("ramp", 1.0, start=start, width=round(float(rng.uniform(0.3, 2.5)), 2),
-                          hold=round(float(rng.uniform(0.5, 2.0)), 2))
-    hx, _, hz = ROBOT.trunk_half_size
-    point = (round(float(rng.uniform(-hx, hx)), 3), round(float(rng.uniform(-hz, hz)), 3))
-    return kind, irregular_push(1.0, round(float(rng.uniform(0.1, 0.5)), 3), start, int(rng.integers(0, 2**31 - 1)),
-                                point=point)
+        push = Push("square", 1.0, start=start, width=round(float(rng.uniform(0.05, 0.6)), 3))
+    elif kind == "series":
+        push = Push("square", 1.0, start=start, width=round(float(rng.uniform(0.05, 0.2)), 3),
+                    count=int(rng.integers(2, 5)), interval=0.4)
+    else:
+        push = Push("ramp", 1.0, start=start, width=round(float(rng.uniform(0.3, 2.5)), 2),
+                    hold=round(float(rng.uniform(0.5, 2.0)), 2))
+    if rng.random() < POINT_SHARE:
+        push = replace(push, point=_trunk_point(rng))
+    return kind, push
 
 
 def episode_schedule(seed: int, kind_set: str = "mixed",
