@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce demo test test-fast test-studies test-without-torch lint bench mutation clean
+.PHONY: reproduce demo test test-fast test-studies test-cluster test-without-torch lint bench mutation clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,16 +22,20 @@ demo: .venv
 test: .venv
 	$(VENV)/bin/ruff check src tests examples experiments tools
 	$(VENV)/bin/lint-imports
-	$(VENV)/bin/python -m pytest -q -n 2 --dist loadgroup -m "not study"
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadgroup -m "not study and not cluster"
 
 # whole multi-seed studies at the tiny size (two training seeds end to end, then a resumed rerun): ~6 min
 test-studies: .venv
 	$(VENV)/bin/python -m pytest -q -m study
 
+# a real Ray cluster (a head and a worker node on 127.0.0.1) and a real PostgreSQL server: ~4 min
+test-cluster: .venv
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadgroup -m cluster
+
 test-fast: .venv
 	$(VENV)/bin/ruff check src tests examples experiments tools
 	$(VENV)/bin/lint-imports
-	$(VENV)/bin/python -m pytest -q -n 2 -m "not slow"
+	$(VENV)/bin/python -m pytest -q -n 2 -m "not slow and not cluster"
 
 # the core install alone (no bipedbc[train]: no PyTorch, no onnx) simulates and evaluates the shipped model
 NOTORCH := .venv-notorch

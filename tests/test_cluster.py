@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 # one worker holds the Ray cluster (module fixture) under pytest-xdist: make test runs -n 2 --dist loadgroup
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray")]
+pytestmark = [pytest.mark.slow, pytest.mark.cluster, pytest.mark.xdist_group("ray")]
 
 BIN = Path(sys.executable).parent
 RAY = BIN / "ray"

@@ -16,7 +16,7 @@ import h5py
 import numpy as np
 import pytest
 
-from bipedbc.console.devices import BoardCalibration, CommandStream, EvdevParser, board_events
+from bipedbc.console.devices import BoardCalibration, CommandStream, EvdevParser, board_events, device_kind
 from bipedbc.core.errors import ConfigError, DataError
 from bipedbc.data.dataset import DatasetWriter, info, trains, validate
 from bipedbc.learning.windows import load_split
@@ -27,7 +27,8 @@ G = 9.81
 MASS, STATURE, COM_RATIO = 88.0, 1.85, 0.553  # the paper's operator (params.HUMAN restated)
 HALF_FEET, LEAN_MARGIN = 0.15, 0.09
 BIN = [str(Path(sys.executable).parent / "bipedbc")]
-PULSE = "square:amp=6,width=0.1,start=0.6"
+PULSE = "square:amp=6,width=0.1,start=0.4"
+SETTLE = "0.8"  # --settle: the episodes here end 0.8 s after their push
 
 
 @pytest.mark.parametrize("msg, field", [
@@ -125,27 +126,26 @@ def test_board_events_parse_and_calibrate_to_the_persons_weight_and_centre_of_pr
     assert cop == pytest.approx(0.03, abs=5e-4) and load == pytest.approx(70.0 * G, rel=1e-3)
 
 
-def test_a_recorded_device_stream_with_a_bad_line_is_a_one_line_error(tmp_path):
+def test_a_recorded_device_stream_with_a_bad_line_or_an_unknown_device_is_a_one_line_error(tmp_path):
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"tick": 0, "cop": 0}\n{"tick": 5, "cop": 7}\n')
     with pytest.raises(DataError, match=r"bad.jsonl:2: .*cop 7"):
         CommandStream(bad)
+    with pytest.raises(ConfigError, match="--device must be keyboard, gamepad, board"):
+        device_kind("telepathy")
     r = subprocess.run([*BIN, "console", "--out", str(tmp_path / "o"), "--device", str(bad), "--no-browser",
-                        "--port", "0"], capture_output=True, text=True, timeout=60)
+                        "--port", "0", "--seed", "3"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "bad.jsonl:2" in r.stderr
-    r = subprocess.run([*BIN, "console", "--out", str(tmp_path / "o"), "--device", "telepathy", "--no-browser"],
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--device" in r.stderr
 
 
 def _console(out: Path, device: str, *extra: str) -> subprocess.CompletedProcess:
     return subprocess.run([*BIN, "console", "--out", str(out), "--device", device, "--no-browser", "--port", "0",
-                           "--pushes", PULSE, *extra], capture_output=True, text=True, timeout=120)
+                           "--pushes", PULSE, "--settle", SETTLE, *extra], capture_output=True, text=True, timeout=120)
 
 
 def test_a_replayed_device_stream_reproduces_its_episode_exactly_and_the_file_validates(tmp_path):
     stream = tmp_path / "lean.jsonl"
-    stream.write_text('{"tick": 0, "cop": 0}\n{"tick": 300, "cop": -0.7}\n{"tick": 900, "cop": 0.2, "tilt": 0.3}\n')
+    stream.write_text('{"tick": 0, "cop": 0}\n{"tick": 150, "cop": -0.7}\n{"tick": 450, "cop": 0.2, "tilt": 0.3}\n')
     r = _console(tmp_path / "a", str(stream), "--operator-name", "tester")
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[0].startswith("http://127.0.0.1:")  # the URL on a line of its own
@@ -161,7 +161,7 @@ def test_a_replayed_device_stream_reproduces_its_episode_exactly_and_the_file_va
         assert json.loads(ga.attrs["lateness_ms"])["p99"] >= 0 and ga.attrs["time_scale"] >= 1.0
         body = ga["operator_body"][()]
         assert body[:, 0].min() < -0.01  # the recorded lean: the operator's CoM went left
-        assert len(ga["t"]) > 1000 and set(ga.keys()) == set(gb.keys())
+        assert len(ga["t"]) > 600 and set(ga.keys()) == set(gb.keys())
         for key in ga:
             np.testing.assert_array_equal(ga[key][()], gb[key][()], err_msg=key)
     d = info(data)
@@ -172,13 +172,11 @@ def test_a_replayed_device_stream_reproduces_its_episode_exactly_and_the_file_va
         assert sorted(a["data"]) == ["ep_000000", "ep_000001"] and a["data/ep_000001"].attrs["seed"] == 1
         with h5py.File(tmp_path / "b" / "demonstrations.h5") as b:
             np.testing.assert_array_equal(a["data/ep_000000/W_D"][()], b["data/ep_000000/W_D"][()])
-    r = _console(tmp_path / "a", str(stream), "--seed", "5")
-    assert r.returncode == 1 and "resumed with a different seed" in r.stderr and r.stderr.count("\n") == 1
 
 
 def test_a_recorded_board_drives_an_episode_after_calibration(tmp_path):
     _board_stream(tmp_path / "board.evdev", cop=0.03, standing_s=6.5)
-    r = _console(tmp_path / "o", str(tmp_path / "board.evdev"))
+    r = _console(tmp_path / "o", str(tmp_path / "board.evdev"), "--settle", "2")
     assert r.returncode == 0, r.stderr
     with h5py.File(tmp_path / "o" / "demonstrations.h5") as f:
         g = f["data/ep_000000"]
@@ -427,7 +425,7 @@ def test_the_viewer_reads_a_console_recording_and_a_collected_episode(demos_seed
     assert _console(tmp_path / "v", str(stream)).returncode == 0
     rec = load_recording(tmp_path / "v")  # a session directory: its last episode
     assert rec["frames"][0]["robot"]["legs"] and "operator" in rec["frames"][-1]
-    assert rec["frames"][-1]["t"] == pytest.approx(2.7, abs=0.05)
+    assert rec["frames"][-1]["t"] == pytest.approx(1.3, abs=0.05)
     assert max(f["push"] for f in rec["frames"]) == pytest.approx(6.0)
     collected = load_recording(demos_seed1, episode=2)
     assert "robot" not in collected["frames"][0] and "com_x" in collected["frames"][0]

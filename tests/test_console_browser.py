@@ -60,7 +60,7 @@ def _shown(page, element: str, timeout: float = 15000) -> None:
 def test_a_person_at_the_keyboard_leans_into_a_push_and_the_episode_is_recorded(browser, tmp_path):
     out = tmp_path / "session"
     console = Console("--out", str(out), "--operator-name", "playwright",
-                      "--pushes", "ramp:peak=9,rise=0.6,hold=0.8,start=1.5")
+                      "--pushes", "ramp:peak=9,rise=0.6,hold=0.8,start=1.5", "--settle", "0.8")
     try:
         page = browser.new_page(viewport={"width": 1280, "height": 820})
         page.goto(console.url)

@@ -29,6 +29,7 @@ def _tune(dataset, out, trials, storage=None):
 
 
 @pytest.mark.slow
+@pytest.mark.cluster
 def test_two_workers_share_one_study_on_postgresql_and_a_rerun_resumes(dataset, tmp_path, postgres_url):
     """The search across machines: two ``bipedbc tune`` processes on one study in a real PostgreSQL server."""
     storage = postgres_url

@@ -470,7 +470,8 @@ def cmd_console(args) -> int:
     if args.out is None:
         raise ConfigError("console: --out DIR is required (or --view a recording)")
     cfg = ConsoleConfig(out=args.out, device=args.device, pushes=tuple(args.pushes), operator_name=args.operator_name,
-                        seed=args.seed, sensing=args.sensing, time_scale=args.time_scale, board=args.board)
+                        seed=args.seed, sensing=args.sensing, time_scale=args.time_scale, board=args.board,
+                        settle=args.settle)
     status = run_console(cfg, args.host, args.port, not args.no_browser)
     late = status["lateness_ms"]
     print(f"bipedbc console: {len(status['episodes'])} episodes in {status['dataset']}; last episode's lateness "

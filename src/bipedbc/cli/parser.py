@@ -417,6 +417,8 @@ def _add_console(sub) -> None:
                    help="run simulated time this many times slower than real time (1-8). Default: 1, raised "
                         "(and recorded) if the machine cannot keep up")
     p.add_argument("--board", default=None, help="the board's /dev/input/eventN (default: found by its name)")
+    p.add_argument("--settle", type=float, default=2.0,
+                   help="seconds each episode goes on after its last push (the recovery). Default: 2")
     p.add_argument("--view", type=Path, default=None,
                    help="play a recording instead: a simulate --out directory, a dataset, or a session directory")
     p.add_argument("--episode", type=int, default=None, help="with --view on a dataset: which episode (default last)")

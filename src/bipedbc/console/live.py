@@ -22,7 +22,7 @@ from bipedbc.teleop.device import com_from_cop
 from bipedbc.viz.outline import Outline
 
 SETTLE = 2.0
-"""Seconds of standing after the last push before the episode ends by itself."""
+"""Seconds of standing after the last push before the episode ends by itself (``--settle``)."""
 COUNTDOWN = 1.5
 """``next push`` starts the coming push this many seconds from now (the operator sees the countdown)."""
 BODY = ("human_com_x", "human_com_z", "human_angle", "human_cop_x")
@@ -37,11 +37,12 @@ class LiveEpisode:
     from it (:func:`~bipedbc.teleop.device.com_from_cop`)."""
 
     def __init__(self, index: int, seed: int, pushes: list[Push], operator, sensing: str = "realistic",
-                 plate: bool = False):
+                 plate: bool = False, settle: float = SETTLE):
         self.index, self.seed = index, seed
         self.operator = operator
         self.ctl = TeleopController(operator)
-        duration = (max(p.end for p in pushes) if pushes else 0.0) + SETTLE
+        self.settle = settle
+        duration = (max(p.end for p in pushes) if pushes else 0.0) + settle
         self.run = EpisodeRun(self.ctl, pushes, duration, seed, sensing, STOP_AFTER_LOSS, STOP_ON)
         self.sim = self.run.sim
         self.outline = Outline(self.sim.model)
@@ -95,7 +96,7 @@ class LiveEpisode:
         pushes = [replace(p, start=round(p.start - shift, 6)) if i in coming else p for i, p in enumerate(self.pushes)]
         self.run.pushes = pushes
         old_n = self.run.n
-        self.sim.set_pushes(pushes, max(p.end for p in pushes) + SETTLE)
+        self.sim.set_pushes(pushes, max(p.end for p in pushes) + self.settle)
         self.run.n = self.sim.n_ticks
         if self.run.stop_tick >= old_n:  # no loss yet: the episode now ends with its new schedule
             self.run.stop_tick = self.run.n

@@ -29,7 +29,7 @@ from bipedbc.sim.pushes import Push, parse_push
 from bipedbc.teleop.device import DeviceCommand, DeviceOperator
 
 from .devices import BoardCalibration, CommandStream, EvdevParser, command_line, device_kind
-from .live import LiveEpisode
+from .live import SETTLE, LiveEpisode
 
 FRAME_TICKS = 15
 """A frame for the page every 15 ticks (27 ms: 37 frames per second of simulated time)."""
@@ -57,6 +57,8 @@ class ConsoleConfig:
     behind."""
     board: str | None = None
     """The board's ``/dev/input/eventN`` (default: found by name)."""
+    settle: float = SETTLE
+    """Seconds the episode goes on after its last push (the recovery it records)."""
 
     def push_set(self) -> str | list[Push]:
         if len(self.pushes) == 1 and self.pushes[0] in PUSH_SETS:
@@ -125,6 +127,8 @@ class ConsoleSession:
         self.kind = device_kind(config.device)
         if config.time_scale is not None and not (1.0 <= config.time_scale <= MAX_TIME_SCALE):
             raise ConfigError(f"--time-scale must be within [1, {MAX_TIME_SCALE:g}], not {config.time_scale}")
+        if not (0.0 <= config.settle <= 60.0):
+            raise ConfigError(f"--settle must be within [0, 60] s, not {config.settle}")
         if not config.operator_name.strip():
             raise ConfigError("--operator-name must not be empty")
         self.push_set = config.push_set()
@@ -185,14 +189,14 @@ class ConsoleSession:
         cal = self.calibration
         if cal.phase != "ready":
             cal.add(t, cells_kg)
-            if cal.phase == "ready":
-                self.notices.append(cal.status())
-                if self.kind == "file":  # a recorded board: its episode starts once it is calibrated
-                    self.requests.put("start")
-            return
+            if cal.phase != "ready":
+                return
+            self.notices.append(cal.status())
         cop, load = cal.reading(cells_kg)
         self.plate = (cop, load)
         self.command = DeviceCommand(cop=min(1.0, max(-1.0, cop / self.operator.lean_max)))
+        if self.kind == "file" and self.live is None and not self.episodes and self.requests.empty():
+            self.requests.put("start")  # a recorded board: its episode starts once it is calibrated and read
 
     def close(self) -> None:
         """End the session: a live episode is written as aborted, the file closed."""
@@ -296,7 +300,8 @@ class ConsoleSession:
         self._device_log = [command_line(0, DeviceCommand())]
         self._episode_refused = 0
         self.recorded_at = time.strftime("%Y-%m-%dT%H:%M:%S")
-        self.live = LiveEpisode(index, seed, pushes, self.operator, self.cfg.sensing, plate=self.board)
+        self.live = LiveEpisode(index, seed, pushes, self.operator, self.cfg.sensing, plate=self.board,
+                                settle=self.cfg.settle)
         self.pacing.changes = []
         self.pacing.start(0)
         self._publish(self.live)
