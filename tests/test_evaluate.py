@@ -304,3 +304,24 @@ def test_the_batched_engine_logs_the_true_com_as_one_robot_alone_records_it():
         alone = run_episode("frc", p, 1.0, seed=seed).log
         np.testing.assert_array_equal(s["log"]["true_com_x"], alone["true_com_x"])
         assert np.ptp(alone["true_com_x"]) > 1e-4  # the push moved the CoM: the column is not a constant
+
+
+@pytest.mark.parametrize("name", ["frc_i", "teleop", "bc"])
+def test_every_controller_in_a_batch_logs_the_true_com_as_it_runs_alone(name):
+    """The points part logs the CoM's sway in the batched engine for every controller (bc, batched, once failed
+    there: its logged signals assumed one robot)."""
+    from bipedbc.control.bc.model_dir import resolve_model
+    from bipedbc.rollout.batch import run_batch
+    from bipedbc.rollout.controllers import make_controller
+    from bipedbc.rollout.episode import run_episode
+    from bipedbc.sim.pushes import parse_push
+
+    model = resolve_model("pretrained") if name == "bc" else None
+    pushes = [[parse_push("ramp:peak=6,rise=0.3,hold=0.3,start=0.2,point=0:0.1")],
+              [parse_push("square:amp=10,width=0.1,start=0.2")]]
+    ctls = [make_controller(name, seed=s, model_dir=model) for s in (0, 1)]
+    batched = run_batch(ctls, pushes, 1.0, [0, 1], log=("t", "true_com_x", "est_com_x"))
+    for p, seed, s in zip(pushes, (0, 1), batched, strict=True):
+        alone = run_episode(make_controller(name, seed=seed, model_dir=model), p, 1.0, seed=seed).log
+        np.testing.assert_array_equal(s["log"]["true_com_x"], alone["true_com_x"])
+        np.testing.assert_array_equal(s["log"]["est_com_x"], alone["est_com_x"])

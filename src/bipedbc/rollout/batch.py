@@ -222,12 +222,14 @@ def _alone(controller, pushes, duration, seed, sensing, model_dir, stop_after_lo
 
 def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
     """(B, len(names)) of this tick's named values (see :func:`run_batch`'s ``log``), before the push column."""
+    wanted = [n for n in names if n not in ("t", "push_fx", "true_com_x") and not n.startswith(("est_", "wrench_"))]
     if ctl is not None:
-        est, wrench, signals = ctl.last_estimate.features, ctl.last_wrench, ctl.log_signals()
+        est, wrench = ctl.last_estimate.features, ctl.last_wrench
+        signals = ctl.log_signals() if wanted else {}
     else:
         est = np.stack([c.last_estimate.features for c in ctls])
         wrench = np.stack([c.last_wrench for c in ctls])
-        per = [c.log_signals() for c in ctls]
+        per = [c.log_signals() for c in ctls] if wanted else [{}]
         signals = {k: np.array([p[k] for p in per]) for k in per[0]}
     n = len(est)
     cols = []

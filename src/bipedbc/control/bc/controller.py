@@ -202,11 +202,13 @@ class BCController(BalanceController):
     def episode_stats(self, i: int | None = None) -> dict:
         return {"bc_fallbacks": int(self.fallbacks if i is None else self.fallbacks[i])}
 
-    def log_signals(self) -> dict[str, float]:
-        out = {f"xi_ref_{a}": float(self.last_xi_ref[i]) for i, a in enumerate("xzy")} | \
-              {f"W_ref_{a}": float(self.last_w_ref[i]) for i, a in enumerate("xzy")}
+    def log_signals(self) -> dict:
+        """The nets' answers this tick (floats; for a batch, arrays of one value per robot)."""
+        one = float if self.batch is None else np.asarray
+        out = {f"xi_ref_{a}": one(self.last_xi_ref[..., i]) for i, a in enumerate("xzy")} | \
+              {f"W_ref_{a}": one(self.last_w_ref[..., i]) for i, a in enumerate("xzy")}
         if self.felt is not None:
-            out["felt_force_x"], out["felt_moment_y"] = float(self.felt.f), float(self.felt.mom)
+            out["felt_force_x"], out["felt_moment_y"] = one(self.felt.f), one(self.felt.mom)
         return out
 
 
