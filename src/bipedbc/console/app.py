@@ -17,11 +17,14 @@ def run_console(config: ConsoleConfig | None, host: str = "127.0.0.1", port: int
                 recording: dict | None = None) -> dict:
     """Serve the console (``config``) or the viewer (``recording``) until Ctrl-C (or, for a recorded device stream
     without a browser, until its episode is written). Returns the session's status (empty for the viewer)."""
+    board = None
+    if config is not None and config.device == "board":  # found before anything is written: no board, no session
+        board = config.board or find_board()
     session = ConsoleSession(config) if config is not None else None
     reader = None
     if session is not None and session.board:
         replay = session.kind == "file"
-        reader = BoardReader(session, config.device if replay else (config.board or find_board()), replay)
+        reader = BoardReader(session, config.device if replay else board, replay)
     interrupted = False
 
     async def main() -> None:
