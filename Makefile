@@ -24,7 +24,8 @@ test: .venv
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/python -m pytest -q -n 2 --dist loadgroup -m "not study and not cluster"
 
-# whole multi-seed studies at the tiny size (two training seeds end to end, then a resumed rerun): ~6 min
+# whole multi-seed studies at the tiny size (two training seeds end to end, then a resumed rerun), a two-seed
+# evaluation and the quick suite without PyTorch: ~14 min
 test-studies: .venv
 	$(VENV)/bin/python -m pytest -q -m study
 

@@ -235,6 +235,7 @@ def test_a_ctrl_c_swallowed_by_a_finaliser_still_stops_the_evaluation():
 
 
 @pytest.mark.slow
+@pytest.mark.study  # a two-seed evaluation (90 s): with the whole-study tests, out of make test's 10 minutes
 def test_thresholds_over_evaluation_seeds_have_intervals_and_goals_have_verdicts(tmp_path):
     """Two evaluation seeds: every threshold row carries each seed's value, the median, a 95 % interval and the
     pooled 50 % amplitude; every goal a verdict (met, not shown, missed) with its estimate and interval."""

@@ -33,6 +33,7 @@ def test_simulate_bc_with_the_shipped_model_without_torch(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.study  # a whole quick suite (50 s); make test-without-torch runs it on a real torch-less install too
 def test_the_quick_suite_runs_without_torch(tmp_path):
     """Its pulse searches for bc (the network path on ONNX Runtime alone; the other controllers never touch torch,
     and the whole quick suite without torch, every controller, is ``make test-without-torch``, run by CI)."""
