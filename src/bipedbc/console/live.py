@@ -28,6 +28,8 @@ COUNTDOWN = 1.5
 BODY = ("human_com_x", "human_com_z", "human_angle", "human_cop_x")
 """The operator body's signals recorded with a console episode (m, m, rad, m)."""
 _EST = tuple(f"est_{n}" for n in FEATURE_NAMES)
+_SIGNALS = tuple(c for c in LOG if c not in ("t", "push_fx") and not c.startswith(("est_", "wrench_")))
+"""The demonstration columns the teleoperated controller logs as signals (the rest: time, push, estimate, wrench)."""
 
 
 class LiveEpisode:
@@ -75,7 +77,7 @@ class LiveEpisode:
         w = ctl.last_wrench
         rows["wrench_fx"][k], rows["wrench_fz"][k], rows["wrench_my"][k] = w[0], w[1], w[2]
         signals = ctl.log_signals()
-        for name in LOG[2 + len(_EST) + 3:]:
+        for name in _SIGNALS:
             rows[name][k] = signals[name]
         for name in BODY:
             rows[name][k] = signals[name]
