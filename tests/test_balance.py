@@ -86,6 +86,36 @@ def test_each_loss_criterion_is_pinned_on_both_sides_of_its_threshold():
     assert m.summary()["foot_slip"]
 
 
+def test_a_reading_exactly_at_a_threshold_is_not_yet_the_event():
+    """The criteria say *more than* 5 mm, 20 degrees (0.349 rad) and 2 mm, and *under* 0.5 N; a DCM exactly over a
+    foot is still over the support. Feet start at x = -0.09 / 0.09 and z = 0 with no roll, so each reading below
+    equals its threshold in floating point exactly; the next float beyond it is the event."""
+    at_rest = np.array([[-0.09, 0.0, 0.0], [0.09, 0.0, 0.0]])
+
+    def one_tick(lz=0.0, rz=0.0, lx=-0.09, rx=0.09, dcm=0.0, angle=0.0, load=29.0):
+        m = BalanceMonitor(at_rest, (0.0, 0.0))
+        m.update(0.1, (lx, lz, rx, rz), (0.0, 0.0), dcm, angle, (29.0, load))
+        m.update(0.2, (lx, lz, rx, rz), (0.0, 0.0), dcm, angle, (29.0, 29.0))
+        return m.summary()
+
+    up = np.nextafter
+    for kw in ({"lz": 0.005}, {"rz": 0.005}, {"lz": -0.005}):
+        assert one_tick(**kw)["loss_reason"] is None
+        assert one_tick(**{k: up(v, np.copysign(1.0, v)) for k, v in kw.items()})["loss_reason"] == "contact_loss"
+    for sign in (1.0, -1.0):
+        assert one_tick(angle=sign * 0.349)["loss_reason"] is None
+        assert one_tick(angle=up(sign * 0.349, sign))["loss_reason"] == "trunk_tilt"
+        assert one_tick(dcm=sign * 0.09)["loss_reason"] is None
+        assert one_tick(dcm=up(sign * 0.09, sign))["loss_reason"] == "dcm_outside_support"
+    for rx, slipped in ((0.002, False), (up(0.002, 1.0), True)):  # a right foot that started at x = 0
+        m = BalanceMonitor(np.array([[-0.09, 0.0, 0.0], [0.0, 0.0, 0.0]]), (0.0, 0.0))
+        m.update(0.1, (-0.09, 0.0, rx, 0.0), (0.0, 0.0), -0.01, 0.0, (29.0, 29.0))
+        assert m.summary()["foot_slip"] is slipped
+    assert one_tick(load=0.5)["unloaded_intervals"] == []
+    assert one_tick(load=up(0.5, 0.0))["unloaded_intervals"] == [{"foot": "right", "start_s": 0.1,
+                                                                  "duration_s": 0.2 - 0.1}]
+
+
 def test_a_foot_under_half_a_newton_is_unloaded_and_above_it_is_not():
     """0.5 N (restated) is the unloaded threshold: 0.49 N opens an interval, 0.51 N does not."""
     for load, intervals in ((0.49, 1), (0.51, 0)):

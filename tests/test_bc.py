@@ -184,9 +184,16 @@ def test_one_physical_bound_for_predictions_and_labels_pinned_on_both_sides():
     assert XI_REF_BOUNDS[:2] == (3.0, 2.0)
     xi_ok, w_ok = np.array([0.0, 1.0, 0.0]), np.array([0.0, 59.0, 0.0])
     assert prediction_is_physical(xi_ok, w_ok)
-    cases = [(None, 0, 239.9, 240.1), (None, 0, -239.9, -240.1), (None, 1, 299.9, 300.1), (None, 1, 0.0, -0.1),
-             (None, 2, 122.9, 123.1), (None, 2, -122.9, -123.1), (0, None, 2.99, 3.01), (0, None, -2.99, -3.01),
-             (1, None, 1.99, 2.01), (1, None, 1e-6, 0.0), (2, None, 0.99 * XI_REF_BOUNDS[2], 1.01 * XI_REF_BOUNDS[2])]
+    bx, bz, bm = WRENCH_BOUNDS
+    cy = XI_REF_BOUNDS[2]
+
+    def beyond(b):
+        return np.nextafter(b, np.copysign(np.inf, b))
+    # every bound is inclusive but xi_z's lower one: the bound itself passes, the next float beyond it fails
+    cases = [(None, 0, bx, beyond(bx)), (None, 0, -bx, beyond(-bx)), (None, 1, bz, beyond(bz)),
+             (None, 1, 0.0, -1e-300), (None, 2, bm, beyond(bm)), (None, 2, -bm, beyond(-bm)),
+             (0, None, 3.0, beyond(3.0)), (0, None, -3.0, beyond(-3.0)), (1, None, 2.0, beyond(2.0)),
+             (1, None, 1e-300, 0.0), (2, None, cy, beyond(cy)), (2, None, -cy, beyond(-cy))]
     rows_xi, rows_w, expected = [], [], []
     for xi_axis, w_axis, inside, outside in cases:
         for value, ok in ((inside, True), (outside, False)):
@@ -199,6 +206,9 @@ def test_one_physical_bound_for_predictions_and_labels_pinned_on_both_sides():
             rows_xi.append(xi), rows_w.append(w), expected.append(ok)
     rows_xi.append(np.array([np.nan, 1.0, 0.0])), rows_w.append(w_ok), expected.append(False)
     assert not prediction_is_physical(rows_xi[-1], w_ok)
+    rows_xi.append(xi_ok), rows_w.append(np.array([np.nan, 59.0, 0.0])), expected.append(False)
+    assert not prediction_is_physical(xi_ok, rows_w[-1])
+    rows_xi.append(xi_ok), rows_w.append(w_ok), expected.append(True)  # a good row after the bad ones stays good
     assert labels_are_physical(np.array(rows_xi), np.array(rows_w)).tolist() == expected
 
 

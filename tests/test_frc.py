@@ -188,3 +188,36 @@ def test_the_produced_wrench_is_the_wrench_of_the_last_foot_forces_about_the_est
 
     integral = [make_controller("frc_i") for _ in range(2)]
     assert integral[0].batch_of(integral).name == "frc_i"  # a batch keeps its controller's name and gains
+
+
+def test_the_integral_term_sums_the_com_offset_and_is_capped_at_its_20_n_limit():
+    """frc_i's law restated by hand: F_x = -kp x - kd v - ki I, with I the sum of x times the 1.8 ms period, and
+    ki I held within +-20 N. A small gain (0.5) still integrates; the shipped gain (4187) reaches the cap after
+    about 265 ticks of a 1 cm offset, after which F_x = -kp x - 20 N exactly; batched robots integrate apart."""
+    from bipedbc.control.estimator import StateEstimate
+    from bipedbc.control.frc import FRCController
+    from bipedbc.core.params import FRCGains
+
+    def estimate(x):
+        f = np.zeros(9) if np.ndim(x) == 0 else np.zeros((len(x), 9))
+        f[..., 0], f[..., 1] = x, ROBOT.com_height
+        return StateEstimate(f, None, None, None, None, None)
+
+    small = FRCController(FRCGains(kp=(100.0, 0.0, 0.0), kd=(0.0, 0.0, 0.0), ki_x=0.5))
+    for _ in range(10):
+        fx = small.wrench(estimate(0.01))[0]
+    assert fx == pytest.approx(-100.0 * 0.01 - 0.5 * 10 * 0.01 * 0.0018, rel=1e-12)
+    capped = FRCController(FRCGains(kp=(100.0, 0.0, 0.0), kd=(0.0, 0.0, 0.0), ki_x=4187.0))
+    for _ in range(200):
+        fx = capped.wrench(estimate(0.01))[0]
+    assert fx == pytest.approx(-1.0 - 4187.0 * 200 * 0.01 * 0.0018, rel=1e-9)  # not yet capped
+    for _ in range(200):
+        fx = capped.wrench(estimate(0.01))[0]
+    assert fx == pytest.approx(-1.0 - 20.0, rel=1e-12)
+    for _ in range(10 ** 4):
+        fx = capped.wrench(estimate(-0.01))[0]
+    assert fx == pytest.approx(1.0 + 20.0, rel=1e-12)  # and on the other side
+    batch = FRCController(FRCGains(kp=(100.0, 0.0, 0.0), kd=(0.0, 0.0, 0.0), ki_x=4187.0), batch=2)
+    for _ in range(400):
+        fx = batch.wrench(estimate(np.array([0.01, 0.0])))[:, 0]
+    np.testing.assert_allclose(fx, [-21.0, 0.0], rtol=1e-12)

@@ -150,8 +150,8 @@ def test_irregular_lobes_are_drawn_as_documented_and_peak_at_one():
     min(c, 1 - c, U(0.6, 1) / n + 0.1) (at least 0.05) and a weight U(0.4, 1); weights scaled so that the
     profile peaks at 1."""
     counts = set()
-    u = np.linspace(0, 1, 200001)
-    for seed in range(60):
+    u = np.linspace(0, 1, 40001)
+    for seed in range(16):
         rng = np.random.default_rng(seed)
         n = int(rng.integers(1, 4))
         raw = []

@@ -76,21 +76,31 @@ def _commit() -> str:
                                                    else "")
 
 
-def selection() -> dict[str, list[str]]:
-    """Module path prefix (under src/bipedbc/) -> its own test files, from [tool.bipedbc.mutation] in pyproject.toml."""
+def selection(key: str = "tests") -> dict[str, list[str]]:
+    """Module path prefix (under src/bipedbc/) -> test files, from [tool.bipedbc.mutation] in pyproject.toml:
+    ``tests``, each module's own test files; ``unit``, those of them written for the module's functions one by
+    one (quick, every one of them kept)."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    return config["tool"]["bipedbc"]["mutation"]["tests"]
+    return config["tool"]["bipedbc"]["mutation"].get(key, {})
 
 
-def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], duration: dict[str, float]) -> list[str]:
-    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files, quickest first
-    up to BUDGET_S (all of them for a GUARDED function); for a function that none of them reaches, the FALLBACK
-    quickest of the others (so that no reachable mutant goes unchecked)."""
-    module = module_of(function)
+def _files_for(module: str, chosen: dict[str, list[str]]) -> set[str]:
     prefixes = [p for p in chosen if module.startswith(p)]
-    if not prefixes:
+    return {f"tests/{name}" for name in chosen[max(prefixes, key=len)]} if prefixes else set()
+
+
+def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], duration: dict[str, float],
+              unit: dict[str, list[str]] | None = None) -> list[str]:
+    """The tests, of those mutmut saw reach ``function``, that are in its module's own test files: all those of its
+    ``unit`` files, then the others quickest first up to BUDGET_S (all of them for a GUARDED function); for a
+    function that none of them reaches, the FALLBACK quickest of the others (so that no reachable mutant goes
+    unchecked)."""
+    module = module_of(function)
+    files = _files_for(module, chosen)
+    if not files:
         sys.exit(f"mutation: no test selection for {module} under [tool.bipedbc.mutation] in pyproject.toml")
-    files = {f"tests/{name}" for name in chosen[max(prefixes, key=len)]}
+    unit_files = _files_for(module, unit or {})
+    files |= unit_files
 
     def quickest(ts):
         return sorted(ts, key=lambda t: (duration.get(t, 0.0), t))
@@ -99,8 +109,11 @@ def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], dur
         return quickest(tests)[:FALLBACK]
     if any(function.removeprefix("bipedbc.").startswith(p) for ps in GUARDED.values() for p in ps):
         return own
-    kept, spent = [], 0.0
+    kept = [t for t in own if t.split("::")[0] in unit_files]
+    spent = 0.0
     for t in own:
+        if t in kept:
+            continue
         if kept and spent + duration.get(t, 0.0) > BUDGET_S:
             break
         kept.append(t)
@@ -112,10 +125,10 @@ def narrow_stats() -> tuple[int, int]:
     """Rewrite mutmut's stats so that every function keeps only its module's own tests; (before, after) counts."""
     data = json.loads(STATS.read_text())
     STATS.with_name("mutmut-stats.all-tests.json").write_text(STATS.read_text())  # kept to look into the selection
-    chosen = selection()
+    chosen, unit = selection(), selection("unit")
     by_function = data["tests_by_mangled_function_name"]
     before = sum(len(v) for v in by_function.values())
-    data["tests_by_mangled_function_name"] = {f: own_tests(f, v, chosen, data["duration_by_test"])
+    data["tests_by_mangled_function_name"] = {f: own_tests(f, v, chosen, data["duration_by_test"], unit)
                                               for f, v in by_function.items()}
     STATS.write_text(json.dumps(data, indent=4))
     return before, sum(len(v) for v in data["tests_by_mangled_function_name"].values())

@@ -1,0 +1,238 @@
+"""One training run, step by step, on the small real dataset: what an epoch reports, how the learning rate decays,
+when early stopping stops and which weights it keeps, which optimiser a config names, and what the run writes.
+
+Every expected value is computed here from the windows and the model (a forward pass and a mean), never read
+back from the training code. A learning rate of 0 keeps the weights fixed, so an epoch's reported loss is a
+plain mean over the windows it drew and every validation loss is the same number: early stopping must then
+keep the first epoch and stop after ``patience`` more."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from bipedbc.core.errors import ConfigError, ModelError
+from bipedbc.learning.config import ArchConfig, TrainConfig
+from bipedbc.learning.train import TrainingRun, optimizer_for, train
+
+TINY = ArchConfig("mlp", [8], "relu", "linear")
+FROZEN = TrainConfig("mse", "adam", 0.0, 0.0, 256, epochs=10, patience=2, seed=0, max_train_windows=10 ** 6,
+                     max_val_windows=10 ** 6)
+"""lr 0: the weights never move."""
+
+
+def _with(cfg: TrainConfig, **changes) -> TrainConfig:
+    return TrainConfig(**{**cfg.__dict__, **changes})
+
+
+def _mse_over(run: TrainingRun, windows, idx: np.ndarray) -> float:
+    """The scaled MSE of the run's model over windows ``idx``, in one forward pass."""
+    x, y = windows.batch(idx)
+    with torch.no_grad():
+        pred = run.model(torch.from_numpy(x)).numpy().astype(np.float64)
+    s = run.axis_scale.numpy().astype(np.float64)
+    return float(np.mean(((pred - y) * s) ** 2))
+
+
+@pytest.fixture(scope="module")
+def dataset(demos_seed1):
+    return demos_seed1
+
+
+def test_an_epoch_reports_the_mean_loss_over_every_window_it_drew(dataset, tmp_path):
+    """With every training window drawn (the cap above their number) and the weights fixed, the epoch's loss is
+    the mean over all of them, whatever the order and however the last batch falls short."""
+    run = TrainingRun(dataset, "w", TINY, _with(FROZEN, batch_size=300), tmp_path)
+    n = len(run.train_set)
+    assert n % 300 != 0  # a short last batch
+    expected = _mse_over(run, run.train_set, np.arange(n))
+    assert run.train_epoch() == pytest.approx(expected, rel=1e-5)
+    assert run.train_epoch() == pytest.approx(expected, rel=1e-5)  # reshuffled, the same windows
+
+
+def test_an_epoch_draws_the_capped_number_of_distinct_windows(dataset, tmp_path):
+    """Capped at k windows, an epoch's loss is the mean over k distinct windows: the loss of one window each is
+    known, so the reported mean is the mean of some k of them, and two epochs draw different ones."""
+    run = TrainingRun(dataset, "w", TINY, _with(FROZEN, max_train_windows=500, batch_size=64), tmp_path)
+    x, y = run.train_set.batch(np.arange(len(run.train_set)))
+    with torch.no_grad():
+        pred = run.model(torch.from_numpy(x)).numpy().astype(np.float64)
+    per_window = np.mean(((pred - y) * run.axis_scale.numpy()) ** 2, axis=1)
+    first, second = run.train_epoch(), run.train_epoch()
+    lo, hi = np.sort(per_window)[:500].mean(), np.sort(per_window)[-500:].mean()
+    for loss in (first, second):
+        assert lo <= loss <= hi
+    assert first != second
+
+
+def test_the_learning_rate_decays_as_lr_over_one_plus_decay_times_the_step(dataset, tmp_path):
+    """Keras' inverse-time decay: after an epoch of k optimiser steps (one per batch, the last one short) the
+    rate is lr / (1 + decay k); the history records it."""
+    cfg = _with(FROZEN, lr=1e-3, decay=0.25, max_train_windows=1000, batch_size=300, epochs=1)
+    run = TrainingRun(dataset, "w", TINY, cfg, tmp_path)
+    run.run(progress=False)
+    steps = math.ceil(1000 / 300)
+    assert run.sched.get_last_lr()[0] == pytest.approx(1e-3 / (1 + 0.25 * steps), rel=1e-12)
+    assert run.history[0]["lr"] == pytest.approx(1e-3 / (1 + 0.25 * steps), rel=1e-12)
+
+
+def test_each_optimiser_is_the_one_named_with_its_documented_settings():
+    params = [torch.nn.Parameter(torch.zeros(2))]
+    sgd = optimizer_for(_with(FROZEN, optimizer="sgd", lr=0.5), params)
+    assert type(sgd) is torch.optim.SGD
+    assert sgd.param_groups[0]["lr"] == 0.5 and sgd.param_groups[0]["momentum"] == 0.9
+    rms = optimizer_for(_with(FROZEN, optimizer="rmsprop", lr=0.25), params)
+    assert type(rms) is torch.optim.RMSprop and rms.param_groups[0]["lr"] == 0.25
+    adam = optimizer_for(_with(FROZEN, optimizer="adam", lr=0.125), params)
+    assert type(adam) is torch.optim.Adam and adam.param_groups[0]["lr"] == 0.125
+
+
+def test_without_improvement_the_run_keeps_the_first_epoch_and_stops_after_patience_more(dataset, tmp_path):
+    """lr 0: every validation loss is the first one, which is never beaten (a tie is no improvement), so with
+    patience 2 the run stops after epoch 3 of 10. The weights file, the meta file, the history, the checkpoint,
+    the callback and the returned summary all say so."""
+    calls = []
+    run = TrainingRun(dataset, "w", TINY, FROZEN, tmp_path)
+    expected = _mse_over(run, run.val_set, run.val_idx)
+    out = run.run(progress=False, on_epoch=lambda e, v: calls.append((e, v)))
+    assert out == {"net": "w", "epochs": 3, "best_epoch": 1, "val_loss": pytest.approx(expected, rel=1e-5),
+                   "out": str(tmp_path)}
+    assert [c[0] for c in calls] == [1, 2, 3] and all(v == calls[0][1] for _, v in calls)
+    assert [h["epoch"] for h in run.history] == [1, 2, 3]
+    for h in run.history:
+        assert h["val_loss"] == pytest.approx(expected, rel=1e-5) and h["lr"] == 0.0
+        assert h["train_loss"] == pytest.approx(_mse_over(run, run.train_set, np.arange(len(run.train_set))),
+                                                rel=1e-5)
+    meta = json.loads((tmp_path / "model.json").read_text())
+    assert meta["best_epoch"] == 1 and meta["val_loss"] == pytest.approx(expected, rel=1e-5)
+    assert len(meta["history"]) == 1  # written when epoch 1 was the best, not since
+    assert meta["dataset_path"] == str(dataset) and meta["residual_gamma"] is None
+    ck = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert (ck["epoch"], ck["best_epoch"], ck["bad"]) == (3, 1, 2)
+
+
+def test_patience_one_still_trains_one_epoch_and_patience_zero_trains_none(dataset, tmp_path):
+    (tmp_path / "one").mkdir()
+    (tmp_path / "none").mkdir()
+    one = TrainingRun(dataset, "w", TINY, _with(FROZEN, patience=1), tmp_path / "one").run(progress=False)
+    assert (one["epochs"], one["best_epoch"]) == (2, 1)
+    none = TrainingRun(dataset, "w", TINY, _with(FROZEN, patience=0), tmp_path / "none").run(progress=False)
+    assert (none["epochs"], none["best_epoch"], none["val_loss"]) == (0, -1, float("inf"))
+
+
+def test_the_weights_file_holds_the_best_validation_epoch(dataset, tmp_path):
+    """Learning: each epoch's weights are caught by the callback; the file holds those of the epoch with the
+    lowest validation loss, and the summary names that epoch and its loss."""
+    cfg = _with(FROZEN, lr=3e-3, epochs=4, patience=10, max_train_windows=2000)
+    run = TrainingRun(dataset, "w", TINY, cfg, tmp_path)
+    seen = {}
+    out = run.run(progress=False, on_epoch=lambda e, v: seen.__setitem__(e, ({k: t.clone() for k, t in
+                                                                             run.model.state_dict().items()}, v)))
+    best = min(seen, key=lambda e: seen[e][1])
+    assert out["best_epoch"] == best and out["val_loss"] == seen[best][1] and out["epochs"] == 4
+    saved = torch.load(tmp_path / "weights.pt", weights_only=True)
+    for k, t in saved.items():
+        torch.testing.assert_close(t, seen[best][0][k], rtol=0, atol=0)
+    assert seen[1][1] > seen[best][1] or best == 1
+
+
+def test_a_run_that_diverges_stops_with_a_model_error(dataset, tmp_path):
+    cfg = _with(FROZEN, optimizer="sgd", lr=1e30, epochs=3, max_train_windows=2000)
+    with pytest.raises(ModelError, match=r"training diverged at epoch 1 \(validation loss"):
+        TrainingRun(dataset, "w", TINY, cfg, tmp_path).run(progress=False)
+
+
+def test_evaluate_gives_the_rmse_of_each_axis_in_physical_units(dataset, tmp_path):
+    """Against the targets as stored in the file (newtons), over more windows than one evaluation chunk."""
+    run = TrainingRun(dataset, "w", TINY, FROZEN, tmp_path)
+    idx = np.arange(len(run.train_set))
+    assert len(idx) > 4096
+    loss, rmse = run.evaluate(run.train_set, idx)
+    assert loss == pytest.approx(_mse_over(run, run.train_set, idx), rel=1e-5)
+    x, _ = run.train_set.batch(idx)
+    with torch.no_grad():
+        pred = run.model(torch.from_numpy(x)).numpy().astype(np.float64)
+    with h5py.File(dataset, "r") as f:
+        names = [n.decode() for n in f["mask"]["train"][()]]
+        raw = np.concatenate([f["data"][n]["W_ref"][()] for n in names])
+    physical = pred * run.norm.y_half_range.astype(np.float64) + run.norm.y_center.astype(np.float64)
+    np.testing.assert_allclose(rmse, np.sqrt(np.mean((physical - raw) ** 2, axis=0)), rtol=1e-4, atol=1e-6)
+
+
+def test_only_a_residual_dcm_run_learns_a_residual_and_the_validation_draw_is_fixed_by_the_seed(dataset, tmp_path):
+    plain = TrainingRun(dataset, "dcm", TINY, FROZEN, tmp_path / "a")
+    w_residual = TrainingRun(dataset, "w", TINY, _with(FROZEN, dcm_residual=True), tmp_path / "b")
+    assert plain.residual_gamma is None and w_residual.residual_gamma is None
+    capped = _with(FROZEN, max_val_windows=100)
+    a = TrainingRun(dataset, "w", TINY, capped, tmp_path / "c").val_idx
+    b = TrainingRun(dataset, "w", TINY, capped, tmp_path / "d").val_idx
+    np.testing.assert_array_equal(a, b)
+    assert len(a) == 100 and np.all(np.diff(a) > 0)
+
+
+def test_train_refuses_a_used_directory_and_creates_a_missing_one(dataset, tmp_path):
+    used = tmp_path / "used"
+    used.mkdir()
+    (used / "notes.txt").write_text("someone's")
+    with pytest.raises(ConfigError, match="is not empty"):
+        train(dataset, "w", TINY, _with(FROZEN, epochs=1), used, progress=False)
+    out = train(dataset, "w", TINY, _with(FROZEN, epochs=1), tmp_path / "deep" / "new", progress=False)
+    assert out["epochs"] == 1 and (tmp_path / "deep" / "new" / "weights.pt").exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert train(dataset, "w", TINY, _with(FROZEN, epochs=1), empty, progress=False)["epochs"] == 1
+
+
+@pytest.fixture(scope="module")
+def residual_felt_dcm(dataset, tmp_path_factory):
+    """A DCM Net that reads the felt wrench too (12 features) and learns the residual: the widest inference path."""
+    out = tmp_path_factory.mktemp("residual_felt")
+    cfg = _with(FROZEN, lr=3e-3, epochs=1, max_train_windows=512, max_val_windows=256, dcm_residual=True)
+    train(dataset, "dcm", ArchConfig("mlp", [8], "relu", "linear", inputs="robot+felt"), cfg, out, progress=False)
+    return out
+
+
+def _raw_windows(dataset, n_features: int) -> np.ndarray:
+    """Three real windows of 100 rows (physical units, float64) from the first training episode, the newest row
+    of one moved away from the rows before it."""
+    with h5py.File(dataset, "r") as f:
+        name = sorted(n for n in f["data"] if f["data"][n].attrs["split"] == "train")[0]
+        x = f["data"][name]["robot_features"][()].astype(np.float64)
+        if n_features == 12:
+            x = np.concatenate([x, f["data"][name]["felt_wrench"][()].astype(np.float64)], axis=1)
+    raw = np.stack([x[k:k + 100] for k in (0, 300, 600)])
+    raw[1, -1, 6:9] += [0.01, 0.002, 0.03]
+    return raw
+
+
+def test_inference_normalises_in_float32_as_the_graph_on_the_robot_does(residual_felt_dcm, dataset):
+    """The saved net, fed float64 windows, answers exactly as when fed the same windows rounded to float32 (the
+    ONNX graph's input); its answer is the net's output on (x - mean) / std, scaled back, plus gamma times the
+    newest row's DCM columns; float64 evaluation agrees to float32 rounding and leaves the float32 net as it was."""
+    from bipedbc.control.scaling import scale_factors
+    from bipedbc.learning.artifact import export_onnx, load_net
+
+    net = load_net(residual_felt_dcm)
+    raw = _raw_windows(dataset, 12)
+    p32 = net.predict(raw)
+    np.testing.assert_array_equal(p32, net.predict(raw.astype(np.float32)))
+    gamma = np.asarray(scale_factors().gamma, dtype=np.float64)
+    n = net.norm
+    z = (raw - n.x_mean.astype(np.float64)) / n.x_std.astype(np.float64)
+    with torch.no_grad():
+        y = net.module(torch.from_numpy(z.astype(np.float32))).numpy().astype(np.float64)
+    expected = y * n.y_half_range + n.y_center + gamma * raw[:, -1, 6:9]
+    np.testing.assert_allclose(p32, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(net.predict_float64(raw), expected, rtol=1e-5, atol=1e-6)
+    assert all(p.dtype == torch.float32 for p in net.module.parameters())
+    np.testing.assert_array_equal(net.predict(raw), p32)
+    from bipedbc.control.bc.onnx_runtime import onnx_session
+
+    session = onnx_session(export_onnx(residual_felt_dcm))
+    onnx_out = session.run(None, {"window": raw.astype(np.float32)})[0]
+    np.testing.assert_allclose(onnx_out, expected, rtol=1e-5, atol=1e-5)
