@@ -256,20 +256,36 @@ def test_info_counts_episodes_samples_losses_and_splits_and_gives_each_columns_s
                   "xi_R": rng.normal(0, 1, (n, 3)), "xi_H": rng.normal(0, 1, (n, 3)), "W_H": rng.normal(0, 1, (n, 3)),
                   "W_D": rng.normal(0, 1, (n, 3)), "xi_ref": rng.normal(0, 1, (n, 3)),
                   "W_ref": rng.normal(0, 1, (n, 3)), "felt_wrench": rng.normal(0, 1, (n, 2))}
-        w.write_episode(i, arrays, {"seed": i, "balance_lost": i in (1, 3)})
+        human = {"operator_kind": "human"} if i in (0, 2) else {}
+        w.write_episode(i, arrays, {"seed": i, "balance_lost": i in (1, 3), **human, **({"aborted": True} if i == 2
+                                                                                       else {})})
         written.append(arrays)
     w.close()
     r = info(path)
     assert (r["episodes"], r["samples"], r["seed"], r["pushes"]) == (4, 19, 3, "mixed")
+    assert r["file"] == str(path) and r["origins"] == {"human": 2, "synthetic": 2} and r["aborted"] == 1
     assert r["duration_s"] == pytest.approx(19 * 0.0018, abs=1e-12) and r["sample_period_s"] == 0.0018
     assert r["episodes_ending_in_loss"] == 2
     want = {s: sum(split_of(3, i) == s for i in range(4)) for s in ("train", "valid", "test")}
     assert r["splits"] == want and sum(want.values()) == 4
-    for key in ("F_ext", "W_ref", "robot_features", "felt_wrench"):
+    from bipedbc.data.dataset import ARRAYS
+
+    assert set(r["columns"]) == set(ARRAYS)
+    for key in ARRAYS:
         arr = np.concatenate([np.asarray(a[key]).reshape(len(a["t"]), -1) for a in written])
         got = r["columns"][key]
         for stat, f in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
             np.testing.assert_allclose(got[stat], f(arr, axis=0), rtol=1e-12, atol=1e-12)
+    empty = tmp_path / "empty.h5"
+    DatasetWriter(empty, {"seed": 3, "sample_period_s": 0.0018}).close()
+    r = info(empty)
+    assert (r["episodes"], r["samples"], r["columns"], r["aborted"]) == (0, 0, {}, 0)
+    assert r["origins"] == {"human": 0, "synthetic": 0} and r["splits"] == {"train": 0, "valid": 0, "test": 0}
+    one = tmp_path / "one.h5"
+    w = DatasetWriter(one, {"seed": 3, "sample_period_s": 0.0018})
+    w.write_episode(0, written[0], {"seed": 0, "balance_lost": False})
+    w.close()
+    assert info(one)["episodes"] == 1 and set(info(one)["columns"]) == set(ARRAYS)
 
 
 def test_the_writer_creates_refuses_and_resumes_files_as_documented(tmp_path):

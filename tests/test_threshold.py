@@ -197,3 +197,14 @@ def test_contact_and_slip_thresholds_are_the_first_failing_amplitudes_of_the_pus
     assert push_outcome("frc", push.scaled(float(slip)), "ideal", 0)["foot_slip"]
     assert not push_outcome("frc", push.scaled(float(slip - 1)), "ideal", 0)["foot_slip"]
     assert 6 <= r["episodes"] <= 20
+
+
+def test_a_push_outcome_runs_with_the_faults_and_the_robot_it_is_given():
+    """The faults reach the episode (the guard held the NaN reading for one tick) and so does the mismatch."""
+    from bipedbc.evaluation.threshold import push_outcome
+
+    push = parse_push("square:amp=5,width=0.1,start=0.2")
+    faulted = push_outcome("frc", push, faults="nan@0.3")
+    assert faulted["faults"]["injected"] == ["nan:imu@0.3"] and faulted["faults"]["measurement_holds"] == 1
+    assert push_outcome("frc", push)["faults"]["injected"] == []
+    assert push_outcome("frc", push, mismatch="trunk_mass=1.1")["mismatch"] == {"trunk_mass": 1.1}

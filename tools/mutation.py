@@ -295,7 +295,9 @@ def report(found: dict[str, str]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("action", choices=("run", "report"))
+    ap.add_argument("action", choices=("run", "report", "equivalent"))
+    ap.add_argument("names", nargs="*", help="equivalent: the mutants (as mutmut names them) to list as equivalent")
+    ap.add_argument("--why", help="equivalent: why none of them can change behaviour")
     ap.add_argument("--children", type=int, default=2, help="parallel mutant processes (default 2)")
     ap.add_argument("--out", type=Path, default=REPORT)
     ap.add_argument("--resume", action="store_true",
@@ -303,6 +305,16 @@ def main() -> None:
     args = ap.parse_args()
     if not MUTMUT.exists():
         sys.exit(f"mutation: {MUTMUT} not found (make .venv installs the dev extra)")
+    if args.action == "equivalent":
+        if not args.names or not args.why:
+            sys.exit("mutation: equivalent needs mutant names and --why")
+        listed = equivalents()
+        for d in diffs(args.names).values():
+            if not equivalent_reason(d, listed):
+                listed.append({**d, "why": args.why})
+        EQUIVALENT.write_text(json.dumps(listed, indent=1, ensure_ascii=False) + "\n")
+        print(f"{EQUIVALENT.name}: {len(listed)} entries")
+        return
     if args.action == "run":
         previous = json.loads(TIMING.read_text()) if args.resume and TIMING.exists() else {}
         if args.resume and not (ROOT / "mutants").exists():
