@@ -218,3 +218,33 @@ def test_the_unconstrained_minimiser_answers_exactly_when_it_is_feasible():
     assert qp.daqp_calls == sum(expect_daqp)
     fast = ~np.array(expect_daqp)
     np.testing.assert_allclose(batch[fast], np.array(minimisers)[fast], rtol=1e-7, atol=1e-7)
+
+
+def test_batched_joint_torques_are_each_robots_own_torques():
+    """Three robots in three postures with three wrenches (one beyond what the feet can give): the batched
+    controller (arrays, the exact batched QP) gives each robot the torques and ground forces the one-robot
+    controller (floats, DAQP) gives it, and keeps the wrench and forces it used."""
+    from bipedbc.control.estimator import StateEstimator
+    from bipedbc.control.joint_torque import JointTorqueController
+    from bipedbc.core.ops import ARRAY
+    from bipedbc.core.types import Measurement
+    from bipedbc.robot.mjcf import nominal_stance
+
+    stance = nominal_stance(ROBOT)
+    rng = np.random.default_rng(11)
+    thetas = rng.normal(0.0, 0.05, 3)
+    qs = np.asarray(stance.joints) + rng.normal(0.0, 0.05, (3, 6))
+    qds = rng.normal(0.0, 0.3, (3, 6))
+    wrenches = np.array([[6.0, MG + 3.0, 0.4], [-20.0, MG - 5.0, -1.0], [150.0, MG, 9.0]])
+    serial = []
+    for k in range(3):
+        est = StateEstimator().update(Measurement(float(thetas[k]), 0.1 * k, qs[k].copy(), qds[k].copy()))
+        ctl = JointTorqueController()
+        serial.append((ctl.torques(wrenches[k], est), ctl.last_grf))
+    est = StateEstimator(ops=ARRAY).update(Measurement(thetas, 0.1 * np.arange(3), qs.copy(), qds.copy()))
+    batch = JointTorqueController(ops=ARRAY)
+    tau = batch.torques(wrenches, est)
+    for k in range(3):
+        np.testing.assert_allclose(tau[k], serial[k][0], atol=1e-7)
+        np.testing.assert_allclose(batch.last_grf[k], serial[k][1], atol=1e-7)
+    np.testing.assert_array_equal(batch.last_wrench, wrenches)
