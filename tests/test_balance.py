@@ -209,3 +209,13 @@ def test_batched_monitors_equal_each_robots_own_monitor_and_the_criteria_restate
         key = lambda iv: (iv["start_s"], iv["foot"])  # noqa: E731
         assert sorted(s["unloaded_intervals"], key=key) == sorted(want, key=key) and want
     assert events >= 2 * n  # the readings did cross thresholds: the comparison checked the criteria
+
+
+def test_a_monitor_judges_by_the_thresholds_it_is_given():
+    """A looser contact-loss height (10 mm) does not call a 7 mm lift a loss; the default (5 mm) does."""
+    from bipedbc.core.params import BalanceThresholds
+
+    for th, reason in ((BalanceThresholds(contact_loss_height=0.010), None), (None, "contact_loss")):
+        m = BalanceMonitor(FEET, (0.0, 0.0), **({"thresholds": th} if th else {}))
+        m.update(0.1, feet(lz=0.015 + 0.007), (0.0, 0.0), 0.0, 0.0, (29.0, 29.0))
+        assert m.summary()["loss_reason"] == reason

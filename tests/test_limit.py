@@ -79,6 +79,7 @@ def test_a_brute_force_pendulum_agrees_with_the_reference_policy_on_a_square_pul
 
 
 @pytest.mark.parametrize("spec", ["square:amp=1,width=0.1,start=1,count=3,interval=0.3",
+                                  "square:amp=1,width=0.01,start=1,count=5,interval=0.4",
                                   "ramp:peak=1,rise=1,hold=1,start=0.5",
                                   "irregular:impulse=1,duration=0.3,start=0.5,seed=2"])
 def test_a_brute_force_pendulum_with_the_documented_policy_agrees_on_series_ramps_and_irregular_pushes(spec):
@@ -109,12 +110,12 @@ def test_a_brute_force_pendulum_with_the_documented_policy_agrees_on_series_ramp
                 return False
         return True
 
-    lo, hi = 5.0, 80.0
+    lo, hi = 5.0, 400.0
     while hi - lo > 0.05:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if survives(mid) else (lo, mid)
     r = reference_limit(push)
-    assert r["reference_limit_N"] == pytest.approx(lo, abs=0.3)
+    assert r["reference_limit_N"] == pytest.approx(lo, abs=max(0.3, 0.002 * lo))
 
 
 def test_the_limit_reports_its_push_impulse_geometry_and_closed_form_only_for_one_square_pulse():
@@ -200,3 +201,20 @@ def test_a_brute_force_pendulum_that_balances_the_moment_itself_agrees_off_the_c
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if survives(mid) else (lo, mid)
     assert reference_limit(push)["reference_limit_N"] == pytest.approx(lo, abs=0.3)
+
+
+def test_every_limit_scales_with_the_mass_down_to_a_fraction_of_a_newton():
+    """Forces enter only as F / (m w^2): a robot of a hundredth of the mass has a hundredth of every limit, the
+    static bounds too (m g (d/2 + lean) / h), and the search finds it to its 0.01 N resolution even below 1 N."""
+    from dataclasses import replace
+
+    from bipedbc.sim.limit import PendulumModel
+
+    heavy = PendulumModel()
+    light = replace(heavy, mass=heavy.mass / 100)
+    for spec in ("square:amp=1,width=0.5,start=1", "ramp:peak=1,rise=1,hold=1,start=0.5"):
+        a, b = reference_limit(parse_push(spec), heavy), reference_limit(parse_push(spec), light)
+        assert b["reference_limit_N"] < 1.0
+        assert b["reference_limit_N"] == pytest.approx(a["reference_limit_N"] / 100, abs=0.011)
+        assert b["static_lean_N"] == pytest.approx(a["static_lean_N"] / 100, rel=1e-12)
+        assert b["static_lean_N"] == pytest.approx(heavy.mass / 100 * 9.81 * (0.09 + 0.07) / 0.40, rel=1e-3)
