@@ -334,3 +334,100 @@ def test_files_that_cannot_be_read_are_named_for_what_they_are(tmp_path):
     junk.write_bytes(b"not hdf5 at all" * 100)
     with pytest.raises(DatasetError, match=r"junk[.]h5: not a readable HDF5 file"):
         open_dataset(junk)
+
+
+def _console_episode(n: int = 5, **attrs):
+    """A console episode's arrays (the required ones, plus qpos, operator_body and plate) and its origin attributes."""
+    arrays = {"t": np.arange(n) * 0.0018, "robot_features": np.zeros((n, 9)), "F_ext": np.zeros(n),
+              "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)), "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
+              "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)), "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)),
+              "felt_wrench": np.zeros((n, 2)), "qpos": np.ones((n, 9), dtype=np.float32),
+              "operator_body": np.zeros((n, 4)), "plate": np.zeros((n, 3))}
+    origin = {"operator_kind": "human", "device": "keyboard", "operator_name": "Ada", "recorded_at": "2026-12-20T10:00:00",
+              "time_scale": 1.0, "lateness_ms": json.dumps({"median": 0.1, "p99": 0.0}), "ticks_late": 0,
+              "outcome": "survived", "aborted": False}
+    return arrays, {"seed": 0, "balance_lost": False, **origin, **attrs}
+
+
+def test_a_console_episode_stores_its_optional_arrays_and_its_origin_is_checked_field_by_field(tmp_path):
+    """qpos (any number of columns), operator_body (4) and plate (3) are stored as float64, compressed, under their
+    names; a wrong shape is refused by name; every origin attribute of a human episode is checked, each problem
+    in its own words."""
+    import h5py
+
+    from bipedbc.core.errors import DataError
+    from bipedbc.data.dataset import DatasetWriter, episode_origin, human_attr_problems
+
+    path = tmp_path / "console.h5"
+    w = DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018})
+    arrays, attrs = _console_episode()
+    w.write_episode(0, arrays, attrs)
+    for key, bad, want in (("operator_body", np.zeros((5, 3)), "4"), ("qpos", np.zeros(5), "n"),
+                           ("plate", np.zeros((5, 3, 1)), "3")):
+        with pytest.raises(DataError) as e:
+            w.write_episode(1, {**arrays, key: bad}, attrs)
+        assert str(e.value) == f"episode ep_000001: array {key} has shape {bad.shape}, expected (T, {want})"
+    assert w.done() == {0}  # a refused episode leaves nothing behind
+    w.close()
+    assert validate(path) == []
+    with h5py.File(path, "r") as f:
+        g = f["data"]["ep_000000"]
+        for key in ("qpos", "operator_body", "plate"):
+            assert g[key].dtype == np.float64 and g[key].compression == "gzip"
+            np.testing.assert_array_equal(g[key][()], arrays[key])
+        assert episode_origin(g.attrs) == "human"
+    assert episode_origin({}) == "synthetic" and episode_origin({"operator_kind": "synthetic"}) == "synthetic"
+    assert human_attr_problems(attrs) == []
+    assert human_attr_problems({k: v for k, v in attrs.items() if k != "device"}) == ["lacks attribute device"]
+    cases = [({"device": "joystick"}, "device 'joystick' is not one of keyboard, gamepad, board, file"),
+             ({"operator_name": "  "}, "operator_name is empty"),
+             ({"recorded_at": "yesterday"}, "recorded_at 'yesterday' is not YYYY-MM-DDTHH:MM:SS"),
+             ({"time_scale": 0.5}, "time_scale 0.5 is not a finite factor >= 1"),
+             ({"lateness_ms": json.dumps({"median": -0.1, "p99": 1.0})}, "lateness_ms has a negative or non-finite value"),
+             ({"lateness_ms": json.dumps({"median": float("nan"), "p99": 1.0})},
+              "lateness_ms has a negative or non-finite value"),
+             ({"lateness_ms": "[]"}, "lateness_ms is not a JSON object with median and p99"),
+             ({"ticks_late": -1}, "ticks_late is negative"),
+             ({"outcome": "won", "aborted": False}, "outcome 'won' is not one of survived, lost, stopped, aborted"),
+             ({"aborted": True}, "aborted and outcome disagree")]
+    for change, problem in cases:
+        assert human_attr_problems({**attrs, **change}) == [problem], change
+    assert human_attr_problems({**attrs, "outcome": "aborted", "aborted": True}) == []
+
+
+def test_validate_names_a_console_episodes_bad_optional_array_and_bad_origin(tmp_path):
+    import h5py
+
+    from bipedbc.data.dataset import DatasetWriter
+
+    path = tmp_path / "bad.h5"
+    w = DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018})
+    arrays, attrs = _console_episode()
+    w.write_episode(0, arrays, attrs)
+    w.write_episode(1, {k: v for k, v in arrays.items() if k != "qpos"}, {"seed": 1, "balance_lost": False})
+    w.close()
+    assert validate(path) == []
+    with h5py.File(path, "r+") as f:
+        g = f["data"]["ep_000000"]
+        del g["plate"]
+        g.create_dataset("plate", data=np.zeros((4, 3)))  # one sample short
+        g["operator_body"][2, 1] = np.nan
+        del g["qpos"]
+        g.create_dataset("qpos", data=np.zeros(5))  # not (T, nq)
+        g.attrs["device"] = "joystick"
+    assert validate(path) == ["ep_000000/qpos: shape (5,) does not match the episode's samples",
+                              "ep_000000/operator_body: NaN or inf",
+                              "ep_000000/plate: shape (4, 3) does not match the episode's samples",
+                              "ep_000000: device 'joystick' is not one of keyboard, gamepad, board, file"]
+
+
+def test_a_resumed_file_must_come_from_the_same_recipe(tmp_path):
+    from bipedbc.data.dataset import RESUME_KEYS, DatasetWriter
+
+    path = tmp_path / "r.h5"
+    DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018, "pushes": "mixed"}).close()
+    assert "pushes" in RESUME_KEYS
+    with pytest.raises(DatasetError) as e:
+        DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018, "pushes": "paper"}, resume=True)
+    assert str(e.value) == f"{path}: resumed with a different pushes ('paper', file has 'mixed')"
+    DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018, "pushes": "mixed"}, resume=True).close()

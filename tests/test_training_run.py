@@ -236,3 +236,12 @@ def test_inference_normalises_in_float32_as_the_graph_on_the_robot_does(residual
     session = onnx_session(export_onnx(residual_felt_dcm))
     onnx_out = session.run(None, {"window": raw.astype(np.float32)})[0]
     np.testing.assert_allclose(onnx_out, expected, rtol=1e-5, atol=1e-5)
+
+
+def test_export_refuses_an_unknown_precision_and_float64_for_a_net_onnx_runtime_cannot_run(residual_felt_dcm,
+                                                                                          tmp_path):
+    from bipedbc.learning.artifact import export_onnx
+
+    with pytest.raises(ConfigError) as e:
+        export_onnx(residual_felt_dcm, "float16")
+    assert str(e.value) == "precision must be float32 or float64, not 'float16'"

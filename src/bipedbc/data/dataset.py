@@ -149,20 +149,23 @@ class DatasetWriter:
 
     def write_episode(self, index: int, arrays: dict[str, np.ndarray], attrs: dict) -> None:
         name = episode_name(index)
-        if name in self.f["data"]:
-            del self.f["data"][name]
-        g = self.f["data"].create_group(name)
+        checked = {}  # every array checked before anything is written: a refused episode leaves no trace
         for key, width in ARRAYS.items():
             a = np.asarray(arrays[key], dtype=np.float64)
             if width > 1 and (a.ndim != 2 or a.shape[1] != width):
                 raise DataError(f"episode {name}: array {key} has shape {a.shape}, expected (T, {width})")
-            g.create_dataset(key, data=a, compression="gzip", compression_opts=4, shuffle=True)
+            checked[key] = a
         for key, width in OPTIONAL_ARRAYS.items():
             if key in arrays:
                 a = np.asarray(arrays[key], dtype=np.float64)
                 if a.ndim != 2 or (width is not None and a.shape[1] != width):
                     raise DataError(f"episode {name}: array {key} has shape {a.shape}, expected (T, {width or 'n'})")
-                g.create_dataset(key, data=a, compression="gzip", compression_opts=4, shuffle=True)
+                checked[key] = a
+        if name in self.f["data"]:
+            del self.f["data"][name]
+        g = self.f["data"].create_group(name)
+        for key, a in checked.items():
+            g.create_dataset(key, data=a, compression="gzip", compression_opts=4, shuffle=True)
         for k, v in {**attrs, "split": split_of(self.seed, index)}.items():
             g.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) or v is None else v
         self._write_masks()
