@@ -169,3 +169,11 @@ def test_irregular_lobes_are_drawn_as_documented_and_peak_at_one():
         t = 2.0 + 0.5 * u
         np.testing.assert_allclose(unit.shape(t), _raised_cosine_sum(lobes, u), atol=1e-12)
     assert counts == {1, 2, 3}
+
+
+def test_the_canonical_spec_names_a_series_only_for_more_than_one_pulse():
+    assert format_push(parse_push("square:amp=25,width=0.1,start=1")) == "square:amp=25,width=0.1,start=1"
+    assert format_push(parse_push("square:amp=25,width=0.1,start=1,count=1,interval=0.9")) == \
+        "square:amp=25,width=0.1,start=1"
+    assert format_push(parse_push("square:amp=25,width=0.1,start=1,count=2,interval=0.5")) == \
+        "square:amp=25,width=0.1,start=1,count=2,interval=0.5"

@@ -245,3 +245,71 @@ def test_export_refuses_an_unknown_precision_and_float64_for_a_net_onnx_runtime_
     with pytest.raises(ConfigError) as e:
         export_onnx(residual_felt_dcm, "float16")
     assert str(e.value) == "precision must be float32 or float64, not 'float16'"
+
+
+def _saved_net(out, net: str, arch: ArchConfig, window: int = 100, seed: int = 0):
+    """A net saved as training saves one (model.json and weights.pt), with its initial weights: what the export and
+    load paths need, without a training run."""
+    from bipedbc.core.features import FEATURE_UNITS, FELT_UNITS, INPUT_SETS
+    from bipedbc.learning.artifact import write_meta
+    from bipedbc.learning.models import build
+    from bipedbc.learning.windows import Normalizer
+
+    out.mkdir(parents=True)
+    names = list(INPUT_SETS[arch.inputs])
+    units = list(FEATURE_UNITS) + (list(FELT_UNITS) if arch.inputs != "robot" else [])
+    rng = np.random.default_rng(seed)
+    norm = Normalizer(rng.normal(0, 0.1, len(names)).astype(np.float32), np.full(len(names), 0.5, np.float32),
+                      np.array([0.0, 29.4, 0.0], np.float32), np.array([20.0, 1.0, 2.0], np.float32))
+    write_meta(out, net, arch, TrainConfig(), norm, {"feature_names": names, "feature_units": units,
+                                                     "sample_period_s": 0.0018}, "fp", window,
+               {"residual_gamma": None})
+    torch.manual_seed(seed)
+    torch.save(build(arch, window).state_dict(), out / "weights.pt")
+    return out
+
+
+def test_the_fused_graph_runs_a_batch_and_names_its_input_and_outputs(tmp_path, dataset):
+    """bc.onnx: "window" (B, 100, F) in, "xi_ref" and "W_ref" (B, 3) out, each what its own net predicts; the
+    per-net graph: "window" in, "target" out. Both take any batch size."""
+    from bipedbc.control.bc.onnx_runtime import onnx_session
+    from bipedbc.learning.artifact import export_fused_onnx, export_onnx, load_net
+
+    _saved_net(tmp_path / "m" / "dcm", "dcm", TINY, seed=1)
+    _saved_net(tmp_path / "m" / "w", "w", TINY, seed=2)
+    raw = _raw_windows(dataset, 9).astype(np.float32)
+    session = onnx_session(export_fused_onnx(tmp_path / "m"))
+    assert [i.name for i in session.get_inputs()] == ["window"]
+    assert [o.name for o in session.get_outputs()] == ["xi_ref", "W_ref"]
+    xi, w = session.run(None, {"window": raw})
+    np.testing.assert_allclose(xi, load_net(tmp_path / "m" / "dcm").predict(raw), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(w, load_net(tmp_path / "m" / "w").predict(raw), rtol=1e-5, atol=1e-5)
+    single = onnx_session(export_onnx(tmp_path / "m" / "w"))
+    assert [i.name for i in single.get_inputs()] == ["window"] and [o.name for o in single.get_outputs()] == ["target"]
+    np.testing.assert_allclose(single.run(None, {"window": raw})[0], w, rtol=1e-6, atol=1e-6)
+    import onnx
+
+    for graph in (tmp_path / "m" / "bc.onnx", tmp_path / "m" / "w" / "model.onnx"):  # what older runtimes on a
+        assert [o.version for o in onnx.load(graph).opset_import if o.domain == ""] == [17]  # robot's computer run
+
+
+def test_nets_that_do_not_fit_together_or_a_float64_graph_onnx_runtime_cannot_run_are_refused(tmp_path):
+    from bipedbc.control.bc.model_dir import ModelMismatchError
+    from bipedbc.learning.artifact import export_fused_onnx, export_onnx
+
+    felt = ArchConfig("mlp", [8], "relu", "linear", inputs="robot+felt")
+    _saved_net(tmp_path / "a" / "dcm", "dcm", felt)
+    _saved_net(tmp_path / "a" / "w", "w", TINY)
+    with pytest.raises(ModelMismatchError) as e:
+        export_fused_onnx(tmp_path / "a")
+    assert str(e.value) == f"{tmp_path / 'a'}: dcm and w nets take different inputs (robot+felt, robot)"
+    _saved_net(tmp_path / "b" / "dcm", "dcm", TINY)
+    _saved_net(tmp_path / "b" / "w", "w", TINY, window=50)
+    with pytest.raises(ModelMismatchError) as e:
+        export_fused_onnx(tmp_path / "b")
+    assert str(e.value) == f"{tmp_path / 'b'}: dcm and w nets use different windows (100, 50)"
+    lstm = _saved_net(tmp_path / "lstm", "w", ArchConfig("lstm_mlp", [8], "tanh", "linear", lstm_layers=1,
+                                                         lstm_units=4))
+    with pytest.raises(ConfigError) as e:
+        export_onnx(lstm, "float64")
+    assert str(e.value) == "float64 export is available for mlp only (ONNX Runtime has no float64 Conv or LSTM)"

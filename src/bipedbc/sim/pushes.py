@@ -151,7 +151,9 @@ def parse_push(spec: str) -> Push:
     if missing:
         raise PushSpecError(f"push spec {spec!r}: missing field '{sorted(missing)[0]}'")
 
-    def num(key: str, default: float, positive: bool = False, nonneg: bool = False) -> float:
+    def num(key: str, default: float | None = None, positive: bool = False, nonneg: bool = False) -> float:
+        """The field's number; ``default`` for an optional field that is absent (a required one is always there:
+        checked above)."""
         if key not in values:
             return default
         x = _number(spec, key, values[key])
@@ -174,24 +176,24 @@ def parse_push(spec: str) -> Push:
         count_f = num("count", 1.0, positive=True)
         if count_f != int(count_f):
             raise PushSpecError(f"push spec {spec!r}: field 'count' must be a whole number, got {values['count']}")
-        width = num("width", 0.0, positive=True)
+        width = num("width", positive=True)
         interval = num("interval", 0.4, positive=True)
         if int(count_f) > 1 and interval < width:
             raise PushSpecError(f"push spec {spec!r}: field 'interval' must be >= width for a series")
-        return Push("square", num("amp", 0.0), start=start, width=width, count=int(count_f),
+        return Push("square", num("amp"), start=start, width=width, count=int(count_f),
                     interval=interval, point=point)
     if kind == "ramp":
-        rise, hold = num("rise", 0.0, nonneg=True), num("hold", 2.0, nonneg=True)
+        rise, hold = num("rise", nonneg=True), num("hold", 2.0, nonneg=True)
         if rise + hold <= 0:
             raise PushSpecError(f"push spec {spec!r}: fields 'rise' and 'hold' are both 0: the ramp never pushes")
-        return Push("ramp", num("peak", 0.0), start=start, width=rise, hold=hold, point=point)
+        return Push("ramp", num("peak"), start=start, width=rise, hold=hold, point=point)
     seed_f = num("seed", 0.0, nonneg=True)
     if seed_f != int(seed_f):
         raise PushSpecError(f"push spec {spec!r}: field 'seed' must be a whole number, got {values['seed']}")
-    duration = num("duration", 0.0, positive=True)
+    duration = num("duration", positive=True)
     lobes = irregular_lobes(int(seed_f))
     unit = Push("irregular", 1.0, start=start, width=duration, seed=int(seed_f), point=point, lobes=lobes)
-    return unit.scaled(num("impulse", 0.0) / unit.impulse)
+    return unit.scaled(num("impulse") / unit.impulse)
 
 
 def irregular_push(impulse: float, duration: float, start: float, seed: int,
