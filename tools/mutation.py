@@ -78,8 +78,8 @@ def _commit() -> str:
 
 def selection(key: str = "tests") -> dict[str, list[str]]:
     """Module path prefix (under src/bipedbc/) -> test files, from [tool.bipedbc.mutation] in pyproject.toml:
-    ``tests``, each module's own test files; ``unit``, those of them written for the module's functions one by
-    one (quick, every one of them kept)."""
+    ``tests``, each module's own test files; ``unit``, test files (or single tests, ``file::name``) written for the
+    module's functions one by one, every one of them kept."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())
     return config["tool"]["bipedbc"]["mutation"].get(key, {})
 
@@ -99,8 +99,11 @@ def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], dur
     files = _files_for(module, chosen)
     if not files:
         sys.exit(f"mutation: no test selection for {module} under [tool.bipedbc.mutation] in pyproject.toml")
-    unit_files = _files_for(module, unit or {})
-    files |= unit_files
+    pinned = _files_for(module, unit or {})  # test files, or single tests (file::name, all its parameters)
+
+    def is_pinned(t: str) -> bool:
+        return any(t.startswith(p + "::") or t == p or t.startswith(p + "[") for p in pinned)
+    files |= {p.split("::")[0] for p in pinned}
 
     def quickest(ts):
         return sorted(ts, key=lambda t: (duration.get(t, 0.0), t))
@@ -109,7 +112,7 @@ def own_tests(function: str, tests: list[str], chosen: dict[str, list[str]], dur
         return quickest(tests)[:FALLBACK]
     if any(function.removeprefix("bipedbc.").startswith(p) for ps in GUARDED.values() for p in ps):
         return own
-    kept = [t for t in own if t.split("::")[0] in unit_files]
+    kept = [t for t in own if is_pinned(t)]
     spent = 0.0
     for t in own:
         if t in kept:
