@@ -1,0 +1,143 @@
+"""The cloned controller's own machinery on saved (untrained) nets, without the simulator: a batch of robots in
+lockstep gives each robot what its own controller gives it (with robots leaving the batch), for the fused graph and
+the per-net graphs, with and without the felt wrench, with the output filters and through the guard; the tick
+through the bound fused graph equals the plain call; the felt-wrench inputs are the observer's answers."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from bipedbc.control.bc.controller import BCController
+from bipedbc.control.coupling import ExternalWrenchEstimator
+from bipedbc.core.features import FEATURE_UNITS, FELT_UNITS, INPUT_SETS
+from bipedbc.core.params import TELEOP
+from bipedbc.core.types import Measurement
+from bipedbc.learning.artifact import export_fused_onnx, export_onnx, write_meta
+from bipedbc.learning.config import ArchConfig, TrainConfig
+from bipedbc.learning.models import build
+from bipedbc.learning.windows import Normalizer
+from bipedbc.robot.mjcf import nominal_stance
+
+TARGETS = {"dcm": ([0.0, 1.0, 0.0], [0.3, 0.05, 0.2]), "w": ([0.0, 29.4, 0.0], [3.0, 1.0, 0.3])}
+"""Output centre and half range of each net: an untrained net then answers near a standing operator."""
+
+
+def _model(root, inputs: str = "robot", fused: bool = True, scale: float = 1.0, settings: dict | None = None):
+    names = list(INPUT_SETS[inputs])
+    units = list(FEATURE_UNITS) + (list(FELT_UNITS) if inputs != "robot" else [])
+    arch = ArchConfig("mlp", [8], "tanh", "linear", inputs=inputs)
+    for seed, net in enumerate(("dcm", "w")):
+        out = root / net
+        out.mkdir(parents=True)
+        centre, half = TARGETS[net]
+        norm = Normalizer(np.zeros(len(names), np.float32), np.full(len(names), 0.05, np.float32),
+                          np.float32(centre), np.float32(half) * np.float32(scale if net == "w" else 1.0))
+        write_meta(out, net, arch, TrainConfig(), norm, {"feature_names": names, "feature_units": units,
+                                                         "sample_period_s": 0.0018}, "fp", 100,
+                   {"residual_gamma": None})
+        torch.manual_seed(seed)
+        torch.save(build(arch).state_dict(), out / "weights.pt")
+        export_onnx(out)
+    if fused:
+        export_fused_onnx(root)
+    if settings:
+        (root / "controller.json").write_text(json.dumps(settings))
+    return root
+
+
+def _measurements(n_robots: int, ticks: int, seed: int = 0) -> list[list[Measurement]]:
+    """Each robot's own smooth sway about the nominal stance, tick by tick."""
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(nominal_stance().joints, dtype=float)
+    amp, freq = rng.normal(0.0, 0.03, (n_robots, 7)), rng.uniform(0.5, 3.0, (n_robots, 7))
+    out = []
+    for k in range(ticks):
+        t = 0.0018 * k
+        s = amp * np.sin(2 * np.pi * freq * t)
+        c = amp * 2 * np.pi * freq * np.cos(2 * np.pi * freq * t)
+        out.append([Measurement(float(s[i, 6]), float(c[i, 6]), q0 + s[i, :6], c[i, :6]) for i in range(n_robots)])
+    return out
+
+
+def _batch_measurement(ms: list[Measurement]) -> Measurement:
+    return Measurement(np.array([m.imu_angle for m in ms]), np.array([m.gyro for m in ms]),
+                       np.stack([m.q for m in ms]), np.stack([m.qd for m in ms]))
+
+
+VARIANTS = {
+    "fused": {},
+    "per_net": {"fused": False},
+    "felt": {"inputs": "robot+felt"},
+    "felt_per_net": {"inputs": "robot+felt", "fused": False},
+    "filtered": {"settings": {"xi_ref_filter_hz": 8.0, "w_ref_filter_hz": 20.0, "filter_axes": "xy"}},
+    "guarded": {"scale": 100.0, "settings": {"w_ref_filter_hz": 20.0}},  # W_ref often beyond the feet
+}
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_a_batch_gives_each_robot_its_own_controllers_torques_as_robots_leave(variant, tmp_path):
+    model = _model(tmp_path / "model", **VARIANTS[variant])
+    ticks = _measurements(3, 160)
+    serial = [BCController(model) for _ in range(3)]
+    batch = BCController(model, batch=3)
+    alive = [0, 1, 2]
+    for k, ms in enumerate(ticks):
+        if k == 120:  # robot 1's episode ends: the batch keeps robots 0 and 2
+            alive = [0, 2]
+            batch.keep(np.array([0, 2]))
+        tau = batch.step(_batch_measurement([ms[i] for i in alive]))
+        signals = batch.log_signals()
+        for row, i in enumerate(alive):
+            np.testing.assert_allclose(tau[row], serial[i].step(ms[i]), rtol=1e-5, atol=1e-5)
+            own = serial[i].log_signals()
+            assert set(own) == set(signals)
+            for name, v in own.items():
+                assert isinstance(v, float)
+                assert signals[name][row] == pytest.approx(v, rel=1e-5, abs=1e-5), name
+    for row, i in enumerate(alive):
+        assert batch.episode_stats(row) == serial[i].episode_stats()
+    fallbacks = [serial[i].episode_stats()["bc_fallbacks"] for i in range(3)]
+    if variant == "guarded":
+        assert any(0 < f < 120 for f in fallbacks) and min(fallbacks) < max(fallbacks)  # per tick and robot
+    else:
+        assert fallbacks == [0, 0, 0]
+
+
+def test_the_tick_through_the_bound_fused_graph_is_the_plain_call(tmp_path):
+    """step() of one robot runs the fused graph bound to the ring in place; the same ticks through observe, the
+    networks on the returned window and act give the same torques, and the window is the last 100 inputs."""
+    model = _model(tmp_path / "model")
+    bound, plain = BCController(model), BCController(model)
+    assert bound._bound is not None
+    for k, (m,) in enumerate(_measurements(1, 230, seed=3)):
+        tau = bound.step(m)
+        window = plain.observe(m)
+        np.testing.assert_allclose(tau, plain.act(*plain.nets(window)), rtol=1e-6, atol=1e-6)
+        if k == 229:
+            est = plain._est
+            np.testing.assert_array_equal(window[-1], est.features.astype(np.float32))
+    assert window.shape == (100, 9)
+
+
+def test_the_felt_wrench_inputs_are_the_observers_answers_to_the_produced_wrench(tmp_path):
+    """Columns 9 and 10 of a felt model's input are the external-wrench observer's estimate from the CoM x velocity
+    (feature 2), the trunk rate (feature 5) and the wrench the feet produced on the tick before."""
+    model = _model(tmp_path / "model", inputs="robot+felt")
+    ctl = BCController(model)
+    observer = ExternalWrenchEstimator(TELEOP)
+    produced = np.zeros(3)
+    for (m,) in _measurements(1, 60, seed=5):
+        window = ctl.observe(m)
+        f = ctl._est.features
+        expected = observer.update(f[2], f[5], produced)
+        np.testing.assert_allclose(window[-1, 9:], np.float32(expected), rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(window[-1, :9], f.astype(np.float32), rtol=1e-7)
+        ctl.act(*ctl.nets(window))
+        produced = ctl.produced_wrench()
+        np.testing.assert_array_equal(ctl.produced, produced)
+    assert ctl.log_signals()["felt_force_x"] == pytest.approx(float(observer.f))
+    assert ctl.log_signals()["felt_moment_y"] == pytest.approx(float(observer.mom))
