@@ -343,8 +343,9 @@ def _console_episode(n: int = 5, **attrs):
               "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)), "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)),
               "felt_wrench": np.zeros((n, 2)), "qpos": np.ones((n, 9), dtype=np.float32),
               "operator_body": np.zeros((n, 4)), "plate": np.zeros((n, 3))}
-    origin = {"operator_kind": "human", "device": "keyboard", "operator_name": "Ada", "recorded_at": "2026-12-20T10:00:00",
-              "time_scale": 1.0, "lateness_ms": json.dumps({"median": 0.1, "p99": 0.0}), "ticks_late": 0,
+    origin = {"operator_kind": "human", "device": "keyboard", "operator_name": "Ada",
+              "recorded_at": "2026-12-20T10:00:00", "time_scale": 1.0,
+              "lateness_ms": json.dumps({"median": 0.1, "p99": 0.0}), "ticks_late": 0,
               "outcome": "survived", "aborted": False}
     return arrays, {"seed": 0, "balance_lost": False, **origin, **attrs}
 
@@ -383,7 +384,8 @@ def test_a_console_episode_stores_its_optional_arrays_and_its_origin_is_checked_
              ({"operator_name": "  "}, "operator_name is empty"),
              ({"recorded_at": "yesterday"}, "recorded_at 'yesterday' is not YYYY-MM-DDTHH:MM:SS"),
              ({"time_scale": 0.5}, "time_scale 0.5 is not a finite factor >= 1"),
-             ({"lateness_ms": json.dumps({"median": -0.1, "p99": 1.0})}, "lateness_ms has a negative or non-finite value"),
+             ({"lateness_ms": json.dumps({"median": -0.1, "p99": 1.0})},
+              "lateness_ms has a negative or non-finite value"),
              ({"lateness_ms": json.dumps({"median": float("nan"), "p99": 1.0})},
               "lateness_ms has a negative or non-finite value"),
              ({"lateness_ms": "[]"}, "lateness_ms is not a JSON object with median and p99"),

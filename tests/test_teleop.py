@@ -18,9 +18,9 @@ from bipedbc.teleop.operator import REPLAY_COLUMNS, BFIFeedback, ReplayOperator
 
 
 def test_scale_factors_follow_equation_4():
-    sf = ScaleFactors.from_bodies(m_h=80.0, d_h=0.4, h_h=1.0, i_h=10.0, m_r=5.0, d_r=0.2, h_r=0.5, i_r=0.1)
-    np.testing.assert_allclose(sf.alpha, [5 * 0.2 * 1.0 / (80 * 0.4 * 0.5), 5 / 80, 5 * 0.2 / (80 * 0.4)])
-    np.testing.assert_allclose(sf.beta, [1 / 0.4, 1 / 1.0, 10.0 / (80 * 0.4 * 1.0)])
+    sf = ScaleFactors.from_bodies(m_h=80.0, d_h=0.4, h_h=0.9, i_h=10.0, m_r=5.0, d_r=0.2, h_r=0.5, i_r=0.1)
+    np.testing.assert_allclose(sf.alpha, [5 * 0.2 * 0.9 / (80 * 0.4 * 0.5), 5 / 80, 5 * 0.2 / (80 * 0.4)])
+    np.testing.assert_allclose(sf.beta, [1 / 0.4, 1 / 0.9, 10.0 / (80 * 0.4 * 0.9)])
     np.testing.assert_allclose(sf.gamma, [1 / 0.2, 1 / 0.5, 0.1 / (5 * 0.2 * 0.5)])
 
 
@@ -174,7 +174,6 @@ def test_the_momentum_observer_finds_a_constant_external_force_and_moment_at_4_h
     constant 1 / (2 pi 4 Hz) and the truth after five; B robots at once give each one's own estimate, and a
     reset starts over from the current velocity."""
     from bipedbc.control.coupling import ExternalWrenchEstimator
-    from bipedbc.core.ops import ARRAY
 
     m = 6.0
     inertia = robot_inertia()
@@ -184,7 +183,7 @@ def test_the_momentum_observer_finds_a_constant_external_force_and_moment_at_4_h
     produced = np.array([[-2.0, m * 9.81, 0.1], [1.0, m * 9.81, -0.3]])  # F_x, F_z, M_y the feet make
     v, w = np.array([0.2, -0.1]), np.array([0.5, -1.0])
     serial = [ExternalWrenchEstimator() for _ in range(2)]
-    batch = ExternalWrenchEstimator(ops=ARRAY)
+    batch = ExternalWrenchEstimator()
     out = []
     for k in range(int(round(5 * tau / dt)) + 1):
         est = [serial[i].update(v[i], w[i], produced[i]) for i in range(2)]

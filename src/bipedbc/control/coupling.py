@@ -10,16 +10,16 @@ import numpy as np
 
 from bipedbc.control.scaling import robot_inertia, scale_factors
 from bipedbc.core.filters import LowPass
-from bipedbc.core.ops import SCALAR, take
+from bipedbc.core.ops import take
 from bipedbc.core.params import HUMAN, ROBOT, SIM, TELEOP, TeleopParams
 
 
 class ExternalWrenchEstimator:
     """F_ext and M_ext of the robot from its estimated motion and the wrench it produced: a momentum
     observer (first order, bandwidth L), which unlike a differentiated velocity does not amplify
-    sensor noise:  r = L (m (v - v0) - integral(F_produced + r) dt)  ->  F_ext."""
-    def __init__(self, params: TeleopParams = TELEOP, ops=SCALAR):
-        self.ops = ops
+    sensor noise:  r = L (m (v - v0) - integral(F_produced + r) dt)  ->  F_ext. The same arithmetic serves one
+    robot (floats) and a batch ((B,) arrays)."""
+    def __init__(self, params: TeleopParams = TELEOP):
         self.m = ROBOT.total_mass
         self.I = robot_inertia()
         self.dt = SIM.control_period

@@ -64,7 +64,7 @@ class TeleopController(BalanceController):
         self.alpha, self.beta = sf.alpha, sf.beta
         self.coupling = DCMCoupling(params)
         self.K, self.gamma = self.coupling.K, self.coupling.gamma
-        self.ext = ExternalWrenchEstimator(params, self.ops)
+        self.ext = ExternalWrenchEstimator(params)
         self.reset()
 
     def batch_of(self, ctls: list) -> TeleopController | None:

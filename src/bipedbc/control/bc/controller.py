@@ -83,7 +83,7 @@ class BCController(BalanceController):
         rows = () if batch is None else (batch,)
         self.ring = np.zeros(rows + (2 * WINDOW, len(self.nets.feature_names)), dtype=np.float32)
         # the robot's own external-wrench observer, as the BFI loop runs it
-        self.felt = ExternalWrenchEstimator(TELEOP, self.ops) if self.nets.felt else None
+        self.felt = ExternalWrenchEstimator(TELEOP) if self.nets.felt else None
         self._x = np.zeros(rows + (len(self.nets.feature_names),), dtype=np.float32)
         self._bound = self.nets.bind_ring(self.ring) if batch is None else None
         self.reset()
