@@ -221,3 +221,20 @@ def test_the_integral_term_sums_the_com_offset_and_is_capped_at_its_20_n_limit()
     for _ in range(400):
         fx = batch.wrench(estimate(np.array([0.01, 0.0])))[:, 0]
     np.testing.assert_allclose(fx, [-21.0, 0.0], rtol=1e-12)
+
+
+def test_make_frc_builds_the_named_controller_for_one_robot_or_a_batch_and_refuses_another_name():
+    from bipedbc.control.estimator import StateEstimator
+    from bipedbc.control.frc import FRCController, make_frc
+    from bipedbc.core.errors import ConfigError
+    from bipedbc.core.params import FRC_GAINS, FRC_I_GAINS
+
+    for name, gains in (("frc", FRC_GAINS), ("frc_i", FRC_I_GAINS)):
+        one, batch = make_frc(name), make_frc(name, batch=3)
+        assert (one.name, one.gains, one.batch) == (name, gains, None)
+        assert (batch.name, batch.gains, batch.batch) == (name, gains, 3) and np.shape(batch.integral) == (3,)
+    with pytest.raises(ConfigError) as e:
+        make_frc("pid")
+    assert str(e.value) == "unknown FRC controller 'pid' (frc, frc_i)"
+    own = StateEstimator()
+    assert FRCController(estimator=own).estimator is own

@@ -208,3 +208,29 @@ def test_a_push_outcome_runs_with_the_faults_and_the_robot_it_is_given():
     assert faulted["faults"]["injected"] == ["nan:imu@0.3"] and faulted["faults"]["measurement_holds"] == 1
     assert push_outcome("frc", push)["faults"]["injected"] == []
     assert push_outcome("frc", push, mismatch="trunk_mass=1.1")["mismatch"] == {"trunk_mass": 1.1}
+
+
+def test_the_threshold_search_runs_every_episode_with_the_seed_robot_faults_and_range_it_is_given():
+    """The defaults are the documented ones (seed 0, no mismatch, no faults); with a seed, a mismatch and a fault the
+    answer is the first failing amplitude of push_outcome given the same; a range that ends below the threshold
+    finds none."""
+    from bipedbc.evaluation.threshold import contact_and_slip_thresholds
+
+    push = parse_push("square:amp=1,width=0.1,start=0.3")
+    assert contact_and_slip_thresholds("frc", push) == contact_and_slip_thresholds("frc", push, seed=0, mismatch=None,
+                                                                                   faults=())
+    kw = {"seed": 1, "mismatch": "trunk_mass=1.3", "faults": "freeze:30@0.3"}
+    a = contact_and_slip_thresholds("frc", push, **kw)["contact_loss_N"]
+    assert failed(push_outcome("frc", push.scaled(a), **kw))
+    assert not failed(push_outcome("frc", push.scaled(a - 1), **kw))
+    capped = contact_and_slip_thresholds("frc", push, start=4, max_amp=20)
+    assert capped["contact_loss_N"] is None and capped["episodes"] == 4  # 4, 8, 16, 20
+
+
+def test_a_diverged_simulation_is_a_failure_whatever_else_the_summary_says():
+    from bipedbc.evaluation.threshold import FAILURE_EVENTS
+
+    calm = {f"{e}_time_s": None for e in FAILURE_EVENTS}
+    assert not failed({**calm, "sim_unstable_time_s": None})
+    assert failed({**calm, "sim_unstable_time_s": 1.2})
+    assert failed({"failed": True}) and not failed({"failed": False, "sim_unstable_time_s": 1.0})

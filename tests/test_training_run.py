@@ -313,3 +313,26 @@ def test_nets_that_do_not_fit_together_or_a_float64_graph_onnx_runtime_cannot_ru
     with pytest.raises(ConfigError) as e:
         export_onnx(lstm, "float64")
     assert str(e.value) == "float64 export is available for mlp only (ONNX Runtime has no float64 Conv or LSTM)"
+
+
+def test_a_run_shows_its_progress_per_epoch_unless_told_not_to(dataset, tmp_path, capsys):
+    """The bar (stderr): 'train w', epochs done of the total (a resumed run starts at its epoch), and each epoch's
+    train, validation and best losses and the seconds so far. progress=False prints nothing."""
+    import re
+
+    cfg = _with(FROZEN, epochs=2, patience=10, max_train_windows=300)
+    train(dataset, "w", TINY, cfg, tmp_path / "a")  # progress is the default
+    err = capsys.readouterr().err
+    assert "train w" in err and "2/2" in err and "epoch" in err
+    assert re.search(r"best=[0-9.e+-]+, s=\d+, train=[0-9.e+-]+, val=[0-9.e+-]+", err)  # tqdm sorts the keys
+    assert "3/2" not in err
+    ck = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=True)
+    ck["train"]["epochs"] = 4
+    torch.save(ck, tmp_path / "a" / "checkpoint.pt")
+    train(dataset, "w", TINY, _with(cfg, epochs=4), tmp_path / "a", resume=True)
+    err = capsys.readouterr().err
+    assert "2/4" in err and "4/4" in err and "0/4" not in err and "1/4" not in err
+    meta = json.loads((tmp_path / "a" / "model.json").read_text())
+    assert re.fullmatch(r"[0-9a-f]{16}", meta["dataset_fingerprint"])
+    train(dataset, "w", TINY, cfg, tmp_path / "b", progress=False)
+    assert capsys.readouterr().err == ""
