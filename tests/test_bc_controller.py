@@ -141,3 +141,50 @@ def test_the_felt_wrench_inputs_are_the_observers_answers_to_the_produced_wrench
         np.testing.assert_array_equal(ctl.produced, produced)
     assert ctl.log_signals()["felt_force_x"] == pytest.approx(float(observer.f))
     assert ctl.log_signals()["felt_moment_y"] == pytest.approx(float(observer.mom))
+
+
+def test_nets_that_do_not_fit_the_controller_are_refused_in_one_line(tmp_path):
+    """Two nets on different inputs; nets on another window; a fused graph older than the weights (retrained since)
+    while one exported at the same instant is current; no graph at all."""
+    import os
+    import shutil
+
+    from bipedbc.control.bc.model_dir import ModelDir, ModelMismatchError
+    from bipedbc.control.bc.nets import BCNets
+    from bipedbc.core.errors import ModelError
+
+    plain, felt = _model(tmp_path / "plain"), _model(tmp_path / "felt", inputs="robot+felt")
+    mixed = tmp_path / "mixed"
+    shutil.copytree(plain, mixed)
+    shutil.rmtree(mixed / "w")
+    shutil.copytree(felt / "w", mixed / "w")
+    with pytest.raises(ModelMismatchError) as e:
+        BCNets(ModelDir(mixed))
+    assert str(e.value) == (f"{mixed}: dcm and w nets take different inputs ({tuple(INPUT_SETS['robot'])}, "
+                            f"{tuple(INPUT_SETS['robot+felt'])})")
+    short = tmp_path / "short"
+    shutil.copytree(plain, short)
+    meta = json.loads((short / "dcm" / "model.json").read_text())
+    (short / "dcm" / "model.json").write_text(json.dumps({**meta, "window": 50}))
+    with pytest.raises(ModelMismatchError, match=r"dcm: trained on windows of 50 steps, not 100$"):
+        BCNets(ModelDir(short))
+    slow = tmp_path / "slow"
+    shutil.copytree(plain, slow)
+    meta = json.loads((slow / "w" / "model.json").read_text())
+    (slow / "w" / "model.json").write_text(json.dumps({**meta, "control_period_s": 0.002}))
+    with pytest.raises(ModelMismatchError, match=r"w: trained at a 2.00 ms period, not 1.80 ms$"):
+        BCNets(ModelDir(slow))
+    weights = os.stat(plain / "w" / "weights.pt").st_mtime_ns
+    os.utime(plain / "bc.onnx", ns=(weights, weights))
+    assert BCNets(ModelDir(plain)).kind == "onnx_fused"  # exported at the same instant: current
+    os.utime(plain / "bc.onnx", ns=(weights - 1, weights - 1))
+    with pytest.raises(ModelMismatchError) as e:
+        BCNets(ModelDir(plain))
+    assert str(e.value) == (f"{plain / 'bc.onnx'} is older than the weights (retrained?): rerun bipedbc export "
+                            f"{plain}")
+    (plain / "bc.onnx").unlink()
+    assert BCNets(ModelDir(plain)).kind == "onnx"
+    (plain / "w" / "model.onnx").unlink()
+    with pytest.raises(ModelError) as e:
+        BCNets(ModelDir(plain))
+    assert str(e.value) == f"{plain}: no ONNX graph (bc.onnx or {{dcm,w}}/model.onnx): run bipedbc export {plain}"
