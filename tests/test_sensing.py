@@ -127,3 +127,26 @@ def test_the_noise_keeps_its_spread_beyond_the_first_block_of_draws():
     for b in blocks:
         assert np.std(b) == pytest.approx(0.0009, rel=0.1)
     assert not np.allclose(blocks[0][:1000], blocks[1][:1000])
+
+
+def test_robots_leaving_a_sensor_array_leave_the_others_noise_as_it_was_past_the_next_block():
+    """Three robots' sensors in one array; robot 1 leaves at tick 10; robots 0 and 2 read exactly what their own
+    sensors read alone, through the next block of draws (4096 ticks)."""
+    from bipedbc.sim.sensing import SensorArray, SensorModel
+
+    q = np.linspace(-0.3, 0.3, 6)
+    alone = [SensorModel("realistic", seed=s) for s in (1, 2, 3)]
+    array = SensorArray("realistic", seeds=(1, 2, 3))
+    rows = [0, 1, 2]
+    for k in range(4200):
+        if k == 10:
+            rows = [0, 2]
+            array.keep(np.array(rows))
+        angle, rate = 0.01 * np.sin(0.002 * k), 0.02 * np.cos(0.002 * k)
+        m = array.measure(np.full(len(rows), angle), np.full(len(rows), rate), np.tile(q, (len(rows), 1)),
+                          np.zeros((len(rows), 6)))
+        for j, r in enumerate(rows):
+            own = alone[r].measure(angle, rate, q, np.zeros(6))
+            assert (m.imu_angle[j], m.gyro[j]) == (own.imu_angle, own.gyro)
+            np.testing.assert_array_equal(m.q[j], own.q)
+            np.testing.assert_array_equal(m.qd[j], own.qd)

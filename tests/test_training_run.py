@@ -162,6 +162,11 @@ def test_evaluate_gives_the_rmse_of_each_axis_in_physical_units(dataset, tmp_pat
         raw = np.concatenate([f["data"][n]["W_ref"][()] for n in names])
     physical = pred * run.norm.y_half_range.astype(np.float64) + run.norm.y_center.astype(np.float64)
     np.testing.assert_allclose(rmse, np.sqrt(np.mean((physical - raw) ** 2, axis=0)), rtol=1e-4, atol=1e-6)
+    weighted = TrainingRun(dataset, "w", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "v")
+    assert not np.allclose(weighted.axis_scale.numpy(), 1.0)  # the loss is of the errors times each axis' factor
+    few = np.arange(0, len(idx), 7)
+    assert weighted.evaluate(weighted.train_set, few)[0] == pytest.approx(
+        _mse_over(weighted, weighted.train_set, few), rel=1e-5)
 
 
 def test_only_a_residual_dcm_run_learns_a_residual_and_the_validation_draw_is_fixed_by_the_seed(dataset, tmp_path):
