@@ -341,3 +341,21 @@ def test_a_run_shows_its_progress_per_epoch_unless_told_not_to(dataset, tmp_path
     assert re.fullmatch(r"[0-9a-f]{16}", meta["dataset_fingerprint"])
     train(dataset, "w", TINY, cfg, tmp_path / "b", progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_a_constant_target_with_float_jitter_keeps_weight_one_in_a_variance_weighted_run(dataset, tmp_path):
+    """W_z = m g written with a float32 rounding jitter (1e-6 N): still a constant axis, factor 1, while the
+    varying axes are weighted by their spread."""
+    import shutil
+
+    jittered = tmp_path / "jitter.h5"
+    shutil.copy(dataset, jittered)
+    with h5py.File(jittered, "r+") as f:
+        for name in f["data"]:
+            w = f["data"][name]["W_ref"]
+            col = w[:, 1]
+            w[:, 1] = col + 1e-6 * (np.arange(len(col)) % 2)
+    run = TrainingRun(jittered, "w", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "run")
+    scale = run.axis_scale.numpy()
+    assert scale[1] == 1.0 and scale[0] != 1.0 and scale[2] != 1.0
+    assert run.norm.constant_axes().tolist() == [False, True, False]
