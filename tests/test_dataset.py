@@ -433,3 +433,29 @@ def test_a_resumed_file_must_come_from_the_same_recipe(tmp_path):
         DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018, "pushes": "paper"}, resume=True)
     assert str(e.value) == f"{path}: resumed with a different pushes ('paper', file has 'mixed')"
     DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018, "pushes": "mixed"}, resume=True).close()
+
+
+def test_which_episodes_train_for_each_operator_choice_and_a_discarded_one_leaves_the_splits(tmp_path):
+    from bipedbc.core.errors import DataError
+    from bipedbc.data.dataset import DatasetWriter, trains
+
+    human, synthetic = {"operator_kind": "human"}, {}
+    assert [trains(a, op) for a in (human, synthetic) for op in ("all", "human", "synthetic")] == \
+        [True, True, False, True, False, True]
+    assert not trains({**human, "aborted": True}, "all") and not trains({"aborted": True}, "synthetic")
+    assert trains(human)  # all by default
+    with pytest.raises(DataError) as e:
+        trains(human, "robots")
+    assert str(e.value) == "operator must be human, synthetic or all, not 'robots'"
+    path = tmp_path / "d.h5"
+    w = DatasetWriter(path, {"seed": 2, "sample_period_s": 0.0018})
+    arrays, attrs = _console_episode()
+    for i in range(3):
+        w.write_episode(i, arrays, attrs)
+    assert w.delete_episode(1) and not w.delete_episode(1) and not w.delete_episode(7)
+    assert w.done() == {0, 2}
+    w.close()
+    assert validate(path) == []  # the masks no longer name the discarded episode
+    with h5py.File(path, "r") as f:
+        named = sorted(n.decode() for s in ("train", "valid", "test") for n in f["mask"][s][()])
+    assert named == ["ep_000000", "ep_000002"]

@@ -359,3 +359,28 @@ def test_a_constant_target_with_float_jitter_keeps_weight_one_in_a_variance_weig
     scale = run.axis_scale.numpy()
     assert scale[1] == 1.0 and scale[0] != 1.0 and scale[2] != 1.0
     assert run.norm.constant_axes().tolist() == [False, True, False]
+
+
+def test_position_augmentation_shifts_com_x_and_dcm_x_of_a_window_together_by_a_drawn_offset(dataset, tmp_path):
+    """Each window's CoM x and DCM x (columns 0 and 6) move by one offset of the given spread (m), in normalised
+    units; no other column moves."""
+    run = TrainingRun(dataset, "w", TINY, _with(FROZEN, position_augmentation=0.01), tmp_path)
+    off = run._position_offsets(20000)
+    assert off.shape == (20000, 9) and off.dtype == np.float32
+    metres = off * run.norm.x_std
+    np.testing.assert_allclose(metres[:, 0], metres[:, 6], rtol=1e-5)
+    assert np.all(off[:, [1, 2, 3, 4, 5, 7, 8]] == 0.0)
+    assert metres[:, 0].std() == pytest.approx(0.01, rel=0.03) and abs(metres[:, 0].mean()) < 5e-4
+
+
+def test_the_three_losses_are_the_named_ones():
+    """mse; Huber with delta 1 (quadratic within 1, linear beyond); log-cosh, restated as log(cosh(e))."""
+    from bipedbc.learning.train import loss_fn
+
+    e = torch.tensor([-3.0, -0.5, 0.0, 0.2, 2.5], dtype=torch.float64)
+    zero = torch.zeros_like(e)
+    assert float(loss_fn("mse")(e, zero)) == pytest.approx(float(torch.mean(e ** 2)))
+    huber = torch.where(e.abs() <= 1.0, 0.5 * e ** 2, e.abs() - 0.5)
+    assert float(loss_fn("huber")(e, zero)) == pytest.approx(float(huber.mean()))
+    assert float(loss_fn("logcosh")(e, zero)) == pytest.approx(float(torch.log(torch.cosh(e)).mean()), rel=1e-12)
+    assert float(loss_fn("logcosh")(zero, e)) == pytest.approx(float(torch.log(torch.cosh(e)).mean()), rel=1e-12)
