@@ -384,3 +384,24 @@ def test_the_three_losses_are_the_named_ones():
     assert float(loss_fn("huber")(e, zero)) == pytest.approx(float(huber.mean()))
     assert float(loss_fn("logcosh")(e, zero)) == pytest.approx(float(torch.log(torch.cosh(e)).mean()), rel=1e-12)
     assert float(loss_fn("logcosh")(zero, e)) == pytest.approx(float(torch.log(torch.cosh(e)).mean()), rel=1e-12)
+
+
+def test_one_training_window_is_enough_to_run(tmp_path):
+    """A training split of a single one-sample episode (seed 1 puts episode 0 in train, 1 in valid) trains."""
+    from bipedbc.core.features import FEATURE_NAMES
+    from bipedbc.data.dataset import DatasetWriter
+
+    path = tmp_path / "one.h5"
+    w = DatasetWriter(path, {"seed": 1, "sample_period_s": 0.0018, "feature_names": list(FEATURE_NAMES)})
+    rng = np.random.default_rng(0)
+    for i, n in enumerate((1, 6)):
+        w.write_episode(i, {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)),
+                            "F_ext": np.zeros(n), "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)),
+                            "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)), "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)),
+                            "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)),
+                            "felt_wrench": np.zeros((n, 2))}, {"seed": i, "balance_lost": False})
+    w.close()
+    (tmp_path / "run").mkdir()
+    run = TrainingRun(path, "w", TINY, _with(FROZEN, epochs=1), tmp_path / "run")
+    assert (len(run.train_set), len(run.val_set)) == (1, 6)
+    assert run.run(progress=False)["epochs"] == 1
