@@ -225,6 +225,7 @@ def test_inference_normalises_in_float32_as_the_graph_on_the_robot_does(residual
     net = load_net(residual_felt_dcm)
     raw = _raw_windows(dataset, 12)
     p32 = net.predict(raw)
+    assert p32.dtype == np.float32  # as trained, residual included
     np.testing.assert_array_equal(p32, net.predict(raw.astype(np.float32)))
     gamma = np.asarray(scale_factors().gamma, dtype=np.float64)
     n = net.norm
@@ -405,3 +406,64 @@ def test_one_training_window_is_enough_to_run(tmp_path):
     run = TrainingRun(path, "w", TINY, _with(FROZEN, epochs=1), tmp_path / "run")
     assert (len(run.train_set), len(run.val_set)) == (1, 6)
     assert run.run(progress=False)["epochs"] == 1
+
+
+def test_splits_and_loss_factors_are_float32_as_the_networks_take_them(dataset):
+    from bipedbc.control.scaling import scale_factors
+    from bipedbc.learning.train import axis_scale
+    from bipedbc.learning.windows import load_split
+
+    gamma = [float(g) for g in scale_factors().gamma]
+    for split in (load_split(dataset, "train", "w"), load_split(dataset, "train", "dcm", gamma),
+                  load_split(dataset, "valid", "dcm", gamma, "robot+felt")):
+        assert all(a.dtype == np.float32 for a in split.features + split.targets)
+    y = np.random.default_rng(0).normal(size=(50, 3))
+    for weighting in ("range", "variance"):
+        assert axis_scale(y, weighting).dtype == np.float32
+
+
+def test_load_net_refuses_what_does_not_fit_in_one_line_and_reads_what_it_was_given(tmp_path):
+    import pickle
+
+    from bipedbc.control.bc.model_dir import ModelMismatchError
+    from bipedbc.learning.artifact import load_net
+
+    short = _saved_net(tmp_path / "short", "w", TINY, window=50)
+    net = load_net(short)
+    assert (net.net, net.window, net.path, net.train) == ("w", 50, short, TrainConfig())
+    assert net.module(torch.zeros(2, 50, 9)).shape == (2, 3)
+    with pytest.raises(ModelMismatchError, match=r"trained on dataset fp, not other$"):
+        load_net(short, fingerprint="other")
+    bare = _saved_net(tmp_path / "bare", "w", TINY)
+    (bare / "weights.pt").unlink()
+    with pytest.raises(ModelMismatchError) as e:
+        load_net(bare)
+    assert str(e.value) == f"{bare}: not a saved model (model.json and weights.pt expected)"
+    wrong = _saved_net(tmp_path / "wrong", "w", TINY)
+    torch.save(build_other(), wrong / "weights.pt")
+    with pytest.raises(ModelMismatchError) as e:
+        load_net(wrong)
+    assert str(e.value).startswith(f"{wrong}: weights do not match the architecture (Error(s) in loading")
+    assert "\n" not in str(e.value)
+    odd = _saved_net(tmp_path / "odd", "w", TINY)
+    meta = json.loads((odd / "model.json").read_text())
+    del meta["normalizer"]
+    (odd / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ModelMismatchError) as e:
+        load_net(odd)
+    assert str(e.value).startswith(f"{odd / 'model.json'}: unreadable model description (")
+    evil = _saved_net(tmp_path / "evil", "w", TINY)
+    torch.save({"payload": _NotATensor()}, evil / "weights.pt")
+    with pytest.raises(pickle.UnpicklingError):
+        load_net(evil)
+
+
+class _NotATensor:
+    """An arbitrary object in a weights file: what weights-only loading must refuse."""
+
+
+def build_other():
+    """Weights of another architecture (two hidden layers)."""
+    from bipedbc.learning.models import build
+
+    return build(ArchConfig("mlp", [8, 8], "relu", "linear")).state_dict()
