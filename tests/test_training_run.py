@@ -398,7 +398,8 @@ def test_one_training_window_is_enough_to_run(tmp_path):
     for i, n in enumerate((1, 6)):
         w.write_episode(i, {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)),
                             "F_ext": np.zeros(n), "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)),
-                            "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)), "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)),
+                            "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
+                            "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)),
                             "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)),
                             "felt_wrench": np.zeros((n, 2))}, {"seed": i, "balance_lost": False})
     w.close()
