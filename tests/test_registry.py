@@ -43,3 +43,9 @@ def test_unknown_names_and_models_missing_are_one_line_and_hidden_ones_are_not_o
     names = registry.controller_names()
     assert "probe_learned" in names and "probe_hidden" not in names
     assert registry.entry("probe_learned").needs_model and not registry.entry("probe_hidden").listed
+    assert not registry.entry("probe_learned").randomised  # the default
+    registry.register("probe_random", randomised=True)(lambda **kw: kw)
+    try:
+        assert registry.entry("probe_random").randomised and not registry.entry("probe_random").needs_model
+    finally:
+        registry._REGISTRY.pop("probe_random")

@@ -385,6 +385,9 @@ def test_the_three_losses_are_the_named_ones():
     assert float(loss_fn("huber")(e, zero)) == pytest.approx(float(huber.mean()))
     assert float(loss_fn("logcosh")(e, zero)) == pytest.approx(float(torch.log(torch.cosh(e)).mean()), rel=1e-12)
     assert float(loss_fn("logcosh")(zero, e)) == pytest.approx(float(torch.log(torch.cosh(e)).mean()), rel=1e-12)
+    a = torch.tensor([1.0, -2.0, 0.5, 3.0, -0.25], dtype=torch.float64)
+    assert float(loss_fn("logcosh")(a, e)) == pytest.approx(float(torch.log(torch.cosh(a - e)).mean()), rel=1e-12)
+    assert float(loss_fn("mse")(a, e)) == pytest.approx(float(torch.mean((a - e) ** 2)))
 
 
 def test_one_training_window_is_enough_to_run(tmp_path):
