@@ -459,3 +459,20 @@ def test_which_episodes_train_for_each_operator_choice_and_a_discarded_one_leave
     with h5py.File(path, "r") as f:
         named = sorted(n.decode() for s in ("train", "valid", "test") for n in f["mask"][s][()])
     assert named == ["ep_000000", "ep_000002"]
+
+
+def test_open_dataset_names_a_file_another_process_holds_for_writing(tmp_path):
+    """In-process: another process (plain h5py) holds the file open for writing; the reader is told who, in one
+    line, not that the file is corrupt."""
+    path = _tiny_file(tmp_path / "held.h5")
+    holder = subprocess.Popen([sys.executable, "-c", "import h5py, sys, time; f = h5py.File(sys.argv[1], 'a'); "
+                               "print('ready', flush=True); time.sleep(60)", str(path)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "ready"
+        with pytest.raises(DatasetError) as e:
+            open_dataset(path)
+        assert str(e.value) == f"{path}: in use by another process (is a collect still writing it?)"
+    finally:
+        holder.kill()
+        holder.wait()

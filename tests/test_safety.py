@@ -109,3 +109,39 @@ def test_a_clean_run_of_readings_passes_untouched_and_counts_nothing(batch):
                             rng.normal(0, 0.2, (2, 6)))
         assert g.measurement(m) is m
     assert g.stats() == {"measurement_holds": 0, "encoder_jumps_rejected": 0, "torque_holds": 0}
+
+
+def test_a_jump_across_zero_is_a_jump_and_every_new_glitch_is_held_three_ticks_again():
+    """A glitch to the mirror value across zero (-0.3 -> +0.3 rad) is a jump;
+    after a glitch is over (one tick), a later one on the same joint, and one on another joint, are each held
+    for their own three ticks."""
+    g = SafetyGuard()
+    base = np.full(6, -0.05)  # a crouch near zero, so that no sum of two readings looks like motion either
+    base[0] = -0.3
+    g.measurement(_reading(q=base))
+    g.measurement(_reading(q=base))
+    mirror = base.copy()
+    mirror[0] = 0.3
+    assert g.measurement(_reading(q=mirror)).q[0] == -0.3
+    assert g.measurement(_reading(q=base)).q[0] == -0.3  # the glitch is over
+    for joint in (0, 3):
+        glitch = base.copy()
+        glitch[joint] += 0.9
+        for _ in range(3):
+            assert g.measurement(_reading(q=glitch)).q[joint] == base[joint], joint
+        assert g.measurement(_reading(q=glitch)).q[joint] == glitch[joint]  # a fourth tick: believed
+        # straight back: believed at once (the jump's run is still counting), then settled
+        assert g.measurement(_reading(q=base)).q[joint] == base[joint]
+        g.measurement(_reading(q=base))
+    assert g.stats()["encoder_jumps_rejected"] == 1 + 3 + 3
+
+
+def test_a_batch_takes_a_change_of_exactly_the_bound_as_motion():
+    """0.2 rad exactly (0 -> 0.2, exact in floating point) is motion; the next float beyond is a jump."""
+    q0 = np.zeros((2, 6))
+    g = SafetyGuard(batch=2)
+    g.measurement(Measurement(np.zeros(2), np.zeros(2), q0.copy(), np.zeros((2, 6))))
+    step = q0.copy()
+    step[0, 2], step[1, 2] = 0.2, np.nextafter(0.2, 1.0)
+    out = g.measurement(Measurement(np.zeros(2), np.zeros(2), step, np.zeros((2, 6))))
+    assert out.q[0, 2] == 0.2 and out.q[1, 2] == 0.0
