@@ -85,6 +85,8 @@ def test_a_batch_gives_each_robot_its_own_controllers_torques_as_robots_leave(va
     serial = [BCController(model) for _ in range(3)]
     batch = BCController(model, batch=3)
     alive = [0, 1, 2]
+    nan_tick = _measurements(3, 1)[0][2]
+    ticks[50][2] = Measurement(float("nan"), nan_tick.gyro, nan_tick.q, nan_tick.qd)  # robot 2: one NaN reading
     for k, ms in enumerate(ticks):
         if k == 120:  # robot 1's episode ends: the batch keeps robots 0 and 2
             alive = [0, 2]
@@ -97,14 +99,15 @@ def test_a_batch_gives_each_robot_its_own_controllers_torques_as_robots_leave(va
             assert set(own) == set(signals)
             for name, v in own.items():
                 assert isinstance(v, float)
-                assert signals[name][row] == pytest.approx(v, rel=1e-5, abs=1e-5), name
+                assert signals[name][row] == pytest.approx(v, rel=1e-5, abs=1e-5, nan_ok=True), name
     for row, i in enumerate(alive):
         assert batch.episode_stats(row) == serial[i].episode_stats()
     fallbacks = [serial[i].episode_stats()["bc_fallbacks"] for i in range(3)]
+    assert fallbacks[2] >= 100  # the NaN stays in robot 2's window for 100 ticks: FRC meanwhile
     if variant == "guarded":
-        assert any(0 < f < 120 for f in fallbacks) and min(fallbacks) < max(fallbacks)  # per tick and robot
+        assert any(0 < f < 120 for f in fallbacks[:2]) and min(fallbacks) < max(fallbacks)  # per tick and robot
     else:
-        assert fallbacks == [0, 0, 0]
+        assert fallbacks[:2] == [0, 0]
 
 
 def test_the_tick_through_the_bound_fused_graph_is_the_plain_call(tmp_path):

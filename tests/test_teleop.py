@@ -25,9 +25,9 @@ def test_scale_factors_follow_equation_4():
 
 
 def test_equation_2_hand_computed():
-    # F_z = 800 N at a CoP 0.05 m right of a CoM 1.0 m high, F_x = 20 N:
-    # M = -800 * (0.05 - 0) - 20 * 1.0 = -60 N·m
-    assert moment_at_com(20.0, 800.0, 0.05, 0.0, 1.0) == pytest.approx(-60.0)
+    # F_z = 800 N at a CoP 0.05 m right of a CoM 0.8 m high, F_x = 20 N:
+    # M = -800 * (0.05 - 0) - 20 * 0.8 = -56 N·m
+    assert moment_at_com(20.0, 800.0, 0.05, 0.0, 0.8) == pytest.approx(-56.0)
     # a GRF through the CoM has no moment about it
     assert moment_at_com(800.0 * 0.1 / 1.0, 800.0, -0.1, 0.0, 1.0) == pytest.approx(0.0)
 

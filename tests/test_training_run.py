@@ -329,9 +329,10 @@ def test_a_run_shows_its_progress_per_epoch_unless_told_not_to(dataset, tmp_path
     cfg = _with(FROZEN, epochs=2, patience=10, max_train_windows=300)
     train(dataset, "w", TINY, cfg, tmp_path / "a")  # progress is the default
     err = capsys.readouterr().err
-    assert "train w" in err and "2/2" in err and "epoch" in err
-    assert re.search(r"best=[0-9.e+-]+, s=\d+, train=[0-9.e+-]+, val=[0-9.e+-]+", err)  # tqdm sorts the keys
-    assert "3/2" not in err
+    assert "train w" in err and "1/2" in err and "2/2" in err and "epoch" in err
+    seconds = re.findall(r"best=[0-9.e+-]+, s=(\d+), train=[0-9.e+-]+, val=[0-9.e+-]+", err)  # tqdm sorts keys
+    assert seconds and all(int(x) < 600 for x in seconds)  # seconds since the run started
+    assert "3/2" not in err and "4/2" not in err
     ck = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=True)
     ck["train"]["epochs"] = 4
     torch.save(ck, tmp_path / "a" / "checkpoint.pt")
@@ -340,8 +341,12 @@ def test_a_run_shows_its_progress_per_epoch_unless_told_not_to(dataset, tmp_path
     assert "2/4" in err and "4/4" in err and "0/4" not in err and "1/4" not in err
     meta = json.loads((tmp_path / "a" / "model.json").read_text())
     assert re.fullmatch(r"[0-9a-f]{16}", meta["dataset_fingerprint"])
-    train(dataset, "w", TINY, cfg, tmp_path / "b", progress=False)
-    assert capsys.readouterr().err == ""
+    seen = []
+    train(dataset, "w", TINY, cfg, tmp_path / "b", progress=False, on_epoch=lambda e, v: seen.append(e))
+    assert capsys.readouterr().err == "" and seen == [1, 2]
+    (tmp_path / "c").mkdir()
+    TrainingRun(dataset, "w", TINY, _with(cfg, epochs=1), tmp_path / "c").run()  # the bar by default
+    assert "1/1" in capsys.readouterr().err
 
 
 def test_a_constant_target_with_float_jitter_keeps_weight_one_in_a_variance_weighted_run(dataset, tmp_path):

@@ -27,7 +27,7 @@ def test_every_window_is_the_last_rows_up_to_its_sample_padded_with_the_first(wi
     split = Split([e[0] for e in episodes], [e[1] for e in episodes], ["a", "b", "c", "d"])
     norm = Normalizer.fit(split)
     ws = WindowSet(split, norm, window=window)
-    assert len(ws) == 1 + 5 + 150 + 2
+    assert len(ws) == 1 + 5 + 150 + 2 and ws.window == window
     x, y = ws.batch(np.arange(len(ws)))
     assert x.shape == (len(ws), window, 9) and y.shape == (len(ws), 3)
     assert x.dtype == np.float32 and y.dtype == np.float32 and ws.data.dtype == np.float32
@@ -46,6 +46,7 @@ def test_an_empty_split_has_no_windows_and_a_felt_split_has_twelve_columns():
     assert len(empty) == 0
     assert empty.data.shape == (0, 9) and empty.targets.shape == (0, 3) and empty.views.shape == (0, 9, 100)
     assert empty.starts.dtype.kind == "i"
+    assert empty.data.dtype == empty.targets.dtype == empty.views.dtype == np.float32
     rng = np.random.default_rng(4)
     x, y = _episode(rng, 3, width=12)
     split = Split([x], [y], ["felt"])
@@ -97,3 +98,10 @@ def test_a_target_axis_is_constant_at_the_floor_of_its_range_and_varying_just_ab
     y = np.stack([np.zeros(3), np.ones(3), np.ones(3)]).astype(np.float32)
     y[:, 1] = jitter
     assert not varying_axes(y)[1]
+
+
+def test_a_split_whose_targets_do_not_match_its_episodes_is_refused():
+    rng = np.random.default_rng(6)
+    (x1, y1), (x2, _) = _episode(rng, 4), _episode(rng, 5)
+    with pytest.raises(ValueError):
+        WindowSet(Split([x1, x2], [y1], ["a", "b"]), Normalizer.fit(Split([x1], [y1], ["a"])))
