@@ -191,3 +191,53 @@ def test_nets_that_do_not_fit_the_controller_are_refused_in_one_line(tmp_path):
     with pytest.raises(ModelError) as e:
         BCNets(ModelDir(plain))
     assert str(e.value) == f"{plain}: no ONNX graph (bc.onnx or {{dcm,w}}/model.onnx): run bipedbc export {plain}"
+
+
+def test_controller_json_is_read_field_by_field_and_each_bad_one_is_one_line(tmp_path):
+    from bipedbc.control.bc.controller import controller_settings
+    from bipedbc.control.bc.model_dir import ModelDir
+    from bipedbc.core.errors import ModelError
+
+    model = ModelDir(tmp_path)
+    defaults = {"xi_ref_filter_hz": 0.0, "w_ref_filter_hz": 0.0, "filter_axes": "xzy"}
+    assert controller_settings(model) == defaults  # no file: no filter
+    path = tmp_path / "controller.json"
+    path.write_text(json.dumps({"xi_ref_filter_hz": 8, "filter_axes": "x", "note": "chosen on the tuning pushes"}))
+    assert controller_settings(model) == {**defaults, "xi_ref_filter_hz": 8.0, "filter_axes": "x"}
+    for bad in ({"xi_ref_filter_hz": -1.0}, {"w_ref_filter_hz": float("nan")}, {"filter_axes": "xq"},
+                {"cutoff": 3.0}):
+        path.write_text(json.dumps(bad))
+        with pytest.raises(ModelError) as e:
+            controller_settings(model)
+        assert str(e.value) == (f"{path}: expected {{xi_ref_filter_hz, w_ref_filter_hz: Hz >= 0, filter_axes: subset "
+                                f"of 'xzy'}}, got {bad}")
+    for text in ("{not json", "[1, 2]", json.dumps({"xi_ref_filter_hz": "fast"})):
+        path.write_text(text)
+        with pytest.raises(ModelError) as e:
+            controller_settings(model)
+        assert str(e.value).startswith(f"{path}: not a controller settings file (")
+
+
+def test_the_output_filter_acts_only_on_the_axes_it_names(tmp_path):
+    """filter_axes "x": DCM Net's xi_ref x is low-passed, its z and y and all of W_ref pass as the nets answer."""
+    model = _model(tmp_path / "model", settings={"xi_ref_filter_hz": 5.0, "filter_axes": "x"})
+    ctl = BCController(model)
+    differs = 0
+    for (m,) in _measurements(1, 80, seed=7):
+        window = ctl.observe(m)
+        xi, w = ctl.nets(window)
+        ctl.act(xi, w)
+        np.testing.assert_array_equal(ctl.last_xi_ref[1:], xi[1:])
+        np.testing.assert_array_equal(ctl.last_w_ref, w)
+        differs += ctl.last_xi_ref[0] != xi[0]
+    assert differs > 70  # x lags its input
+
+
+def test_onnx_sessions_run_on_one_thread():
+    from bipedbc.control.bc import onnx_runtime
+    from bipedbc.control.bc.model_dir import ModelDir
+
+    s = onnx_runtime.onnx_session(ModelDir("pretrained").fused_onnx)
+    opts = s.get_session_options()
+    assert (opts.intra_op_num_threads, opts.inter_op_num_threads) == (1, 1)
+    assert s.get_providers() == ["CPUExecutionProvider"]

@@ -92,6 +92,8 @@ def test_read_meta_accepts_what_matches_and_refuses_each_mismatch_in_one_line(tm
     assert refusal(net, NINE, 50) == f"{net}: trained on windows of 100 steps, not 50"
     assert refusal(net, NINE, None, 0.0018 + 2e-9) == f"{net}: trained at a 1.80 ms period, not 1.80 ms"
     assert refusal(net, NINE, None, 0.002) == f"{net}: trained at a 1.80 ms period, not 2.00 ms"
+    coarse = _net(tmp_path / "coarse", control_period_s=0.0125)
+    assert refusal(coarse, NINE, None, 0.0375) == f"{coarse}: trained at a 12.50 ms period, not 37.50 ms"
     assert refusal(net, NINE, None, None, "other") == f"{net}: trained on dataset abc123, not other"
     odd = _net(tmp_path / "odd", feature_names=["com_x"])
     assert refusal(odd, None) == f"{odd}: trained on unknown inputs ['com_x']"
