@@ -476,3 +476,18 @@ def build_other():
     from bipedbc.learning.models import build
 
     return build(ArchConfig("mlp", [8, 8], "relu", "linear")).state_dict()
+
+
+def test_augmentation_shifts_each_window_by_its_own_constant_and_without_it_nothing_is_drawn(dataset, tmp_path):
+    plain = TrainingRun(dataset, "w", TINY, FROZEN, tmp_path / "plain")
+    x, _ = plain.train_set.batch(np.arange(64))
+    state = plain.rng.bit_generator.state
+    assert plain.augment(x) is x and plain.rng.bit_generator.state == state
+    for kw in ({"bias_augmentation": 0.5}, {"position_augmentation": 0.005}):
+        run = TrainingRun(dataset, "w", TINY, _with(FROZEN, **kw), tmp_path / next(iter(kw)))
+        shift = run.augment(x) - x
+        np.testing.assert_allclose(shift, np.repeat(shift[:, :1], x.shape[1], axis=1), atol=1e-6)  # per window
+        assert len({round(float(v), 6) for v in shift[:, 0, 0]}) == 64  # each window its own draw
+    variance = TrainingRun(dataset, "w", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "var")
+    assert variance.train_epoch() == pytest.approx(
+        _mse_over(variance, variance.train_set, np.arange(len(variance.train_set))), rel=1e-5)

@@ -150,11 +150,7 @@ class TrainingRun:
         total = 0.0
         for i in range(0, n, cfg.batch_size):
             xb, yb = self.train_set.batch(idx[i:i + cfg.batch_size])
-            if cfg.bias_augmentation > 0:
-                xb = xb + self._bias_offsets(len(xb))[:, None, :]
-            if cfg.position_augmentation > 0:
-                xb = xb + self._position_offsets(len(xb))[:, None, :]
-            x, y = torch.from_numpy(xb), torch.from_numpy(yb)
+            x, y = torch.from_numpy(self.augment(xb)), torch.from_numpy(yb)
             self.opt.zero_grad()
             loss = self.loss(self.model(x) * self.axis_scale, y * self.axis_scale)
             loss.backward()
@@ -162,6 +158,17 @@ class TrainingRun:
             self.sched.step()
             total += float(loss.detach()) * len(xb)
         return total / n
+
+    def augment(self, xb: np.ndarray) -> np.ndarray:
+        """Training windows (B, window, F) with the augmentations of the config: one sensor-bias and one position
+        offset per window, constant over its rows; without augmentation the windows as they are, and no draw from
+        the run's generator (so the shuffles of a run do not depend on augmentations it does not use)."""
+        cfg = self.cfg
+        if cfg.bias_augmentation > 0:
+            xb = xb + self._bias_offsets(len(xb))[:, None, :]
+        if cfg.position_augmentation > 0:
+            xb = xb + self._position_offsets(len(xb))[:, None, :]
+        return xb
 
     def _position_offsets(self, n: int) -> np.ndarray:
         """Constant per-window lateral offsets of CoM x and DCM x (normalised units), see TrainConfig."""
