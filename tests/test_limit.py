@@ -218,3 +218,33 @@ def test_every_limit_scales_with_the_mass_down_to_a_fraction_of_a_newton():
         assert b["reference_limit_N"] == pytest.approx(a["reference_limit_N"] / 100, abs=0.011)
         assert b["static_lean_N"] == pytest.approx(a["static_lean_N"] / 100, rel=1e-12)
         assert b["static_lean_N"] == pytest.approx(heavy.mass / 100 * 9.81 * (0.09 + 0.07) / 0.40, rel=1e-3)
+
+
+def test_at_a_point_every_bound_divides_by_the_arm_factor_and_at_the_ground_there_is_none():
+    """Restated: a point dz above the CoM multiplies the force's moment by 1 + dz/h, so the no-lean and lean static
+    bounds and the closed form of a square pulse divide by it, and the point's height above the CoM is reported;
+    a point at the ground (factor exactly 0 here: the trunk origin put at the CoM, z = -h) or below it has no
+    limit and no bound: the feet take the push (friction, idealised away, would decide)."""
+    import math
+    from dataclasses import replace
+
+    from bipedbc.sim.limit import PendulumModel
+
+    model = replace(PendulumModel(), trunk_above_com=0.0)
+    m, g, h, b = model.mass, 9.81, 0.40, 0.09
+    at_com = reference_limit(parse_push("square:amp=1,width=0.1"), model)
+    assert at_com["point_above_com_m"] is None and at_com["moment_arm_factor"] == 1.0
+    for z in (0.2, -0.1):
+        r = reference_limit(parse_push(f"square:amp=1,width=0.1,point=0:{z}"), model)
+        factor = 1 + z / h
+        assert r["moment_arm_factor"] == pytest.approx(factor, rel=1e-12)
+        assert r["point_above_com_m"] == pytest.approx(z, abs=1e-12)
+        assert r["static_no_lean_N"] == pytest.approx(m * g * b / h / factor, rel=1e-3)
+        w = math.sqrt(g / h)
+        assert r["closed_form_square_N"] == pytest.approx(m * g * b / h / factor / (1 - math.exp(-w * 0.1)), rel=1e-3)
+    for z in (-0.4, -0.45):  # at the ground, and below it
+        r = reference_limit(parse_push(f"square:amp=1,width=0.1,point=0:{z}"), model)
+        assert r["moment_arm_factor"] <= 0.0
+        assert (r["reference_limit_N"], r["static_no_lean_N"], r["static_lean_N"], r["closed_form_square_N"]) == \
+            (None, None, None, None)
+    assert reference_limit(parse_push("square:amp=1,width=0.1,point=0:-0.4"), model)["moment_arm_factor"] == 0.0

@@ -140,5 +140,6 @@ def reference_limit(push: Push, model: PendulumModel | None = None) -> dict:
     }
     if push.kind == "square" and push.count == 1:
         w = model.omega
-        out["closed_form_square_N"] = model.static_no_lean / arm / (1.0 - math.exp(-w * push.width))
+        out["closed_form_square_N"] = (model.static_no_lean / arm / (1.0 - math.exp(-w * push.width))
+                                       if arm > 0 else None)
     return out
