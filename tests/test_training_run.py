@@ -491,3 +491,28 @@ def test_augmentation_shifts_each_window_by_its_own_constant_and_without_it_noth
     variance = TrainingRun(dataset, "w", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "var")
     assert variance.train_epoch() == pytest.approx(
         _mse_over(variance, variance.train_set, np.arange(len(variance.train_set))), rel=1e-5)
+
+
+def test_a_run_trains_on_the_operators_it_is_told_to(tmp_path):
+    """Seed 1 puts episodes 0-3 in train, valid, test, train: episode 0 recorded by a person, the others by the
+    synthetic operator. operator=synthetic trains on episode 3 alone, all on 0 and 3."""
+    from bipedbc.core.features import FEATURE_NAMES
+    from bipedbc.data.dataset import DatasetWriter
+
+    path = tmp_path / "mixed.h5"
+    w = DatasetWriter(path, {"seed": 1, "sample_period_s": 0.0018, "feature_names": list(FEATURE_NAMES)})
+    rng = np.random.default_rng(1)
+    lengths = (7, 5, 4, 9)
+    for i, n in enumerate(lengths):
+        w.write_episode(i, {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)),
+                            "F_ext": np.zeros(n), "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)),
+                            "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
+                            "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)) + rng.normal(0, 0.01, (n, 3)),
+                            "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)),
+                            "felt_wrench": np.zeros((n, 2))},
+                       {"seed": i, "balance_lost": False, **({"operator_kind": "human"} if i == 0 else {})})
+    w.close()
+    for operator, n_train in (("synthetic", 9), ("all", 7 + 9)):
+        (tmp_path / operator).mkdir()
+        run = TrainingRun(path, "w", TINY, _with(FROZEN, operator=operator), tmp_path / operator)
+        assert (len(run.train_set), len(run.val_set)) == (n_train, 5), operator
