@@ -225,6 +225,8 @@ def test_the_threshold_search_runs_every_episode_with_the_seed_robot_faults_and_
     assert not failed(push_outcome("frc", push.scaled(a - 1), **kw))
     capped = contact_and_slip_thresholds("frc", push, start=4, max_amp=20)
     assert capped["contact_loss_N"] is None and capped["episodes"] == 4  # 4, 8, 16, 20
+    cloned = contact_and_slip_thresholds("bc", push, start=4, max_amp=8, model_dir="pretrained")  # the model reaches
+    assert cloned["contact_loss_N"] is None and cloned["episodes"] == 2  # every episode: 4 and 8 N, both survived
 
 
 def test_a_diverged_simulation_is_a_failure_whatever_else_the_summary_says():

@@ -350,21 +350,22 @@ def test_a_run_shows_its_progress_per_epoch_unless_told_not_to(dataset, tmp_path
 
 
 def test_a_constant_target_with_float_jitter_keeps_weight_one_in_a_variance_weighted_run(dataset, tmp_path):
-    """W_z = m g written with a float32 rounding jitter (1e-6 N): still a constant axis, factor 1, while the
-    varying axes are weighted by their spread."""
+    """DCM Net's xi_ref z (1 in operator units) written with a float32 rounding jitter of one ulp (1.2e-7): the
+    normaliser's range is at its floor, so the axis is constant (factor 1) although, normalised by that floor, the
+    jitter has a spread like a real axis'; the varying axes are weighted by their spread."""
     import shutil
 
     jittered = tmp_path / "jitter.h5"
     shutil.copy(dataset, jittered)
+    one_ulp = float(np.nextafter(np.float32(1.0), np.float32(2.0))) - 1.0
     with h5py.File(jittered, "r+") as f:
         for name in f["data"]:
-            w = f["data"][name]["W_ref"]
-            col = w[:, 1]
-            w[:, 1] = col + 1e-6 * (np.arange(len(col)) % 2)
-    run = TrainingRun(jittered, "w", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "run")
+            xi = f["data"][name]["xi_ref"]
+            xi[:, 1] = 1.0 + one_ulp * (np.arange(xi.shape[0]) % 2)
+    run = TrainingRun(jittered, "dcm", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "run")
+    assert run.norm.constant_axes().tolist() == [False, True, False]
     scale = run.axis_scale.numpy()
     assert scale[1] == 1.0 and scale[0] != 1.0 and scale[2] != 1.0
-    assert run.norm.constant_axes().tolist() == [False, True, False]
 
 
 def test_position_augmentation_shifts_com_x_and_dcm_x_of_a_window_together_by_a_drawn_offset(dataset, tmp_path):
@@ -493,26 +494,38 @@ def test_augmentation_shifts_each_window_by_its_own_constant_and_without_it_noth
         _mse_over(variance, variance.train_set, np.arange(len(variance.train_set))), rel=1e-5)
 
 
-def test_a_run_trains_on_the_operators_it_is_told_to(tmp_path):
-    """Seed 1 puts episodes 0-3 in train, valid, test, train: episode 0 recorded by a person, the others by the
-    synthetic operator. operator=synthetic trains on episode 3 alone, all on 0 and 3."""
+def test_a_run_trains_and_validates_on_the_operators_it_is_told_to(tmp_path):
+    """Seed 1 puts episodes 0 and 3 in train, 1 and 9 in valid; 0 and 1 were recorded by a person, 3 and 9 by the
+    synthetic operator. operator=synthetic trains on 3 and validates on 9 alone; all takes both of each."""
     from bipedbc.core.features import FEATURE_NAMES
-    from bipedbc.data.dataset import DatasetWriter
+    from bipedbc.data.dataset import DatasetWriter, split_of
 
     path = tmp_path / "mixed.h5"
     w = DatasetWriter(path, {"seed": 1, "sample_period_s": 0.0018, "feature_names": list(FEATURE_NAMES)})
     rng = np.random.default_rng(1)
-    lengths = (7, 5, 4, 9)
-    for i, n in enumerate(lengths):
+    lengths = {0: 7, 1: 5, 3: 9, 9: 4}
+    assert [split_of(1, i) for i in lengths] == ["train", "valid", "train", "valid"]
+    for i, n in lengths.items():
         w.write_episode(i, {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)),
                             "F_ext": np.zeros(n), "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)),
                             "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
                             "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)) + rng.normal(0, 0.01, (n, 3)),
                             "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)),
                             "felt_wrench": np.zeros((n, 2))},
-                       {"seed": i, "balance_lost": False, **({"operator_kind": "human"} if i == 0 else {})})
+                       {"seed": i, "balance_lost": False, **({"operator_kind": "human"} if i < 2 else {})})
     w.close()
-    for operator, n_train in (("synthetic", 9), ("all", 7 + 9)):
+    for operator, sizes in (("synthetic", (9, 4)), ("human", (7, 5)), ("all", (7 + 9, 5 + 4))):
         (tmp_path / operator).mkdir()
         run = TrainingRun(path, "w", TINY, _with(FROZEN, operator=operator), tmp_path / operator)
-        assert (len(run.train_set), len(run.val_set)) == (n_train, 5), operator
+        assert (len(run.train_set), len(run.val_set)) == sizes, operator
+
+
+def test_an_exactly_constant_axis_keeps_factor_one_whatever_the_mask_says():
+    """The mask of the normaliser's constant axes adds to the spread test; it never makes a constant axis vary."""
+    from bipedbc.learning.train import axis_scale
+
+    y = np.random.default_rng(3).normal(size=(200, 3))
+    y[:, 1] = 0.25
+    for mask in (None, np.zeros(3, bool), np.array([False, True, False])):
+        s = axis_scale(y, "variance", mask)
+        assert s[1] == 1.0 and np.all(np.isfinite(s))
