@@ -22,6 +22,26 @@ def same_summary(a: dict, b: dict) -> bool:
             == {k: v for k, v in b.items() if k not in SUMMARY_TIMING})
 
 
+def saved_net(out: Path, net: str, arch, norm, window: int = 100, seed: int = 0) -> Path:
+    """A net saved as training saves one (model.json and weights.pt) with its initial weights (torch seed ``seed``)
+    and the normaliser ``norm``: what the load, export and controller paths need, without a training run."""
+    import torch
+
+    from bipedbc.core.features import FEATURE_UNITS, FELT_UNITS, INPUT_SETS
+    from bipedbc.learning.artifact import write_meta
+    from bipedbc.learning.config import TrainConfig
+    from bipedbc.learning.models import build
+
+    out.mkdir(parents=True)
+    units = list(FEATURE_UNITS) + (list(FELT_UNITS) if arch.inputs != "robot" else [])
+    write_meta(out, net, arch, TrainConfig(), norm, {"feature_names": list(INPUT_SETS[arch.inputs]),
+                                                     "feature_units": units, "sample_period_s": 0.0018}, "fp",
+               window, {"residual_gamma": None})
+    torch.manual_seed(seed)
+    torch.save(build(arch, window).state_dict(), out / "weights.pt")
+    return out
+
+
 def _built_once(name: str, build: Callable[[Path], None], tmp_path_factory) -> Path:
     """A fixture's files (a demonstration dataset, a tiny trained model), built by ``build(dir)`` into a fresh
     temporary directory. Only under ``make mutation`` (tools/mutation.py sets BIPEDBC_FIXTURE_CACHE) are they

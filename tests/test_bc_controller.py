@@ -9,16 +9,15 @@ import json
 
 import numpy as np
 import pytest
-import torch
+from conftest import saved_net
 
 from bipedbc.control.bc.controller import BCController
 from bipedbc.control.coupling import ExternalWrenchEstimator
-from bipedbc.core.features import FEATURE_UNITS, FELT_UNITS, INPUT_SETS
+from bipedbc.core.features import INPUT_SETS
 from bipedbc.core.params import TELEOP
 from bipedbc.core.types import Measurement
-from bipedbc.learning.artifact import export_fused_onnx, export_onnx, write_meta
-from bipedbc.learning.config import ArchConfig, TrainConfig
-from bipedbc.learning.models import build
+from bipedbc.learning.artifact import export_fused_onnx, export_onnx
+from bipedbc.learning.config import ArchConfig
 from bipedbc.learning.windows import Normalizer
 from bipedbc.robot.mjcf import nominal_stance
 
@@ -27,21 +26,13 @@ TARGETS = {"dcm": ([0.0, 1.0, 0.0], [0.3, 0.05, 0.2]), "w": ([0.0, 29.4, 0.0], [
 
 
 def _model(root, inputs: str = "robot", fused: bool = True, scale: float = 1.0, settings: dict | None = None):
-    names = list(INPUT_SETS[inputs])
-    units = list(FEATURE_UNITS) + (list(FELT_UNITS) if inputs != "robot" else [])
+    n = len(INPUT_SETS[inputs])
     arch = ArchConfig("mlp", [8], "tanh", "linear", inputs=inputs)
     for seed, net in enumerate(("dcm", "w")):
-        out = root / net
-        out.mkdir(parents=True)
         centre, half = TARGETS[net]
-        norm = Normalizer(np.zeros(len(names), np.float32), np.full(len(names), 0.05, np.float32),
-                          np.float32(centre), np.float32(half) * np.float32(scale if net == "w" else 1.0))
-        write_meta(out, net, arch, TrainConfig(), norm, {"feature_names": names, "feature_units": units,
-                                                         "sample_period_s": 0.0018}, "fp", 100,
-                   {"residual_gamma": None})
-        torch.manual_seed(seed)
-        torch.save(build(arch).state_dict(), out / "weights.pt")
-        export_onnx(out)
+        norm = Normalizer(np.zeros(n, np.float32), np.full(n, 0.05, np.float32), np.float32(centre),
+                          np.float32(half) * np.float32(scale if net == "w" else 1.0))
+        export_onnx(saved_net(root / net, net, arch, norm, seed=seed))
     if fused:
         export_fused_onnx(root)
     if settings:
@@ -165,18 +156,15 @@ def test_nets_that_do_not_fit_the_controller_are_refused_in_one_line(tmp_path):
         BCNets(ModelDir(mixed))
     assert str(e.value) == (f"{mixed}: dcm and w nets take different inputs ({tuple(INPUT_SETS['robot'])}, "
                             f"{tuple(INPUT_SETS['robot+felt'])})")
-    short = tmp_path / "short"
-    shutil.copytree(plain, short)
-    meta = json.loads((short / "dcm" / "model.json").read_text())
-    (short / "dcm" / "model.json").write_text(json.dumps({**meta, "window": 50}))
-    with pytest.raises(ModelMismatchError, match=r"dcm: trained on windows of 50 steps, not 100$"):
-        BCNets(ModelDir(short))
-    slow = tmp_path / "slow"
-    shutil.copytree(plain, slow)
-    meta = json.loads((slow / "w" / "model.json").read_text())
-    (slow / "w" / "model.json").write_text(json.dumps({**meta, "control_period_s": 0.002}))
-    with pytest.raises(ModelMismatchError, match=r"w: trained at a 2.00 ms period, not 1.80 ms$"):
-        BCNets(ModelDir(slow))
+    for name, net, change, refusal in (
+            ("short", "dcm", {"window": 50}, r"dcm: trained on windows of 50 steps, not 100$"),
+            ("slow", "w", {"control_period_s": 0.002}, r"w: trained at a 2.00 ms period, not 1.80 ms$")):
+        copy = tmp_path / name
+        shutil.copytree(plain, copy)
+        meta = json.loads((copy / net / "model.json").read_text())
+        (copy / net / "model.json").write_text(json.dumps({**meta, **change}))
+        with pytest.raises(ModelMismatchError, match=refusal):
+            BCNets(ModelDir(copy))
     weights = os.stat(plain / "w" / "weights.pt").st_mtime_ns
     os.utime(plain / "bc.onnx", ns=(weights, weights))
     assert BCNets(ModelDir(plain)).kind == "onnx_fused"  # exported at the same instant: current

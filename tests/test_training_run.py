@@ -254,25 +254,17 @@ def test_export_refuses_an_unknown_precision_and_float64_for_a_net_onnx_runtime_
 
 
 def _saved_net(out, net: str, arch: ArchConfig, window: int = 100, seed: int = 0):
-    """A net saved as training saves one (model.json and weights.pt), with its initial weights: what the export and
-    load paths need, without a training run."""
-    from bipedbc.core.features import FEATURE_UNITS, FELT_UNITS, INPUT_SETS
-    from bipedbc.learning.artifact import write_meta
-    from bipedbc.learning.models import build
+    """A saved untrained net (conftest.saved_net) whose normaliser puts its answers near a standing robot's W."""
+    from conftest import saved_net
+
+    from bipedbc.core.features import INPUT_SETS
     from bipedbc.learning.windows import Normalizer
 
-    out.mkdir(parents=True)
-    names = list(INPUT_SETS[arch.inputs])
-    units = list(FEATURE_UNITS) + (list(FELT_UNITS) if arch.inputs != "robot" else [])
+    n = len(INPUT_SETS[arch.inputs])
     rng = np.random.default_rng(seed)
-    norm = Normalizer(rng.normal(0, 0.1, len(names)).astype(np.float32), np.full(len(names), 0.5, np.float32),
+    norm = Normalizer(rng.normal(0, 0.1, n).astype(np.float32), np.full(n, 0.5, np.float32),
                       np.array([0.0, 29.4, 0.0], np.float32), np.array([20.0, 1.0, 2.0], np.float32))
-    write_meta(out, net, arch, TrainConfig(), norm, {"feature_names": names, "feature_units": units,
-                                                     "sample_period_s": 0.0018}, "fp", window,
-               {"residual_gamma": None})
-    torch.manual_seed(seed)
-    torch.save(build(arch, window).state_dict(), out / "weights.pt")
-    return out
+    return saved_net(out, net, arch, norm, window, seed)
 
 
 def test_the_fused_graph_runs_a_batch_and_names_its_input_and_outputs(tmp_path, dataset):
@@ -396,6 +388,14 @@ def test_the_three_losses_are_the_named_ones():
     assert float(loss_fn("mse")(a, e)) == pytest.approx(float(torch.mean((a - e) ** 2)))
 
 
+def _episode_arrays(rng, n: int) -> dict:
+    """A short episode of a standing operator: every array the dataset holds, labels within the guard."""
+    return {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)), "F_ext": np.zeros(n),
+            "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)), "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
+            "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)) + rng.normal(0, 0.01, (n, 3)),
+            "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)), "felt_wrench": np.zeros((n, 2))}
+
+
 def test_one_training_window_is_enough_to_run(tmp_path):
     """A training split of a single one-sample episode (seed 1 puts episode 0 in train, 1 in valid) trains."""
     from bipedbc.core.features import FEATURE_NAMES
@@ -405,12 +405,7 @@ def test_one_training_window_is_enough_to_run(tmp_path):
     w = DatasetWriter(path, {"seed": 1, "sample_period_s": 0.0018, "feature_names": list(FEATURE_NAMES)})
     rng = np.random.default_rng(0)
     for i, n in enumerate((1, 6)):
-        w.write_episode(i, {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)),
-                            "F_ext": np.zeros(n), "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)),
-                            "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
-                            "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)),
-                            "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)),
-                            "felt_wrench": np.zeros((n, 2))}, {"seed": i, "balance_lost": False})
+        w.write_episode(i, _episode_arrays(rng, n), {"seed": i, "balance_lost": False})
     w.close()
     (tmp_path / "run").mkdir()
     run = TrainingRun(path, "w", TINY, _with(FROZEN, epochs=1), tmp_path / "run")
@@ -506,13 +501,8 @@ def test_a_run_trains_and_validates_on_the_operators_it_is_told_to(tmp_path):
     lengths = {0: 7, 1: 5, 3: 9, 9: 4}
     assert [split_of(1, i) for i in lengths] == ["train", "valid", "train", "valid"]
     for i, n in lengths.items():
-        w.write_episode(i, {"t": np.arange(n) * 0.0018, "robot_features": rng.normal(0, 0.01, (n, 9)),
-                            "F_ext": np.zeros(n), "xi_R": np.zeros((n, 3)), "xi_H": np.zeros((n, 3)),
-                            "W_H": np.zeros((n, 3)), "W_D": np.zeros((n, 3)),
-                            "xi_ref": np.tile([0.0, 1.0, 0.0], (n, 1)) + rng.normal(0, 0.01, (n, 3)),
-                            "W_ref": np.tile([0.0, 58.9, 0.0], (n, 1)) + rng.normal(0, 1, (n, 3)),
-                            "felt_wrench": np.zeros((n, 2))},
-                       {"seed": i, "balance_lost": False, **({"operator_kind": "human"} if i < 2 else {})})
+        w.write_episode(i, _episode_arrays(rng, n),
+                        {"seed": i, "balance_lost": False, **({"operator_kind": "human"} if i < 2 else {})})
     w.close()
     for operator, sizes in (("synthetic", (9, 4)), ("human", (7, 5)), ("all", (7 + 9, 5 + 4))):
         (tmp_path / operator).mkdir()
