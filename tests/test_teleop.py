@@ -188,8 +188,8 @@ def test_the_momentum_observer_finds_a_constant_external_force_and_moment_at_4_h
     for k in range(int(round(5 * tau / dt)) + 1):
         est = [serial[i].update(v[i], w[i], produced[i]) for i in range(2)]
         fb, mb = batch.update(v.copy(), w.copy(), produced)
-        np.testing.assert_allclose(fb, [e[0] for e in est], atol=1e-12)
-        np.testing.assert_allclose(mb, [e[1] for e in est], atol=1e-12)
+        np.testing.assert_array_equal(fb, [e[0] for e in est])  # one robot's floats: the batch's arithmetic
+        np.testing.assert_array_equal(mb, [e[1] for e in est])
         out.append(np.array(est))
         if k == 0:  # no motion seen yet: r = L (0 - produced dt), the first step of the discrete observer
             L = 2 * np.pi * 4.0
@@ -203,3 +203,31 @@ def test_the_momentum_observer_finds_a_constant_external_force_and_moment_at_4_h
     np.testing.assert_allclose(out[-1][:, 1], (1 - np.exp(-5)) * m_ext, rtol=0.02)
     serial[0].reset()
     np.testing.assert_allclose(serial[0].update(v[0], w[0], produced[0]), -L * dt * produced[0, [0, 2]], atol=1e-12)
+
+
+def test_equation_4_for_one_robot_in_floats_equals_the_batch_formula_bit_for_bit():
+    """W_D = W_ref + K (xi_ref - gamma LowPass(xi_R)): one robot's float path and a batch's arrays give equal
+    numbers (float32 network answers included) tick after tick, the 40 Hz filter starting from its first sample;
+    the filter's state equals the batch row's, and a reset starts it over."""
+    from bipedbc.control.coupling import DCMCoupling
+    from bipedbc.core.filters import lowpass_gain
+
+    rng = np.random.default_rng(4)
+    ones = [DCMCoupling() for _ in range(3)]
+    batch = DCMCoupling()
+    g = lowpass_gain(40.0, 0.0018)
+    y = None
+    for k in range(50):
+        w_ref = rng.normal([0, 60, 0], [5, 5, 0.5], (3, 3)).astype(np.float32)
+        xi_ref = rng.normal([0, 0.4, 0], 0.05, (3, 3)).astype(np.float32)
+        xi_r = rng.normal([0, 0.4, 0], 0.05, (3, 3))
+        got = np.array([c(w_ref[i], xi_ref[i], xi_r[i]) for i, c in enumerate(ones)])
+        np.testing.assert_array_equal(got, batch(w_ref, xi_ref, xi_r))
+        np.testing.assert_array_equal([c.xi_used for c in ones], batch.xi_used)
+        y = xi_r if y is None else y + g * (xi_r - y)  # the filter restated
+        np.testing.assert_allclose(batch.xi_used, y, rtol=1e-13)
+        want = w_ref.astype(float) + batch.K * (xi_ref.astype(float) - batch.gamma * y)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    ones[0].reset()
+    ones[0](w_ref[0], xi_ref[0], xi_r[0] + 1.0)
+    np.testing.assert_array_equal(ones[0].xi_used, xi_r[0] + 1.0)

@@ -38,12 +38,18 @@ class ExternalWrenchEstimator:
         take(self, idx, ("int_f", "int_m", "f", "mom"))
 
     def update(self, vx, rate, produced: np.ndarray) -> tuple:
-        """Floats, or (B,) arrays for a batch; ``produced`` (3,) or (B, 3)."""
+        """Floats, or (B,) arrays for a batch; ``produced`` (3,) or (B, 3). One robot's values are taken as Python
+        floats (the same double arithmetic, without numpy's cost per operation on scalars)."""
+        if np.ndim(produced) == 1:
+            vx, rate = float(vx), float(rate)
+            p_f, _, p_m = produced.tolist()
+        else:
+            p_f, p_m = produced[:, 0], produced[:, 2]
         if self.v0 is None:
             self.v0 = (vx, rate)
         dt, L = self.dt, self.L
-        self.int_f = self.int_f + (produced[..., 0] + self.f) * dt
-        self.int_m = self.int_m + (produced[..., 2] + self.mom) * dt
+        self.int_f = self.int_f + (p_f + self.f) * dt
+        self.int_m = self.int_m + (p_m + self.mom) * dt
         self.f = L * (self.m * (vx - self.v0[0]) - self.int_f)
         self.mom = L * (self.I * (rate - self.v0[1]) - self.int_m)
         return self.f, self.mom
@@ -57,6 +63,7 @@ class DCMCoupling:
         self.K = np.asarray(params.K, dtype=float)
         self.gamma = scale_factors(HUMAN, ROBOT).gamma
         self.filter = LowPass.at(params.dcm_filter_hz, SIM.control_period)
+        self._K, self._gamma = self.K.tolist(), self.gamma.tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -68,4 +75,21 @@ class DCMCoupling:
         return self.filter.y
 
     def __call__(self, w_ref: np.ndarray, xi_ref: np.ndarray, xi_r: np.ndarray) -> np.ndarray:
+        """W_D for (3,) inputs, or (B, 3) for a batch."""
+        if np.ndim(xi_r) == 1:
+            return np.array(self.one(w_ref.tolist(), xi_ref.tolist(), xi_r.tolist()))
         return w_ref + self.K * (xi_ref - self.gamma * self.filter(xi_r))
+
+    def one(self, w_ref: list, xi_ref: list, xi_r: list) -> list:
+        """One robot's W_D in Python floats: the array formula's arithmetic, operation for operation (each an
+        IEEE double operation in both, so the results are equal bit for bit), without numpy's per-call cost on
+        three-element arrays, which was a tenth of the cloned controller's tick."""
+        f = self.filter
+        r0, r1, r2 = xi_r
+        if f.y is not None and f.gain < 1.0:
+            g = f.gain
+            y0, y1, y2 = f.y.tolist()
+            r0, r1, r2 = y0 + g * (r0 - y0), y1 + g * (r1 - y1), y2 + g * (r2 - y2)
+        f.y = np.array((r0, r1, r2))
+        (w0, w1, w2), (k0, k1, k2), (x0, x1, x2), (c0, c1, c2) = w_ref, self._K, xi_ref, self._gamma
+        return [w0 + k0 * (x0 - c0 * r0), w1 + k1 * (x1 - c1 * r1), w2 + k2 * (x2 - c2 * r2)]

@@ -22,6 +22,7 @@ the (B, 100, F) windows, the guard, filters and fallback per robot.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -150,8 +151,11 @@ class BCController(BalanceController):
         ok = prediction_is_physical(xi_ref, w_ref)
         if ok and self._filtering:  # a rejected prediction never enters the filter
             xi_ref, w_ref = self._filters[0](xi_ref), self._filters[1](w_ref)
-        w = self.coupling(w_ref, xi_ref, est.features[6:9])  # advances the xi_R low-pass every tick
-        if not (ok and np.all(np.isfinite(w))):
+        # advances the xi_R low-pass every tick
+        w = self.coupling.one(w_ref.tolist(), xi_ref.tolist(), est.features[6:9].tolist())
+        if ok and all(map(math.isfinite, w)):
+            w = np.array(w)
+        else:
             self.fallbacks += 1
             w = self.fallback.wrench(est)  # plain FRC: no internal state, so computed only when needed
         self.last_xi_ref, self.last_w_ref = xi_ref, w_ref

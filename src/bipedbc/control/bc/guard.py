@@ -29,12 +29,13 @@ own state asks for far more than the feet can give, which the QP clips exactly a
 
 
 def prediction_is_physical(xi_ref, w_ref) -> bool:
-    """One tick's (xi_ref (3,), W_ref (3,)): finite and within the bounds above (plain floats: per tick)."""
+    """One tick's (xi_ref (3,), W_ref (3,)): finite and within the bounds above. Read as Python floats (a tick's
+    cost); every component has a bound, and a comparison with NaN is false, so a non-finite value fails."""
     bx, bz, bm = WRENCH_BOUNDS
     cx, cz, cy = XI_REF_BOUNDS
-    return bool(np.all(np.isfinite(xi_ref)) and np.all(np.isfinite(w_ref))
-                and abs(w_ref[0]) <= bx and 0.0 <= w_ref[1] <= bz and abs(w_ref[2]) <= bm
-                and abs(xi_ref[0]) <= cx and 0.0 < xi_ref[1] <= cz and abs(xi_ref[2]) <= cy)
+    (x, z, y), (fx, fz, my) = np.asarray(xi_ref).tolist(), np.asarray(w_ref).tolist()
+    return (abs(fx) <= bx and 0.0 <= fz <= bz and abs(my) <= bm
+            and abs(x) <= cx and 0.0 < z <= cz and abs(y) <= cy)
 
 
 def labels_are_physical(xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
