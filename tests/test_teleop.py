@@ -217,7 +217,7 @@ def test_equation_4_for_one_robot_in_floats_equals_the_batch_formula_bit_for_bit
     batch = DCMCoupling()
     g = lowpass_gain(40.0, 0.0018)
     y = None
-    for k in range(50):
+    for _ in range(50):
         w_ref = rng.normal([0, 60, 0], [5, 5, 0.5], (3, 3)).astype(np.float32)
         xi_ref = rng.normal([0, 0.4, 0], 0.05, (3, 3)).astype(np.float32)
         xi_r = rng.normal([0, 0.4, 0], 0.05, (3, 3))
