@@ -54,3 +54,69 @@ def test_batch_size_does_not_change_any_episode():
     for p, d, seed, s in zip(pushes, durations, seeds, runs[0], strict=True):
         ep = run_episode("frc_i", p, d, seed=seed, record=True, stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
         assert s["jerk"] == jerk_costs(ep.log, p[0].start)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_a_shared_start_runs_once_and_changes_no_episode(controller):
+    """Episodes that share a seed are the same until their pushes begin: with ``shared_start`` only one of each
+    seed is simulated until then and the others continue from its state. Every summary, jerk cost and logged
+    column equals the run without it, and each episode equals its serial run: pushes of every kind (at the CoM,
+    at a trunk point, a series, a ramp, survived and lost), two seeds, and an episode that ends before any push
+    begins (its copies start when it stops)."""
+    specs = ["square:amp=12,width=0.1,start=0.5", "square:amp=40,width=0.1,start=0.5",
+             "square:amp=14,width=0.1,start=0.5,point=0.02:0.05", "ramp:peak=9,rise=0.3,hold=0.4,start=0.6",
+             "square:amp=16,width=0.05,start=0.55,count=2,interval=0.45", "square:amp=30,width=0.1,start=0.5"]
+    pushes = [[parse_push(s)] for s in specs] + [[]]
+    durations = [p[0].end + 0.5 for p in pushes[:-1]] + [0.3]
+    seeds = [3, 3, 4, 3, 4, 4, 3]
+    kw = dict(model_dir=PRETRAINED, batch=8, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=True,
+              log=("t", "true_com_x", "est_com_x", "wrench_fx"))
+    plain = run_batch(controller, pushes, durations, seeds, **kw)
+    shared = run_batch(controller, pushes, durations, seeds, shared_start=seeds, **kw)
+    for a, b in zip(plain, shared, strict=True):
+        log_a, log_b = a.pop("log"), b.pop("log")
+        assert _same(a, b), (controller, {k: (a[k], b[k]) for k in a if k not in TIMING and a[k] != b[k]})
+        for c in kw["log"]:
+            np.testing.assert_array_equal(log_a[c], log_b[c])
+    assert any(s["balance_lost"] for s in shared) and not all(s["balance_lost"] for s in shared)
+    for i in (1, 2, 6):
+        one = run_episode(controller, pushes[i], durations[i], seed=seeds[i], record=False, model_dir=PRETRAINED,
+                          stop_after_loss=0.0, stop_on=FAILURE_EVENTS).summary
+        s = {k: v for k, v in shared[i].items() if k != "jerk"}
+        assert _same(s, one), (controller, i, {k: (s[k], one[k]) for k in one if k not in TIMING and s[k] != one[k]})
+
+
+def test_a_shared_start_on_a_mismatched_robot_changes_no_episode():
+    """The same with each simulator's own motors (latency, scaled torque, ripple) and a changed body: the copies
+    take the leader's motor state too."""
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.4")] for a in (10, 18, 26, 34)]
+    seeds = [1, 1, 1, 2]
+    kw = dict(batch=4, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, mismatch="latency_ticks=2,torque_ripple=0.05,"
+              "trunk_mass=1.1")
+    plain = run_batch("frc", pushes, 1.2, seeds, **kw)
+    shared = run_batch("frc", pushes, 1.2, seeds, shared_start=seeds, **kw)
+    assert all(_same(a, b) for a, b in zip(plain, shared, strict=True))
+    assert len({s["balance_lost"] for s in shared}) == 2
+
+
+def test_pd_controllers_with_their_own_gains_batch_as_one_and_each_computes_its_own_episode():
+    """The FRC family's members (PD gains of the tuning search) run in one batch: each robot with its own gains
+    computes the episode it computes alone (and is named as itself); a member with integral action does not
+    join PD controllers."""
+    from bipedbc.control.frc import FRCController
+    from bipedbc.core.params import FRCGains
+    from bipedbc.evaluation.protocol import build_controller, family_members
+
+    members = family_members(3)
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.4")] for a in (14, 22, 30)]
+    ctls = [build_controller(m, 0) for m in members]
+    assert type(ctls[0].batch_of(ctls)) is FRCController
+    batch = run_batch(ctls, pushes, 1.2, [0, 0, 0], batch=3, stop_after_loss=0.0, stop_on=FAILURE_EVENTS,
+                      shared_start=[m["label"] for m in members])
+    for m, p, b in zip(members, pushes, batch, strict=True):
+        one = run_episode(build_controller(m, 0), p, 1.2, seed=0, record=False, stop_after_loss=0.0,
+                          stop_on=FAILURE_EVENTS).summary
+        assert b["controller"] == m["label"] and _same(b, one), m["label"]
+    assert len({b["max_trunk_angle_deg"] for b in batch}) == 3
+    pi = FRCController(FRCGains(kp=(1.0, 1.0, 1.0), kd=(1.0, 1.0, 1.0), ki_x=5.0), "pi")
+    assert ctls[0].batch_of(ctls + [pi]) is None

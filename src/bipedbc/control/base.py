@@ -55,6 +55,10 @@ class BalanceController:
     def wrench(self, est: StateEstimate) -> np.ndarray:
         raise NotImplementedError
 
+    def row_name(self, i: int) -> str:
+        """The name of robot ``i`` of a batch (the same for all, unless the batch joins controllers that differ)."""
+        return self.name
+
     def episode_stats(self, i: int | None = None) -> dict:
         """Extra entries for the episode summary (e.g. fallback counts of a learned controller); of robot ``i``
         for a batch."""

@@ -28,21 +28,42 @@ class FRCController(BalanceController):
     batch_state = ("integral",)
 
     def __init__(self, gains: FRCGains = FRC_GAINS, name: str = "frc", estimator: StateEstimator | None = None,
-                 batch: int | None = None):
+                 batch: int | None = None, row_gains: list[FRCGains] | None = None):
         super().__init__(estimator, batch)
         self.gains = gains
         self.name = name
         self.kp = np.asarray(gains.kp, dtype=float)
         self.kd = np.asarray(gains.kd, dtype=float)
+        self.names: list[str] | None = None
+        if row_gains is not None:  # a batch of robots with gains of their own (the FRC family): kp[i] is (B,)
+            self.kp = np.array([g.kp for g in row_gains], dtype=float).T
+            self.kd = np.array([g.kd for g in row_gains], dtype=float).T
         self.reset()
 
     def reset(self) -> None:
         self.integral = 0.0 if self.batch is None else np.zeros(self.batch)
 
     def batch_of(self, ctls: list) -> FRCController | None:
-        if not all(type(c) is FRCController and c.gains == self.gains and c.name == self.name for c in ctls):
+        """One controller for ``ctls``: the same gains, or PD controllers whose gains differ (each robot its own;
+        the integral term and its limit must be the same for all)."""
+        if not all(type(c) is FRCController for c in ctls):
             return None
-        return FRCController(self.gains, self.name, batch=len(ctls))
+        if all(c.gains == self.gains and c.name == self.name for c in ctls):
+            return FRCController(self.gains, self.name, batch=len(ctls))
+        if any((c.gains.ki_x, c.gains.integral_limit) != (self.gains.ki_x, self.gains.integral_limit) for c in ctls):
+            return None
+        out = FRCController(self.gains, self.name, batch=len(ctls), row_gains=[c.gains for c in ctls])
+        out.names = [c.name for c in ctls]
+        return out
+
+    def keep(self, idx) -> None:
+        super().keep(idx)
+        if self.names is not None:
+            self.kp, self.kd = self.kp[:, idx], self.kd[:, idx]
+            self.names = [self.names[i] for i in idx]
+
+    def row_name(self, i: int) -> str:
+        return self.name if self.names is None else self.names[i]
 
     def wrench(self, est: StateEstimate) -> np.ndarray:
         f = est.features.T  # the nine features, each a float or a (B,) column

@@ -11,6 +11,7 @@ bit for bit on this platform, a test checks), so a robot of a batch computes wha
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -67,9 +68,23 @@ def ops_for(batch: int | None):
     return SCALAR if batch is None else ARRAY
 
 
+def rows_of(items: list, idx) -> list:
+    """``items[i]`` for i in ``idx`` (a per-robot list: generators, event lists). A robot that appears again (a
+    batch replicated from its leaders' shared start, :func:`bipedbc.rollout.batch.run_batch`) gets a deep copy of
+    its own, so that the copies draw and record independently from there on."""
+    out, seen = [], set()
+    for i in idx:
+        i = int(i)
+        out.append(copy.deepcopy(items[i]) if i in seen else items[i])
+        seen.add(i)
+    return out
+
+
 def take(obj, idx, names: tuple[str, ...]) -> None:
-    """Keep rows ``idx`` of the per-robot arrays ``names`` of ``obj`` (the robots of a batch still running)."""
+    """Keep rows ``idx`` of the per-robot arrays ``names`` of ``obj`` (the robots of a batch still running; a row
+    repeated in ``idx`` is copied). A value that is still a scalar (a state no tick has set yet) is the same for
+    every robot and stays."""
     for n in names:
         v = getattr(obj, n)
-        if v is not None:
+        if v is not None and np.ndim(v):
             setattr(obj, n, v[idx])

@@ -4,6 +4,7 @@ answers: the same searches over the same episodes."""
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,21 +72,25 @@ def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk:
     return out
 
 
-def run_pushes_batched(cache: Path, spec: dict, pushes: list[Push], sensing: str, seeds: list[int], jerk: bool,
-                       batch: int, sway: bool = False) -> list[dict]:
-    """Outcomes of many push episodes of one controller (episode i with evaluation seed ``seeds[i]``), the
-    uncached ones advanced together (:func:`bipedbc.rollout.batch.run_batch`); same cache and same outcomes as
-    :func:`run_push`."""
+def run_pushes_batched(cache: Path, spec: dict | list[dict], pushes: list[Push], sensing: str, seeds: list[int],
+                       jerk: bool, batch: int, sway: bool = False) -> list[dict]:
+    """Outcomes of many push episodes (episode i with evaluation seed ``seeds[i]``) of one controller, or of one
+    controller each (``spec`` a list: controllers that batch together, the FRC family, on one robot), the
+    uncached ones advanced together (:func:`bipedbc.rollout.batch.run_batch`, the episodes of one controller and
+    seed sharing their start); same cache and same outcomes as :func:`run_push`."""
+    specs = spec if isinstance(spec, list) else [spec] * len(pushes)
     store = EpisodeCache(cache)
-    keys = [_episode_key(spec, p, sensing, s, jerk, sway) for p, s in zip(pushes, seeds, strict=True)]
+    keys = [_episode_key(c, p, sensing, s, jerk, sway) for c, p, s in zip(specs, pushes, seeds, strict=True)]
     out = [store.get(*k) for k in keys]
     todo = [i for i, o in enumerate(out) if o is None]
     if todo:
-        summaries = run_batch([build_controller(spec, seeds[i]) for i in todo], [[pushes[i]] for i in todo],
+        robot = specs[todo[0]]
+        summaries = run_batch([build_controller(specs[i], seeds[i]) for i in todo], [[pushes[i]] for i in todo],
                               [episode_duration(pushes[i]) for i in todo], [seeds[i] for i in todo], sensing=sensing,
                               batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk,
-                              mismatch=spec.get("mismatch"), faults=spec.get("faults", ""),
-                              log=("t", "true_com_x") if sway else ())
+                              mismatch=robot.get("mismatch"), faults=robot.get("faults", ""),
+                              log=("t", "true_com_x") if sway else (),
+                              shared_start=[(json.dumps(keys[i][0], sort_keys=True), seeds[i]) for i in todo])
         for i, s in zip(todo, summaries, strict=True):
             out[i] = _outcome(pushes[i], s, s.get("jerk"), s.get("log") if sway else None)
             store.put(out[i], *keys[i])
@@ -195,9 +200,10 @@ def run_case(job: tuple[Case, str, str]) -> tuple[str, dict]:
 
 
 def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
-    """Searches of one controller in lockstep (any evaluation seeds): each round, every unfinished search asks
-    for its next amplitudes and the round's uncached episodes run as one batch (one network call per tick for
-    all of them). The same answers as :func:`run_case`: the same searches over the same episodes."""
+    """Searches of one controller (or of controllers that batch together, on one robot) in lockstep (any evaluation
+    seeds): each round, every unfinished search asks for its next amplitudes and the round's uncached episodes run
+    as one batch (one network call per tick for all of them). The same answers as :func:`run_case`: the same
+    searches over the same episodes."""
     cases, sensing, out_dir, batch = job
     out = Path(out_dir)
     cache = out / "episodes"
@@ -212,7 +218,6 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
         plan = _plan(c)
         live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitudes asked for
     while live:
-        spec = live[0][0].spec
         answers: dict[tuple[int, int], dict] = {}
         for jerk, sway in ((False, False), (True, False), (False, True)):
             asks = [(id(it), a) for it in live if (it[1].jerk, it[1].sway) == (jerk, sway) for a in it[3]]
@@ -220,7 +225,8 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
                 by_id = {id(it): it for it in live}
                 pushes = [by_id[i][1].push_at(a) for i, a in asks]
                 seeds = [by_id[i][0].seed for i, _ in asks]
-                answers.update(zip(asks, run_pushes_batched(cache, spec, pushes, sensing, seeds, jerk, batch, sway),
+                specs = [by_id[i][0].spec for i, _ in asks]
+                answers.update(zip(asks, run_pushes_batched(cache, specs, pushes, sensing, seeds, jerk, batch, sway),
                                    strict=True))
         still = []
         for it in live:

@@ -90,7 +90,7 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
     else:
         groups: dict[str, list[Case]] = {}
         for c in sorted(cases, key=lambda c: c.key):
-            groups.setdefault(json.dumps(spec_key(c.spec), sort_keys=True), []).append(c)
+            groups.setdefault(_group_key(c.spec), []).append(c)
         per_group = max(1, batch // SUITE_SEARCH_WIDTH)
         for members in groups.values():
             # split a controller's cases so that every worker gets some, each group filling about one batch
@@ -126,6 +126,14 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
     finally:
         bar.close()
     return results
+
+
+def _group_key(spec: dict) -> str:
+    """The cases that run in lockstep groups together: one controller's; the FRC family's members together (PD
+    controllers that differ only in their gains batch as one), on one robot with the same faults."""
+    if spec.get("family"):
+        return json.dumps({"family": True, "mismatch": spec.get("mismatch", ""), "faults": spec.get("faults", "")})
+    return json.dumps(spec_key(spec), sort_keys=True)
 
 
 def _unfinished(jobs: list[tuple], results: dict) -> list[tuple]:

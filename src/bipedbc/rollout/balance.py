@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bipedbc.core.ops import take
+from bipedbc.core.ops import rows_of, take
 from bipedbc.core.params import ROBOT, THRESHOLDS, BalanceThresholds
 
 LOSS_REASONS = ("contact_loss", "dcm_outside_support", "trunk_tilt")
@@ -43,7 +43,7 @@ class BalanceMonitors:
         self.since = np.full((n, 2), np.nan)
 
     def keep(self, idx: np.ndarray) -> None:
-        self.unloaded = [self.unloaded[i] for i in idx]
+        self.unloaded = rows_of(self.unloaded, idx)
         take(self, idx, ("f0", "r0", "first", "max_lift", "max_slip", "max_angle", "since"))
 
     def update(self, t: float, feet: np.ndarray, roll: np.ndarray, dcm_x: np.ndarray, angle: np.ndarray,

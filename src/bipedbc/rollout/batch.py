@@ -179,6 +179,45 @@ class Lockstep:
             s["jerk"] = jerk_costs(log, self.pushes[e][0].start if self.pushes[e] else 0.0)
         return s
 
+    def park(self, rows: np.ndarray) -> list[int]:
+        """Keep only ``rows`` (the leaders of a shared start); returns the others' episodes, whose simulators wait
+        for :meth:`fork`."""
+        parked = [int(e) for e in np.setdiff1d(self.ids, self.ids[rows])]
+        self._parked = {e: self.sims[int(np.flatnonzero(self.ids == e)[0])] for e in parked}
+        self.keep(rows)
+        return parked
+
+    def fork(self, episodes: list[int], rows: list[int]) -> np.ndarray:
+        """Parked ``episodes`` join the batch as copies of the running ``rows`` (one each): their simulators take the
+        row's state, and every per-robot array (sensors with their generators, balance monitors, recorded jerk
+        samples) its row. Returns the selection of old rows (the live ones, then ``rows``) that the controller and
+        the guard apply with ``keep``, so that their states replicate in the same order."""
+        sel = np.concatenate([np.arange(len(self.sims)), np.asarray(rows, dtype=int)]).astype(int)
+        sims = [self._parked.pop(e) for e in episodes]
+        for e, sim, j in zip(episodes, sims, rows, strict=True):
+            sim.take_state(self.sims[j])
+            if self.jerk is not None:  # the samples recorded so far (ticks 0 .. tick)
+                lead, mine = self.jerk[int(self.ids[j])], self.jerk[e]
+                n = min(sim.tick + 1, len(lead), len(mine))
+                mine[:n] = lead[:n]
+        src = sel[len(self.sims):]
+        # a leader that already lost (or diverged) has its stop tick set: its copies stop with it
+        lost = np.array([self.sims[j].unstable is not None for j in src], dtype=bool)
+        if self.stop_after_loss is not None and self._stop_cols:
+            lost |= ~np.isnan(self.monitors.first[src][:, self._stop_cols]).all(axis=1)
+        own = np.array([s.n_ticks for s in sims])
+        self.stop_tick = np.concatenate([self.stop_tick, np.where(lost, self.stop_tick[src], own)])
+        self.n_ticks = np.concatenate([self.n_ticks, own])
+        self.ids = np.concatenate([self.ids, np.asarray(episodes, dtype=int)])
+        self.sims = self.sims + sims
+        self._views += [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in sims]
+        for name in ("qpos", "qvel", "balance", "push_now"):
+            setattr(self, name, getattr(self, name)[sel])
+        self.sensors.keep(sel)
+        self.monitors.keep(sel)
+        self._readings = tuple(r[sel] for r in self._readings)
+        return sel
+
     def keep(self, idx: np.ndarray) -> None:
         self.sims = [self.sims[i] for i in idx]
         self._views = [self._views[i] for i in idx]
@@ -187,6 +226,30 @@ class Lockstep:
         self.sensors.keep(idx)
         self.monitors.keep(idx)
         self._readings = tuple(r[idx] for r in self._readings)
+
+
+def _shared_start(run: Lockstep, keys: list) -> tuple | None:
+    """Park every episode whose key an earlier one has (:func:`run_batch`'s ``shared_start``). Returns (leader rows,
+    fork tick, parked episodes, their leaders' episodes), or None when nothing would be saved."""
+    first: dict = {}
+    leader_of = [first.setdefault(k, e) for e, k in enumerate(keys)]
+    tick = min(min(s.first_push_tick() for s in run.sims), int(run.n_ticks.min()))
+    if len(first) == len(keys) or tick < 1:
+        return None
+    rows = np.array(sorted(first.values()))
+    parked = run.park(rows)
+    return rows, tick, parked, [leader_of[e] for e in parked]
+
+
+def _join(run: Lockstep, guard: SafetyGuard, ctl, logs, parked: list[int], leaders: list[int]) -> None:
+    """The parked episodes join as copies of their leaders (now, before any push acts)."""
+    row_of = {int(e): i for i, e in enumerate(run.ids)}
+    sel = run.fork(parked, [row_of[e] for e in leaders])
+    guard.keep(sel)
+    ctl.keep(sel)
+    if logs is not None:
+        for e, lead in zip(parked, leaders, strict=True):
+            logs[e][:run.k] = logs[lead][:run.k]
 
 
 def _controllers(controller, seeds: list[int], model_dir, given: list | None = None):
@@ -251,7 +314,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
               sensing: str = "realistic", model_dir=None, batch: int = 64,
               stop_after_loss: float | None = STOP_AFTER_LOSS, stop_on: tuple[str, ...] = STOP_ON,
               record_jerk: bool = False, threads: int | None = None, log: tuple[str, ...] = (),
-              mismatch: str | None = None, faults: str | tuple = ()) -> list[dict]:
+              mismatch: str | None = None, faults: str | tuple = (), shared_start: list | None = None) -> list[dict]:
     """Episode summaries for ``pushes[i]`` (a list of pushes per episode) with ``seeds[i]``, run
     ``batch`` at a time, the physics on ``threads`` threads (default: :func:`default_threads`).
     ``controller`` is a name, a zero-argument factory of one controller, or a list of controllers (one per
@@ -260,7 +323,14 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     ``push_fx``, ``true_com_x``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``),
     returned in
     ``summary["log"]`` (name -> array). ``mismatch`` applies to every episode; with ``faults`` every episode runs
-    alone (through :func:`~bipedbc.rollout.episode.run_episode`: a fault is one robot's event)."""
+    alone (through :func:`~bipedbc.rollout.episode.run_episode`: a fault is one robot's event).
+
+    ``shared_start`` (one hashable key per episode) says which episodes are the same until their pushes begin: the
+    same controller and seed, so the same sensor draws and the same motion. Of each key only the first episode
+    (its leader) is simulated until the first tick at which any push of the batch acts (or any episode would
+    end); then the others start there as copies of their leader's state, simulator, sensors, monitors, guard and
+    controller. Every episode computes what it computes alone, without simulating the common start again: an
+    evaluation's episodes stand still for a second before their push."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
@@ -282,6 +352,11 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                        stop_after_loss, stop_on, record_jerk, threads, mismatch)
         guard = SafetyGuard(batch=len(idx))
         logs = [np.zeros((s.n_ticks, len(log))) for s in run.sims] if log else None
+        fork = _shared_start(run, [shared_start[i] for i in idx]) if shared_start and ctl is not None else None
+        if fork is not None:  # only the leaders run until the fork tick
+            leaders = fork[0]
+            guard.keep(leaders)
+            ctl.keep(leaders)
         while len(run.sims):
             angle, rate, q, qd = run.imu()
             meas = guard.measurement(run.sensors.measure(angle, rate, q, qd))
@@ -302,10 +377,14 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                 for j, e in enumerate(run.ids):
                     logs[e][k] = rows[j]
             ended = run.finished()
+            if fork is not None and (run.k >= fork[1] or len(ended)):  # the copies join before a push (or an end)
+                _join(run, guard, ctl, logs, *fork[2:])
+                fork = None
+                ended = run.finished()
             if len(ended):
                 for i in ended:
                     stats = ctl.episode_stats(int(i)) if ctl is not None else ctls[i].episode_stats()
-                    name = ctl.name if ctl is not None else ctls[i].name
+                    name = ctl.row_name(int(i)) if ctl is not None else ctls[i].name
                     e = int(run.ids[i])
                     s = run.summary(int(i), name, stats, 0.0, guard.stats(int(i)))
                     if log:

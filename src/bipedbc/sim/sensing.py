@@ -17,7 +17,7 @@ import numpy as np
 
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.filters import lowpass_gain
-from bipedbc.core.ops import take
+from bipedbc.core.ops import rows_of, take
 from bipedbc.core.params import ROBOT, SENSING, SIM, SensingParams
 from bipedbc.core.types import Measurement
 
@@ -68,7 +68,7 @@ class SensorArray:
 
     def keep(self, idx: np.ndarray) -> None:
         """Keep robots ``idx`` (the episodes still running)."""
-        self.rngs = [self.rngs[i] for i in idx]
+        self.rngs = rows_of(self.rngs, idx)
         take(self, idx, ("encoder_offset", "angle_bias", "gyro_bias", "_q_prev", "_qd_filt", "_offset_noise",
                          "_gyro_noise", "_angle_noise"))
         self._queue = deque(tuple(a[idx] for a in m) for m in self._queue)

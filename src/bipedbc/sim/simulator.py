@@ -118,6 +118,25 @@ class Simulator:
         self._mode = np.where(~active, 0, np.where(constant & simple, 1, 2)).tolist()
         self._tick_force = (ticks[:, :, 0].sum(axis=0) if self.pushes else np.zeros(self.n_ticks)).tolist()
 
+    def take_state(self, other: Simulator) -> None:
+        """Continue from ``other``'s state (a simulator of the same compiled robot): MuJoCo's whole data (so the
+        next step computes exactly what ``other``'s would) and the episode's own state (tick, motors, last torques).
+        This simulator keeps its own pushes and length: a batch of episodes that share their start until their
+        pushes begin runs that start once (:func:`bipedbc.rollout.batch.run_batch`)."""
+        if other.model is not self.model:
+            raise ValueError("take_state needs a simulator of the same compiled model")
+        mujoco.mj_copyData(self.data, self.model, other.data)
+        self.tick, self._pushed_last, self.push_force_now = other.tick, other._pushed_last, other.push_force_now
+        self.applied_torque = copy.copy(other.applied_torque)
+        self.motors = copy.deepcopy(other.motors)
+        self.torque_factors = None if other.torque_factors is None else list(other.torque_factors)
+        self.unstable, self.unstable_time = other.unstable, other.unstable_time
+
+    def first_push_tick(self) -> int:
+        """The first tick during which a push acts (``n_ticks`` if none does): until then the pushes change
+        nothing."""
+        return next((k for k, mode in enumerate(self._mode) if mode != 0), self.n_ticks)
+
     def weaken_motor(self, joint: int, factor: float) -> None:
         """From now on motor ``joint`` delivers ``factor`` times its torque."""
         if self.torque_factors is None:

@@ -34,6 +34,7 @@ import numpy as np
 
 from bipedbc.control.scaling import moment_at_com
 from bipedbc.core.filters import lowpass_gain
+from bipedbc.core.ops import rows_of
 from bipedbc.core.params import GRAVITY, HUMAN, SIM, HumanParams
 from bipedbc.teleop.operator import BFIFeedback, OperatorOutput
 
@@ -116,7 +117,7 @@ class SyntheticHumans:
     def keep(self, idx) -> None:
         """Keep operators ``idx`` (the episodes still running)."""
         self.seeds = [self.seeds[i] for i in idx]
-        self.rngs = [self.rngs[i] for i in idx]
+        self.rngs = rows_of(self.rngs, idx)
         names = ("delay", "lean_gain", "_n", "_n_reflex", "_hist", "x", "vx", "z", "vz", "th", "om", "_sway",
                  "_force_lp", "_force_lp2", "_force_fast", "x_ref", "cop", "fx", "fz", "my", "_noise")
         for name in names:
