@@ -56,7 +56,7 @@ def cluster(tmp_path_factory):
     # /tmp/pytest-of-USER/pytest-NN/popen-gwN/... plus Ray's session name went past that)
     tmp = Path(tempfile.mkdtemp(prefix="bray-", dir="/tmp"))
     # Ray's token authentication, with a token of this cluster's own (HOME/.ray/auth_token) for every node and driver
-    ENV.update(HOME=str(tmp), RAY_USAGE_STATS_ENABLED="0")
+    ENV.update(HOME=str(tmp), RAY_USAGE_STATS_ENABLED="0", BIPEDBC_MODEL_CACHE=str(tmp / "models"))
     env = dict(ENV)
     subprocess.run([str(RAY), "get-auth-token", "--generate"], check=True, env=env, capture_output=True, timeout=120)
     common = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--disable-usage-stats"]
@@ -147,3 +147,24 @@ def test_collect_on_ray_writes_the_local_dataset(cluster, tmp_path):
         for ep in a["data"]:
             for col in a["data"][ep]:
                 assert np.array_equal(a["data"][ep][col][()], b["data"][ep][col][()]), (ep, col)
+
+
+def test_a_model_only_the_driver_has_travels_to_the_nodes(cluster, tmp_path):
+    """bc on Ray with a model directory named by a path relative to the driver's working directory (no node
+    can open it: their workers run elsewhere): the nodes get its files, write them into their model cache, and
+    the thresholds are those of the local pool."""
+    from bipedbc.control.bc.model_dir import PRETRAINED
+    from bipedbc.rollout.cluster import pack_model
+
+    shutil.copytree(PRETRAINED, tmp_path / "my-model")
+    args = ["evaluate", "--quick", "--controllers", "bc", "--parts", "pulses", "--widths", "100", "--eval-seeds", "0",
+            "--model", "my-model"]
+    results = {}
+    for name, extra in (("local", ["--workers", "2"]), ("ray", ["--cluster", cluster])):
+        p = _bipedbc(*args, "--out", name, *extra, cwd=tmp_path)
+        assert p.wait(timeout=600) == 0, p.stderr.read()
+        results[name] = _cases(tmp_path / name)
+    assert results["ray"] == results["local"]
+    digest, files = pack_model(str(tmp_path / "my-model"))
+    copy = Path(ENV["BIPEDBC_MODEL_CACHE"]) / "bipedbc-models" / digest
+    assert sorted(f.relative_to(copy).as_posix() for f in copy.rglob("*") if f.is_file()) == sorted(files)
