@@ -168,3 +168,15 @@ def test_a_model_only_the_driver_has_travels_to_the_nodes(cluster, tmp_path):
     digest, files = pack_model(str(tmp_path / "my-model"))
     copy = Path(ENV["BIPEDBC_MODEL_CACHE"]) / "bipedbc-models" / digest
     assert sorted(f.relative_to(copy).as_posix() for f in copy.rglob("*") if f.is_file()) == sorted(files)
+
+
+def test_tune_frc_on_ray_finds_what_the_local_pool_finds(cluster, tmp_path):
+    """Two trials of the FRC gain search, their tuning pushes as Ray tasks: the same trials, objectives, jitter and
+    best gains as the local pool (the same seed)."""
+    best = {}
+    for name, extra in (("local", ["--workers", "2"]), ("ray", ["--cluster", cluster])):
+        p = _bipedbc("tune-frc", "--trials", "2", "--seed", "5", "--out", str(tmp_path / name), *extra)
+        assert p.wait(timeout=600) == 0, p.stderr.read()
+        best[name] = json.loads((tmp_path / name / "frc_best.json").read_text())
+    keys = ("trial", "objective_mean_fraction_of_limit", "jitter_Nm", "fractions_by_push", "gains")
+    assert {k: best["ray"][k] for k in keys} == {k: best["local"][k] for k in keys}
