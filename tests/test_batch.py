@@ -120,3 +120,20 @@ def test_pd_controllers_with_their_own_gains_batch_as_one_and_each_computes_its_
     assert len({b["max_trunk_angle_deg"] for b in batch}) == 3
     pi = FRCController(FRCGains(kp=(1.0, 1.0, 1.0), kd=(1.0, 1.0, 1.0), ki_x=5.0), "pi")
     assert ctls[0].batch_of(ctls + [pi]) is None
+
+
+def test_jerk_samples_recorded_for_some_episodes_of_a_batch_are_those_of_a_batch_that_records_all():
+    """One batch where only some episodes record the motion their jerk cost needs (the suite's threshold and
+    impulse searches share a round's batch): those get the jerk costs of a batch recording all, the others none,
+    every summary is otherwise the same; with a shared start whose first episode records none, a recording one
+    leads."""
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.4")] for a in (12, 20, 28, 16)]
+    seeds = [2, 2, 2, 5]
+    wants = [False, True, False, True]
+    kw = dict(batch=4, stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+    every = run_batch("frc", pushes, 1.4, seeds, record_jerk=True, **kw)
+    some = run_batch("frc", pushes, 1.4, seeds, record_jerk=wants, shared_start=seeds, **kw)
+    for a, b, w in zip(every, some, wants, strict=True):
+        assert ("jerk" in b) == w
+        assert (a.pop("jerk") == b.pop("jerk")) if w else a.pop("jerk")
+        assert _same(a, b)

@@ -73,21 +73,23 @@ def run_push(cache: Path, spec: dict, push: Push, sensing: str, seed: int, jerk:
 
 
 def run_pushes_batched(cache: Path, spec: dict | list[dict], pushes: list[Push], sensing: str, seeds: list[int],
-                       jerk: bool, batch: int, sway: bool = False) -> list[dict]:
+                       jerk: bool | list[bool], batch: int, sway: bool = False) -> list[dict]:
     """Outcomes of many push episodes (episode i with evaluation seed ``seeds[i]``) of one controller, or of one
     controller each (``spec`` a list: controllers that batch together, the FRC family, on one robot), the
     uncached ones advanced together (:func:`bipedbc.rollout.batch.run_batch`, the episodes of one controller and
-    seed sharing their start); same cache and same outcomes as :func:`run_push`."""
+    seed sharing their start; ``jerk`` for all, or per episode); same cache and same outcomes as :func:`run_push`."""
     specs = spec if isinstance(spec, list) else [spec] * len(pushes)
+    jerks = jerk if isinstance(jerk, list) else [jerk] * len(pushes)
     store = EpisodeCache(cache)
-    keys = [_episode_key(c, p, sensing, s, jerk, sway) for c, p, s in zip(specs, pushes, seeds, strict=True)]
+    keys = [_episode_key(c, p, sensing, s, j, sway) for c, p, s, j in zip(specs, pushes, seeds, jerks, strict=True)]
     out = [store.get(*k) for k in keys]
     todo = [i for i, o in enumerate(out) if o is None]
     if todo:
         robot = specs[todo[0]]
         summaries = run_batch([build_controller(specs[i], seeds[i]) for i in todo], [[pushes[i]] for i in todo],
                               [episode_duration(pushes[i]) for i in todo], [seeds[i] for i in todo], sensing=sensing,
-                              batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS, record_jerk=jerk,
+                              batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS,
+                              record_jerk=[jerks[i] for i in todo],
                               mismatch=robot.get("mismatch"), faults=robot.get("faults", ""),
                               log=("t", "true_com_x") if sway else (),
                               shared_start=[(json.dumps(keys[i][0], sort_keys=True), seeds[i]) for i in todo])
@@ -219,14 +221,17 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
         live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitudes asked for
     while live:
         answers: dict[tuple[int, int], dict] = {}
-        for jerk, sway in ((False, False), (True, False), (False, True)):
-            asks = [(id(it), a) for it in live if (it[1].jerk, it[1].sway) == (jerk, sway) for a in it[3]]
+        # one batch for the round (the episodes that record their jerk samples among the others), one for the
+        # episodes that log their hold sway
+        for sway in (False, True):
+            asks = [(id(it), a) for it in live if it[1].sway == sway for a in it[3]]
             if asks:
                 by_id = {id(it): it for it in live}
                 pushes = [by_id[i][1].push_at(a) for i, a in asks]
                 seeds = [by_id[i][0].seed for i, _ in asks]
                 specs = [by_id[i][0].spec for i, _ in asks]
-                answers.update(zip(asks, run_pushes_batched(cache, specs, pushes, sensing, seeds, jerk, batch, sway),
+                jerks = [by_id[i][1].jerk for i, _ in asks]
+                answers.update(zip(asks, run_pushes_batched(cache, specs, pushes, sensing, seeds, jerks, batch, sway),
                                    strict=True))
         still = []
         for it in live:

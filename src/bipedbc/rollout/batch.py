@@ -64,8 +64,8 @@ class Lockstep:
     """B episodes' simulators, sensors and balance monitors, advanced one tick at a time together."""
 
     def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
-                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool, threads: int,
-                 mismatch: str | None = None):
+                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool | list[bool],
+                 threads: int, mismatch: str | None = None):
         mismatch = parse_mismatch(mismatch)
         robot = load_model("planar") if mismatch.nominal else robot_for(mismatch)
         self.sims = [Simulator(p, d, robot, mismatch) for p, d in zip(pushes, durations, strict=True)]
@@ -89,7 +89,10 @@ class Lockstep:
         self.qvel = np.empty((n, r.model.nv))
         self._bal = r.balance_sensors
         self.balance = np.empty((n, self._bal.stop - self._bal.start))  # the balance sensors' rows
-        self.jerk = [np.zeros((s.n_ticks, 4)) for s in self.sims] if record_jerk else None
+        wants = record_jerk if isinstance(record_jerk, list) else [bool(record_jerk)] * n
+        # per episode: the true motion the jerk cost needs (None: not recorded); None: no episode records it
+        self.jerk = [np.zeros((s.n_ticks, 4)) if w else None for s, w in zip(self.sims, wants, strict=True)] \
+            if any(wants) else None
         self.push_now = np.zeros(n)
         self.threads = max(1, min(threads, n))
         # live views of each episode's MjData arrays (reading them through the attributes costs more)
@@ -106,8 +109,10 @@ class Lockstep:
         self.qvel[i] = qvel
         sim = self.sims[i]
         if self.jerk is not None and sim.tick < sim.n_ticks:
-            f = sim.true_features()
-            self.jerk[self.ids[i]][sim.tick] = (sim.time, f[2], f[3], f[5])
+            rec = self.jerk[self.ids[i]]
+            if rec is not None:
+                f = sim.true_features()
+                rec[sim.tick] = (sim.time, f[2], f[3], f[5])
 
     def _advance(self, rows: range, tau: np.ndarray) -> None:
         for i in rows:
@@ -173,7 +178,7 @@ class Lockstep:
         self.monitors.close(sim.time, i)
         s = episode_summary(name, sim, self.monitors.summary(i), stats, self.pushes[e], self.durations[e],
                             self.seeds[e], self.sensing, wall, fault_report((), guard, 0))
-        if self.jerk is not None:
+        if self.jerk is not None and self.jerk[e] is not None:
             j = self.jerk[e][:sim.tick]
             log = {"t": j[:, 0], "true_com_vx": j[:, 1], "true_com_vz": j[:, 2], "true_trunk_rate": j[:, 3]}
             s["jerk"] = jerk_costs(log, self.pushes[e][0].start if self.pushes[e] else 0.0)
@@ -196,8 +201,10 @@ class Lockstep:
         sims = [self._parked.pop(e) for e in episodes]
         for e, sim, j in zip(episodes, sims, rows, strict=True):
             sim.take_state(self.sims[j])
-            if self.jerk is not None:  # the samples recorded so far (ticks 0 .. tick)
+            if self.jerk is not None and self.jerk[e] is not None:  # the samples recorded so far (ticks 0 .. tick)
                 lead, mine = self.jerk[int(self.ids[j])], self.jerk[e]
+                if lead is None:  # :func:`_shared_start` makes a recording episode the leader when one is
+                    raise ValueError("a shared start's leader must record the jerk samples its copies need")
                 n = min(sim.tick + 1, len(lead), len(mine))
                 mine[:n] = lead[:n]
         src = sel[len(self.sims):]
@@ -232,6 +239,10 @@ def _shared_start(run: Lockstep, keys: list) -> tuple | None:
     """Park every episode whose key an earlier one has (:func:`run_batch`'s ``shared_start``). Returns (leader rows,
     fork tick, parked episodes, their leaders' episodes), or None when nothing would be saved."""
     first: dict = {}
+    if run.jerk is not None:  # an episode that records the jerk samples leads (its copies may need them)
+        for e, k in enumerate(keys):
+            if run.jerk[e] is not None:
+                first.setdefault(k, e)
     leader_of = [first.setdefault(k, e) for e, k in enumerate(keys)]
     tick = min(min(s.first_push_tick() for s in run.sims), int(run.n_ticks.min()))
     if len(first) == len(keys) or tick < 1:
@@ -313,12 +324,13 @@ def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
               sensing: str = "realistic", model_dir=None, batch: int = 64,
               stop_after_loss: float | None = STOP_AFTER_LOSS, stop_on: tuple[str, ...] = STOP_ON,
-              record_jerk: bool = False, threads: int | None = None, log: tuple[str, ...] = (),
+              record_jerk: bool | list[bool] = False, threads: int | None = None, log: tuple[str, ...] = (),
               mismatch: str | None = None, faults: str | tuple = (), shared_start: list | None = None) -> list[dict]:
     """Episode summaries for ``pushes[i]`` (a list of pushes per episode) with ``seeds[i]``, run
     ``batch`` at a time, the physics on ``threads`` threads (default: :func:`default_threads`).
     ``controller`` is a name, a zero-argument factory of one controller, or a list of controllers (one per
-    episode); their ``batch_of`` form runs the batch. ``record_jerk`` adds ``summary["jerk"]`` (J_L, J_A from
+    episode); their ``batch_of`` form runs the batch. ``record_jerk`` (for all, or one flag per episode) adds
+    ``summary["jerk"]`` (J_L, J_A from
     the first push's start). ``log`` names per-tick columns to keep, as in ``timeseries.csv`` (``t``,
     ``push_fx``, ``true_com_x``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``),
     returned in
@@ -332,6 +344,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     controller. Every episode computes what it computes alone, without simulating the common start again: an
     evaluation's episodes stand still for a second before their push."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
+    jerk = record_jerk if isinstance(record_jerk, list) else [bool(record_jerk)] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
     push_col = log.index("push_fx") if "push_fx" in log else None
@@ -343,13 +356,13 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
             for i in idx:
                 one = controller[i] if isinstance(controller, list) else controller
                 out[i] = _alone(one() if callable(one) else one, pushes[i], durations[i], seeds[i], sensing,
-                                model_dir, stop_after_loss, stop_on, record_jerk, log, mismatch, faults)
+                                model_dir, stop_after_loss, stop_on, jerk[i], log, mismatch, faults)
             continue
         t0 = time.perf_counter()
         given = [controller[i] for i in idx] if isinstance(controller, list) else None
         ctl, ctls = _controllers(controller, [seeds[i] for i in idx], model_dir, given)
         run = Lockstep([pushes[i] for i in idx], [durations[i] for i in idx], [seeds[i] for i in idx], sensing,
-                       stop_after_loss, stop_on, record_jerk, threads, mismatch)
+                       stop_after_loss, stop_on, [jerk[i] for i in idx], threads, mismatch)
         guard = SafetyGuard(batch=len(idx))
         logs = [np.zeros((s.n_ticks, len(log))) for s in run.sims] if log else None
         fork = _shared_start(run, [shared_start[i] for i in idx]) if shared_start and ctl is not None else None
