@@ -25,7 +25,7 @@ from bipedbc.evaluation.robustness import (
     run_robustness,
     write_robustness_report,
 )
-from bipedbc.evaluation.suite import SuiteConfig, evaluate
+from bipedbc.evaluation.suite import DEFAULT_BATCH, SuiteConfig, evaluate
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
 from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
 from bipedbc.rollout.cluster import cluster_from
@@ -318,6 +318,7 @@ def cmd_build_model(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    batch = DEFAULT_BATCH if args.batch is None else args.batch
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     bad = [c for c in controllers if c not in controller_names()]
     if bad or not controllers:
@@ -348,10 +349,10 @@ def cmd_evaluate(args) -> int:
         if args.robustness:
             if "bc" in controllers:
                 BCController(cfg.model)  # a missing or mismatched model fails here, before any episode runs
-            res = run_robustness(cfg, args.out, keys, args.workers, args.batch, cluster=cluster_from(args.cluster),
+            res = run_robustness(cfg, args.out, keys, args.workers, batch, cluster=cluster_from(args.cluster),
                                  command=command, measures=measures)
         else:
-            res = evaluate(cfg, args.out, args.workers, command, batch=args.batch, cluster=cluster_from(args.cluster))
+            res = evaluate(cfg, args.out, args.workers, command, batch=batch, cluster=cluster_from(args.cluster))
     except KeyboardInterrupt:
         return _interrupted("evaluate", args.out / "episodes")
     if args.robustness:

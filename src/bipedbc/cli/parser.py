@@ -275,9 +275,10 @@ def _add_evaluate(sub) -> None:
     _workers(p)
     _cluster(p)
     p.add_argument("--quick", action="store_true", help="reduced suite (fewer widths and cases, same code paths)")
-    p.add_argument("--batch", type=positive_int, default=64,
+    p.add_argument("--batch", type=positive_int, default=None,
                    help="episodes advanced together per worker (the batched engine: one controller and network "
-                        "call per tick for all of them); 1: one at a time, the same answers. Default: 64")
+                        "call per tick for all of them); 1: one at a time, the same answers. Default: the "
+                        "suite's own batch (evaluation/suite.py DEFAULT_BATCH, 128)")
     p.add_argument("--parts", default="pulses,jerk,ramps,front,impulse",
                    help="comma-separated subset of pulses,jerk,ramps,front,impulse,points (points: 100 and 500 ms "
                         "pulses and 1 s and 2 s ramp-and-hold forces at six points of the trunk, with the CoM's sway "

@@ -24,7 +24,7 @@ from bipedbc.evaluation.protocol import PUSH_START, Case, SuiteConfig, build_con
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import load_document
 from bipedbc.evaluation.seeds import combine_verdicts, interval, verdict
-from bipedbc.evaluation.suite import run_cases
+from bipedbc.evaluation.suite import DEFAULT_BATCH, run_cases
 from bipedbc.rollout.cache import code_key, digest, read_json, write_json
 from bipedbc.rollout.pool import run_jobs
 from bipedbc.sim.mismatch import HARDWARE, KEYS, parse_mismatch
@@ -100,7 +100,7 @@ def _jitter_job(job) -> tuple[str, float]:
 
 
 def run_robustness(cfg: SuiteConfig, out: Path, keys: tuple[str, ...] | None = None, workers: int = 2,
-                   batch: int = 64, progress: bool = True, cluster: str | None = None, command: str = "",
+                   batch: int = DEFAULT_BATCH, progress: bool = True, cluster: str | None = None, command: str = "",
                    measures: tuple[str, ...] = (*MEASURES, JITTER)) -> dict:
     """Run the grid (``keys``: only those mismatch keys; ``measures``: only those of MEASURES and JITTER); write
     OUT/robustness.json, OUT/robustness.md and OUT/robustness.png. Resumable: finished searches and jitter

@@ -70,8 +70,10 @@ def _run_job_detached(job) -> tuple[list[tuple[str, dict]], dict[str, dict]]:
     return results, episodes
 
 
-DEFAULT_BATCH = 64
-"""Episodes advanced together per worker (the batched engine, rollout.batch)."""
+DEFAULT_BATCH = 128
+"""Episodes advanced together per worker (the batched engine, rollout.batch). A round of the full suite's searches of
+one controller and seed (78 cases) fits one batch: measured on 2 workers, the single-seed full suite took 109 s with
+128 (one group per controller) against 119 s with 64 (two groups each, twice the per-tick cost), the same results."""
 
 
 def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True,
@@ -93,8 +95,10 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
             groups.setdefault(_group_key(c.spec), []).append(c)
         per_group = max(1, batch // SUITE_SEARCH_WIDTH)
         for members in groups.values():
-            # split a controller's cases so that every worker gets some, each group filling about one batch
-            n = max(1, min(per_group, -(-len(members) // max(1, workers))))
+            # as few groups as fill a batch each (a round's fixed cost per tick is shared by more episodes), split
+            # evenly; a controller's cases are split over the workers only when there are fewer groups than workers
+            parts = max(-(-len(members) // per_group), 1 if len(groups) >= workers else workers)
+            n = -(-len(members) // parts)
             jobs += [("group", (members[i:i + n], cfg.sensing, str(out), batch))
                      for i in range(0, len(members), n)]
         jobs.sort(key=lambda j: -len(j[1][0]))  # big groups first, so the pool's tail is short
