@@ -140,18 +140,24 @@ def test_the_logged_wrench_is_the_gains_applied_to_the_logged_estimate(name):
     assert np.median(np.abs(est[:, 4] - true[:, 4])) > 1e-5
 
 
-def test_frc_controllers_batch_together_only_with_the_same_gains_and_name():
+def test_frc_controllers_batch_together_with_their_own_gains_and_names_but_one_integral_term():
+    """The same gains: one batch of them. PD controllers that differ in gains or name: one batch with each robot's
+    gains (kp[i] a column per robot) and name. A different integral term (frc with frc_i): no batch."""
     from bipedbc.control.frc import FRCController, make_frc
     from bipedbc.core.params import FRC_GAINS, FRCGains
 
     a, b = make_frc("frc"), make_frc("frc")
     together = a.batch_of([a, b])
     assert isinstance(together, FRCController) and together.batch == 2 and together.gains == FRC_GAINS
-    assert together.name == "frc" and np.shape(together.integral) == (2,)
+    assert together.name == "frc" and np.shape(together.integral) == (2,) and together.names is None
     assert a.batch_of([a, make_frc("frc_i")]) is None
-    assert a.batch_of([a, FRCController(FRC_GAINS, "other")]) is None
     softer = FRCGains(kp=tuple(0.5 * k for k in FRC_GAINS.kp), kd=FRC_GAINS.kd)
-    assert a.batch_of([a, FRCController(softer, "frc")]) is None
+    mixed = a.batch_of([a, FRCController(softer, "soft"), FRCController(FRC_GAINS, "other")])
+    assert [mixed.row_name(i) for i in range(3)] == ["frc", "soft", "other"]
+    np.testing.assert_array_equal(mixed.kp, np.array([FRC_GAINS.kp, softer.kp, FRC_GAINS.kp]).T)
+    mixed.keep(np.array([2, 1]))
+    assert [mixed.row_name(i) for i in range(2)] == ["other", "soft"] and mixed.kp.shape == (3, 2)
+    np.testing.assert_array_equal(mixed.kp[:, 1], softer.kp)
 
 
 def test_the_produced_wrench_is_the_wrench_of_the_last_foot_forces_about_the_estimated_com():
