@@ -144,3 +144,27 @@ def test_bench_reports_the_physics_only_rate_and_every_controllers_ratio():
     assert out["physics_only_episodes_per_s"] > 0
     assert set(out["ratio_to_physics"]) >= {"frc", "frc_i", "teleop", "bc"}
     assert all(v > 0 for v in out["ratio_to_physics"].values())  # measured, not judged: no timing asserts here
+
+
+def test_each_ratio_to_physics_comes_from_paired_runs_and_the_speed_table_shows_them():
+    """The ratio of a controller's throughput to the physics alone: each run is the controller's rate over the
+    physics rate measured just before it (the mean over as many replays as episodes); the speed table prints the
+    median and every run, at the batch they ran."""
+    from bipedbc.evaluation.results_table import speed_markdown
+    from bipedbc.studies.bench import paired_ratios, physics_only
+
+    runs = paired_ratios("frc", None, 2, 2, pairs=2)
+    assert len(runs) == 2 and all(0 < r < 5 for r in runs)
+    phys = physics_only(repeats=3)
+    assert phys["mean_episodes_per_s"] <= phys["episodes_per_s"]  # the mean of the replays, the best of them
+    bench = {"physics_only_episodes_per_s": 40.0, "physics_only": {"tick_us": 15.0}, "cpu_count": 2,
+             "tick_ms": {"bc": {"median": 0.09, "p99": 0.2}},
+             "ratio_to_physics": {"frc": 0.51, "frc_i": 0.5, "teleop": 0.49, "bc": 0.3},
+             "ratio_to_physics_runs": {c: [0.49, v, 0.6] for c, v in
+                                       {"frc": 0.51, "frc_i": 0.5, "teleop": 0.49, "bc": 0.3}.items()},
+             "ratio_batch": {"frc": 64, "frc_i": 256, "teleop": 64, "bc": 256}}
+    text = "\n".join(speed_markdown(bench, Path("bench.json")))
+    row = ("| frc, one worker, batch 64 | 0.510 of physics: median of 3 paired runs (0.490, 0.510, 0.600) "
+           "| >= 0.5 | met |")
+    assert row in text
+    assert "| teleop, one worker, batch 64 | 0.490 of physics" in text and "**missed**" in text

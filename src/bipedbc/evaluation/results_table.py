@@ -151,8 +151,14 @@ def speed_markdown(bench: dict, path: Path) -> list[str]:
              f"{bench['physics_only']['tick_us']:.1f} us per tick | | |")
     for c, goal in SPEED_GOALS:
         r = bench["ratio_to_physics"][c]
-        L.append(f"| {c}, one worker, best batch | {r * phys:.1f} episodes/s = {r:.3f} of physics | >= {goal} | "
-                 f"{'met' if r >= goal else '**missed**'} |")
+        runs = bench.get("ratio_to_physics_runs", {}).get(c)
+        if runs:  # paired runs, each against the physics measured just before it
+            value = (f"{r:.3f} of physics: median of {len(runs)} paired runs "
+                     f"({', '.join(f'{x:.3f}' for x in runs)})")
+            what = f"{c}, one worker, batch {bench['ratio_batch'][c]}"
+        else:
+            value, what = f"{r * phys:.1f} episodes/s = {r:.3f} of physics", f"{c}, one worker, best batch"
+        L.append(f"| {what} | {value} | >= {goal} | {'met' if r >= goal else '**missed**'} |")
     st = bench.get("studies")
     if st:
         for key, goal, what in STUDY_GOALS:

@@ -10,7 +10,8 @@
 - The physics-only rate: an frc episode of the throughput kind, its recorded actuator inputs and push
   forces replayed through ``mj_step`` alone (no sensors, no controller, no balance checks), measured in
   the same run; every controller's one-worker rate as a fraction of it (``ratio_to_physics``): what the
-  Python around the physics costs.
+  Python around the physics costs. Each ratio is the median of PAIRS runs at the controller's best batch, each
+  against the physics measured seconds before it (the machine's drift cancels in a pair).
 
 The machine's speed varies (a shared VM: about 40 % between runs): a benchmark's numbers hold for the run
 that printed them, with its date and machine.
@@ -61,7 +62,7 @@ def physics_only(seed: int = 0, repeats: int = 3) -> dict:
         sim.step(ctl.step(sensors.measure(angle, rate, q, qd)))
         ctrl[k], xfrc[k] = d.ctrl, d.xfrc_applied[trunk]
     replay = mujoco.MjData(m)
-    best = np.inf
+    best, total = np.inf, 0.0
     for _ in range(repeats):
         mujoco.mj_resetData(m, replay)
         replay.qpos[:], replay.qvel[:] = qpos0, qvel0
@@ -71,9 +72,25 @@ def physics_only(seed: int = 0, repeats: int = 3) -> dict:
             replay.ctrl[:] = ctrl[k]
             replay.xfrc_applied[trunk] = xfrc[k]
             mujoco.mj_step(m, replay, sim.substeps)
+        total += time.perf_counter() - t0
         best = min(best, time.perf_counter() - t0)
-    return {"tick_us": 1e6 * best / sim.n_ticks, "episodes_per_s": 1.0 / best,
+    return {"tick_us": 1e6 * best / sim.n_ticks, "episodes_per_s": 1.0 / best, "mean_episodes_per_s": repeats / total,
             "final_qpos_error": float(np.max(np.abs(replay.qpos - d.qpos)))}
+
+
+PAIRS = 3
+"""Paired measurements behind each controller's ``ratio_to_physics``."""
+
+
+def paired_ratios(controller: str, model: str | None, batch: int, episodes: int, pairs: int = PAIRS) -> list[float]:
+    """The controller's one-worker episodes/s at ``batch`` over the physics-only rate (the mean over as many replays)
+    measured just before it, ``pairs`` times. A shared machine drifts by tens of percent within minutes; two
+    measurements seconds apart drift together, so their ratio is steadier than that of two taken minutes apart."""
+    out = []
+    for _ in range(pairs):
+        phys = physics_only(repeats=episodes)["mean_episodes_per_s"]
+        out.append(throughput(controller, model, batch, 1, episodes) / phys)
+    return out
 
 
 def physics_parallel(episodes: int = 64, threads: int = 2, repeats: int = 2) -> dict:
@@ -243,11 +260,16 @@ def run_bench(model: str, episodes: int = 64, batches=(1, 8, 64, 256), workers=(
                 for w in workers:
                     n = max(episodes, b * w)
                     eps[f"{c}/batch{b}/workers{w}"] = throughput(c, model, b, w, n)
-            one_worker[c] = max(eps[f"{c}/batch{b}/workers{min(workers)}"] for b in batches)
+            one_worker[c] = max(batches, key=lambda b: eps[f"{c}/batch{b}/workers{min(workers)}"])
         result["episodes_per_s"] = eps
+        # each ratio from paired runs at the controller's best batch (one worker), the median of PAIRS
+        runs = {c: paired_ratios(c, model, b, max(episodes, b)) for c, b in one_worker.items()}
+        result["ratio_batch"] = one_worker
+        result["ratio_to_physics_runs"] = runs
+        result["ratio_to_physics"] = {c: float(np.median(r)) for c, r in runs.items()}
     else:  # one timed episode of the throughput kind per controller, one at a time
-        one_worker = {c: throughput(c, model, 1, 1, max(2, min(episodes, 8))) for c in CONTROLLERS}
-    result["ratio_to_physics"] = {c: v / phys["episodes_per_s"] for c, v in one_worker.items()}
+        rates = {c: throughput(c, model, 1, 1, max(2, min(episodes, 8))) for c in CONTROLLERS}
+        result["ratio_to_physics"] = {c: v / phys["episodes_per_s"] for c, v in rates.items()}
     if with_studies:
         result["studies"] = studies(model)
     return result
@@ -264,7 +286,8 @@ def format_table(r: dict) -> str:
                       f"mujoco.rollout ({par['threads']} threads, one call per tick) {par['rollout']:.1f}"]
     lines += ["", f"physics only (mj_step on recorded inputs): {r['physics_only']['tick_us']:.1f} us per tick, "
                   f"{r['physics_only_episodes_per_s']:.1f} episodes/s on one core",
-              "ratio to it, best batch on one worker: "
+              ("ratio to it on one worker (median of paired runs at each one's best batch): " if "ratio_batch" in r
+               else "ratio to it, one episode at a time: ")
               + ", ".join(f"{c} {v:.2f}" for c, v in r["ratio_to_physics"].items())]
     if "studies" in r:
         st = r["studies"]
