@@ -77,10 +77,10 @@ class DCMCoupling:
     def __call__(self, w_ref: np.ndarray, xi_ref: np.ndarray, xi_r: np.ndarray) -> np.ndarray:
         """W_D for (3,) inputs, or (B, 3) for a batch."""
         if np.ndim(xi_r) == 1:
-            return np.array(self.one(w_ref.tolist(), xi_ref.tolist(), xi_r.tolist()))
+            return np.array(self._one(w_ref.tolist(), xi_ref.tolist(), xi_r.tolist()))
         return w_ref + self.K * (xi_ref - self.gamma * self.filter(xi_r))
 
-    def one(self, w_ref: list, xi_ref: list, xi_r: list) -> list:
+    def _one(self, w_ref: list, xi_ref: list, xi_r: list) -> list:
         """One robot's W_D in Python floats: the array formula's arithmetic, operation for operation (each an
         IEEE double operation in both, so the results are equal bit for bit), without numpy's per-call cost on
         three-element arrays, which was a tenth of the cloned controller's tick."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 
@@ -187,10 +188,10 @@ class Lockstep:
     def park(self, rows: np.ndarray) -> list[int]:
         """Keep only ``rows`` (the leaders of a shared start); returns the others' episodes, whose simulators wait
         for :meth:`fork`."""
-        parked = [int(e) for e in np.setdiff1d(self.ids, self.ids[rows])]
-        self._parked = {e: self.sims[int(np.flatnonzero(self.ids == e)[0])] for e in parked}
+        kept = {int(r) for r in rows}
+        self._parked = {int(e): s for i, (e, s) in enumerate(zip(self.ids, self.sims, strict=True)) if i not in kept}
         self.keep(rows)
-        return parked
+        return list(self._parked)
 
     def fork(self, episodes: list[int], rows: list[int]) -> np.ndarray:
         """Parked ``episodes`` join the batch as copies of the running ``rows`` (one each): their simulators take the
@@ -235,9 +236,17 @@ class Lockstep:
         self._readings = tuple(r[idx] for r in self._readings)
 
 
-def _shared_start(run: Lockstep, keys: list) -> tuple | None:
-    """Park every episode whose key an earlier one has (:func:`run_batch`'s ``shared_start``). Returns (leader rows,
-    fork tick, parked episodes, their leaders' episodes), or None when nothing would be saved."""
+class _Fork(NamedTuple):
+    """A shared start under way: at ``tick`` the ``parked`` episodes join as copies of their ``leaders``."""
+
+    tick: int
+    parked: list[int]
+    leaders: list[int]
+
+
+def _shared_start(run: Lockstep, guard: SafetyGuard, ctl, keys: list) -> _Fork | None:
+    """Park every episode whose key an earlier one has (:func:`run_batch`'s ``shared_start``): the batch, its guard
+    and its controller keep only the leaders. None when nothing would be saved."""
     first: dict = {}
     if run.jerk is not None:  # an episode that records the jerk samples leads (its copies may need them)
         for e, k in enumerate(keys):
@@ -249,17 +258,19 @@ def _shared_start(run: Lockstep, keys: list) -> tuple | None:
         return None
     rows = np.array(sorted(first.values()))
     parked = run.park(rows)
-    return rows, tick, parked, [leader_of[e] for e in parked]
+    guard.keep(rows)
+    ctl.keep(rows)
+    return _Fork(tick, parked, [leader_of[e] for e in parked])
 
 
-def _join(run: Lockstep, guard: SafetyGuard, ctl, logs, parked: list[int], leaders: list[int]) -> None:
+def _join(run: Lockstep, guard: SafetyGuard, ctl, logs, fork: _Fork) -> None:
     """The parked episodes join as copies of their leaders (now, before any push acts)."""
     row_of = {int(e): i for i, e in enumerate(run.ids)}
-    sel = run.fork(parked, [row_of[e] for e in leaders])
+    sel = run.fork(fork.parked, [row_of[e] for e in fork.leaders])
     guard.keep(sel)
     ctl.keep(sel)
     if logs is not None:
-        for e, lead in zip(parked, leaders, strict=True):
+        for e, lead in zip(fork.parked, fork.leaders, strict=True):
             logs[e][:run.k] = logs[lead][:run.k]
 
 
@@ -365,11 +376,9 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                        stop_after_loss, stop_on, [jerk[i] for i in idx], threads, mismatch)
         guard = SafetyGuard(batch=len(idx))
         logs = [np.zeros((s.n_ticks, len(log))) for s in run.sims] if log else None
-        fork = _shared_start(run, [shared_start[i] for i in idx]) if shared_start and ctl is not None else None
-        if fork is not None:  # only the leaders run until the fork tick
-            leaders = fork[0]
-            guard.keep(leaders)
-            ctl.keep(leaders)
+        # only the leaders run until the fork tick
+        fork = _shared_start(run, guard, ctl, [shared_start[i] for i in idx]) if shared_start and ctl is not None \
+            else None
         while len(run.sims):
             angle, rate, q, qd = run.imu()
             meas = guard.measurement(run.sensors.measure(angle, rate, q, qd))
@@ -390,8 +399,8 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                 for j, e in enumerate(run.ids):
                     logs[e][k] = rows[j]
             ended = run.finished()
-            if fork is not None and (run.k >= fork[1] or len(ended)):  # the copies join before a push (or an end)
-                _join(run, guard, ctl, logs, *fork[2:])
+            if fork is not None and (run.k >= fork.tick or len(ended)):  # the copies join before a push (or an end)
+                _join(run, guard, ctl, logs, fork)
                 fork = None
                 ended = run.finished()
             if len(ended):

@@ -151,11 +151,8 @@ class BCController(BalanceController):
         ok = prediction_is_physical(xi_ref, w_ref)
         if ok and self._filtering:  # a rejected prediction never enters the filter
             xi_ref, w_ref = self._filters[0](xi_ref), self._filters[1](w_ref)
-        # advances the xi_R low-pass every tick
-        w = self.coupling.one(w_ref.tolist(), xi_ref.tolist(), est.features[6:9].tolist())
-        if ok and all(map(math.isfinite, w)):
-            w = np.array(w)
-        else:
+        w = self.coupling(w_ref, xi_ref, est.features[6:9])  # advances the xi_R low-pass every tick
+        if not (ok and all(map(math.isfinite, w.tolist()))):
             self.fallbacks += 1
             w = self.fallback.wrench(est)  # plain FRC: no internal state, so computed only when needed
         self.last_xi_ref, self.last_w_ref = xi_ref, w_ref
