@@ -66,3 +66,19 @@ def test_two_models_with_other_files_get_two_copies(tmp_path, monkeypatch):
     assert len(set(local.values())) == 2
     assert os.path.exists(os.path.join(local[str(b)], "controller.json"))
     assert not os.path.exists(os.path.join(local[str(a)], "controller.json"))
+
+
+def test_a_model_cache_that_cannot_be_made_is_one_line_and_nothing_is_written(tmp_path, monkeypatch):
+    from bipedbc.core.errors import ConfigError
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv(MODEL_CACHE_ENV, str(blocker))
+    bundles = model_bundles([{"model": str(_model_copy(tmp_path))}])
+    try:
+        materialise(bundles)
+    except ConfigError as e:
+        assert str(e).startswith(f"{MODEL_CACHE_ENV}: cannot make the model cache") and "\n" not in str(e)
+    else:
+        raise AssertionError("no error")
+    assert blocker.read_text() == "not a directory"

@@ -121,7 +121,10 @@ def materialise(bundles: dict[str, tuple]) -> dict[str, str]:
     used: it is written aside and renamed into place) and return name -> local directory. The files keep their
     modification times (the controller refuses a fused graph older than the weights)."""
     root = Path(os.environ.get(MODEL_CACHE_ENV) or tempfile.gettempdir()) / "bipedbc-models"
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"{MODEL_CACHE_ENV}: cannot make the model cache {root} ({e.strerror})") from None
     out = {}
     for name, (digest, files) in bundles.items():
         local = root / digest
