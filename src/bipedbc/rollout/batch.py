@@ -271,7 +271,7 @@ def _join(run: Lockstep, guard: SafetyGuard, ctl, logs, fork: _Fork) -> None:
     ctl.keep(sel)
     if logs is not None:
         for e, lead in zip(fork.parked, fork.leaders, strict=True):
-            logs[e][:run.k] = logs[lead][:run.k]
+            logs.copy_start(e, lead, run.k)
 
 
 def _controllers(controller, seeds: list[int], model_dir, given: list | None = None):
@@ -305,31 +305,59 @@ def _alone(controller, pushes, duration, seed, sensing, model_dir, stop_after_lo
     return s
 
 
-def _tick_log(ctl, ctls, names: tuple[str, ...], t: float) -> np.ndarray:
-    """(B, len(names)) of this tick's named values (see :func:`run_batch`'s ``log``), before the push column."""
-    wanted = [n for n in names if n not in ("t", "push_fx", "true_com_x") and not n.startswith(("est_", "wrench_"))]
-    if ctl is not None:
-        est, wrench = ctl.last_estimate.features, ctl.last_wrench
-        signals = ctl.log_signals() if wanted else {}
-    else:
-        est = np.stack([c.last_estimate.features for c in ctls])
-        wrench = np.stack([c.last_wrench for c in ctls])
-        per = [c.log_signals() for c in ctls] if wanted else [{}]
-        signals = {k: np.array([p[k] for p in per]) for k in per[0]}
-    n = len(est)
-    cols = []
-    for name in names:
-        if name == "t":
-            cols.append(np.full(n, t))
-        elif name in ("push_fx", "true_com_x"):
-            cols.append(np.zeros(n))  # filled by the runner (push: after the step; CoM: from the simulators)
-        elif name.startswith("est_"):
-            cols.append(est[:, FEATURE_NAMES.index(name[4:])])
-        elif name.startswith("wrench_"):
-            cols.append(wrench[:, ("wrench_fx", "wrench_fz", "wrench_my").index(name)])
+class _TickLog:
+    """Writes each tick's named values (see :func:`run_batch`'s ``log``) into one (episodes, ticks, columns) array:
+    the columns' sources are resolved once, and a tick costs a few array assignments, not one per column and
+    episode."""
+
+    def __init__(self, names: tuple[str, ...], n_ticks: list[int]):
+        self.names = names
+        self.data = np.zeros((len(n_ticks), max(n_ticks, default=0), len(names)))
+        self.est = [(j, FEATURE_NAMES.index(n[4:])) for j, n in enumerate(names) if n.startswith("est_")]
+        self.wrench = [(j, ("wrench_fx", "wrench_fz", "wrench_my").index(n)) for j, n in enumerate(names)
+                       if n.startswith("wrench_")]
+        self.t = names.index("t") if "t" in names else None
+        self.push = names.index("push_fx") if "push_fx" in names else None
+        self.com = names.index("true_com_x") if "true_com_x" in names else None
+        runner = {"t", "push_fx", "true_com_x"}  # filled by the runner (push: after the step; CoM: from the simulators)
+        self.signals = [(j, n) for j, n in enumerate(names)
+                        if n not in runner and not n.startswith(("est_", "wrench_"))]
+        self._est_cols = np.array([j for j, _ in self.est], dtype=int)
+        self._est_src = np.array([i for _, i in self.est], dtype=int)
+        self._w_cols = np.array([j for j, _ in self.wrench], dtype=int)
+        self._w_src = np.array([i for _, i in self.wrench], dtype=int)
+
+    def record(self, n: int, ctl, ctls, t: float) -> np.ndarray:
+        """This tick's values of the ``n`` live episodes, before the step (the push and CoM columns stay 0 until
+        :meth:`put`); returns the (B, columns) block for the runner's columns."""
+        if ctl is not None:
+            est, wrench = ctl.last_estimate.features, ctl.last_wrench
+            signals = ctl.log_signals() if self.signals else {}
         else:
-            cols.append(np.broadcast_to(np.asarray(signals[name], dtype=float), (n,)))
-    return np.stack(cols, axis=1)
+            est = np.stack([c.last_estimate.features for c in ctls])
+            wrench = np.stack([c.last_wrench for c in ctls])
+            per = [c.log_signals() for c in ctls] if self.signals else [{}]
+            signals = {k: np.array([p[k] for p in per]) for k in per[0]}
+        rows = np.zeros((n, len(self.names)))
+        if self.t is not None:
+            rows[:, self.t] = t
+        if len(self._est_cols):
+            rows[:, self._est_cols] = est[:, self._est_src]
+        if len(self._w_cols):
+            rows[:, self._w_cols] = wrench[:, self._w_src]
+        for j, name in self.signals:
+            rows[:, j] = signals[name]
+        return rows
+
+    def put(self, ids: np.ndarray, k: int, rows: np.ndarray) -> None:
+        self.data[ids, k] = rows
+
+    def copy_start(self, episode: int, lead: int, k: int) -> None:
+        """A shared start's copy takes its leader's first ``k`` ticks."""
+        self.data[episode, :k] = self.data[lead, :k]
+
+    def columns(self, e: int, k: int) -> dict:
+        return {c: self.data[e, :k, j].copy() for j, c in enumerate(self.names)}
 
 
 def run_batch(controller, pushes: list[list], duration: float | list[float], seeds: list[int],
@@ -358,8 +386,6 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     jerk = record_jerk if isinstance(record_jerk, list) else [bool(record_jerk)] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
-    push_col = log.index("push_fx") if "push_fx" in log else None
-    com_col = log.index("true_com_x") if "true_com_x" in log else None
     trunk = load_model("planar").trunk_body
     for lo in range(0, len(pushes), batch):
         idx = list(range(lo, min(lo + batch, len(pushes))))
@@ -375,7 +401,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
         run = Lockstep([pushes[i] for i in idx], [durations[i] for i in idx], [seeds[i] for i in idx], sensing,
                        stop_after_loss, stop_on, [jerk[i] for i in idx], threads, mismatch)
         guard = SafetyGuard(batch=len(idx))
-        logs = [np.zeros((s.n_ticks, len(log))) for s in run.sims] if log else None
+        logs = _TickLog(log, [s.n_ticks for s in run.sims]) if log else None
         # only the leaders run until the fork tick
         fork = _shared_start(run, guard, ctl, [shared_start[i] for i in idx]) if shared_start and ctl is not None \
             else None
@@ -389,15 +415,14 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                                                    meas.qd[i])) for i, c in enumerate(ctls)])
             tau = guard.torques(tau)
             k = run.k
-            rows = _tick_log(ctl, ctls, log, k * run.sims[0].dt) if log else None
-            if com_col is not None:  # what the one-robot path records: the CoM of the state before this step
-                rows[:, com_col] = [sim.data.subtree_com[trunk][0] for sim in run.sims]
+            rows = logs.record(len(run.sims), ctl, ctls, k * run.sims[0].dt) if log else None
+            if log and logs.com is not None:  # what the one-robot path records: the CoM of the state before this step
+                rows[:, logs.com] = [sim.data.subtree_com[trunk][0] for sim in run.sims]
             run.step(tau)
             if log:
-                if push_col is not None:
-                    rows[:, push_col] = run.push_now
-                for j, e in enumerate(run.ids):
-                    logs[e][k] = rows[j]
+                if logs.push is not None:
+                    rows[:, logs.push] = run.push_now
+                logs.put(run.ids, k, rows)
             ended = run.finished()
             if fork is not None and (run.k >= fork.tick or len(ended)):  # the copies join before a push (or an end)
                 _join(run, guard, ctl, logs, fork)
@@ -410,7 +435,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                     e = int(run.ids[i])
                     s = run.summary(int(i), name, stats, 0.0, guard.stats(int(i)))
                     if log:
-                        s["log"] = {c: logs[e][:run.k, j] for j, c in enumerate(log)}
+                        s["log"] = logs.columns(e, run.k)
                     out[idx[e]] = s
                 keep = np.setdiff1d(np.arange(len(run.sims)), ended)
                 run.keep(keep)

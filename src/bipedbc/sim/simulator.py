@@ -117,6 +117,10 @@ class Simulator:
         simple = len(self.pushes) == 1 and self.pushes[0].point is None
         self._mode = np.where(~active, 0, np.where(constant & simple, 1, 2)).tolist()
         self._tick_force = (ticks[:, :, 0].sum(axis=0) if self.pushes else np.zeros(self.n_ticks)).tolist()
+        # general ticks: the pushes that act during the tick, and the total force of each physics step
+        self._tick_pushes = {k: [i for i in range(len(self.pushes)) if ticks[i, k].any()]
+                             for k in np.flatnonzero(np.asarray(self._mode) == 2).tolist()}
+        self._step_force = (self._push_force.sum(axis=0) if self.pushes else np.zeros(n_phys)).tolist()
 
     def take_state(self, other: Simulator) -> None:
         """Continue from ``other``'s state (a simulator of the same compiled robot): MuJoCo's whole data (so the
@@ -204,12 +208,12 @@ class Simulator:
             mujoco.mj_step(m, d, self.substeps)
         else:
             base = tick * self.substeps
-            forces = self._push_force[:, base:base + self.substeps]
+            acting = [(i, self._push_force[i, base:base + self.substeps].tolist()) for i in self._tick_pushes[tick]]
             for k in range(self.substeps):
                 d.xfrc_applied[trunk] = 0.0
-                for i in range(len(self.pushes)):
-                    self._apply_push(i, forces[i, k])
-                self.push_force_now = float(forces[:, k].sum())
+                for i, forces in acting:
+                    self._apply_push(i, forces[k])
+                self.push_force_now = self._step_force[base + k]
                 mujoco.mj_step(m, d)
             self._pushed_last = True
         self.tick += 1
