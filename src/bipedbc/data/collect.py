@@ -10,6 +10,7 @@ process pool or on a Ray cluster, and are written in index order.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -160,8 +161,11 @@ def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed",
                            resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
-    # batches of up to BATCH episodes, at least one per worker (written in index order as they arrive)
-    size = max(1, min(batch or BATCH, -(-len(todo) // max(1, workers))))
+    # batches of up to BATCH episodes, as many per worker (written in index order as they arrive): with 100 episodes on
+    # 2 workers, 4 jobs of 25 rather than 32, 32, 32 and 4 (one worker would run 64 episodes, the other 36)
+    per = max(1, workers)
+    n_jobs = max(1, math.ceil(math.ceil(len(todo) / (batch or BATCH)) / per) * per)
+    size = max(1, math.ceil(len(todo) / n_jobs))
     jobs = [(todo[i:i + size], seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta,
              operator_noise, mismatch, randomise) for i in range(0, len(todo), size)]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
