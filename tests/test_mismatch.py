@@ -238,3 +238,25 @@ def test_randomised_demonstrations_store_each_episodes_robot_and_a_resume_keeps_
     assert robot == draw_mismatch(episode_seed(4, 0)).spec() and len(parse_mismatch(robot).values) >= 10
     with pytest.raises(DataError, match="different randomise"):
         collect(out, 2, seed=4, workers=1, progress=False, resume=True)  # the nominal robot: another recipe
+
+
+def test_one_weak_motor_delivers_its_own_fraction_and_the_others_the_common_scale():
+    """motor_scale_left_knee=0.5 with torque_scale=0.9: the left knee gets 0.45 of its command, the other five 0.9;
+    a randomised robot draws each motor's factor from its grid range; the robustness grid leaves them out unless
+    named."""
+    from bipedbc.evaluation.robustness import variants
+    from bipedbc.sim.mismatch import MOTOR_KEYS, draw_mismatch
+
+    sim = Simulator([], 0.1, mismatch="torque_scale=0.9,motor_scale_left_knee=0.5")
+    command = np.array([1.0, -2.0, 3.0, -1.5, 2.5, -3.0])
+    sim.step(command)
+    np.testing.assert_allclose(sim.applied_torque, command * [0.9, 0.9, 0.45, 0.9, 0.9, 0.9], rtol=0, atol=1e-15)
+    same = Simulator([], 0.1, mismatch="torque_scale=0.9")
+    same.step(command)
+    np.testing.assert_array_equal(same.applied_torque, command * 0.9)
+    drawn = draw_mismatch(5)
+    factors = [drawn.get(k) for k in MOTOR_KEYS]
+    assert all(0.8 <= f <= 1.1 for f in factors) and len(set(factors)) == 6
+    assert not any(k in label for label, _ in variants() for k in MOTOR_KEYS)
+    assert [label for label, _ in variants(("motor_scale_right_hip_abad",))][1:3] == \
+        ["motor_scale_right_hip_abad=0.8", "motor_scale_right_hip_abad=1.1"]

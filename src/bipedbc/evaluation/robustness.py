@@ -44,7 +44,7 @@ def variants(keys: tuple[str, ...] | None = None) -> list[tuple[str, str]]:
     """(label, canonical mismatch spec) of the grid: nominal first, then each key low and high, then the hardware
     variant; ``keys`` limits the single mismatches to those keys (the hardware variant stays)."""
     out = [("nominal", "")]
-    for k in keys if keys is not None else tuple(KEYS):
+    for k in keys if keys is not None else tuple(k for k, key in KEYS.items() if key.single):
         for v in KEYS[k].grid:
             spec = parse_mismatch(f"{k}={v}").spec()
             out.append((spec, spec))

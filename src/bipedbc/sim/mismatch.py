@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.params import ROBOT
+from bipedbc.robot.mjcf import JOINT_NAMES
 
 
 class MismatchError(ConfigError):
@@ -38,7 +39,13 @@ class Key:
     constant, a centimetre of CoM, a degree of IMU mounting, a tick or three of latency): the robustness grid
     (``evaluate --robustness``) and the range ``collect --randomise`` draws from."""
     integer: bool = False
+    single: bool = True
+    """Part of the robustness grid's single mismatches by default (``evaluate --robustness --variants`` names any
+    key); the per-motor keys are not: six motors at two values each would add twelve variants."""
 
+
+MOTOR_KEYS = tuple(f"motor_scale_{j}" for j in JOINT_NAMES)
+"""One key per motor: a factor on that motor's torque alone, on top of ``torque_scale``."""
 
 KEYS: dict[str, Key] = {
     "trunk_mass": Key("factor on the trunk's mass and rotational inertia (1.1 = 10 % heavier)", "factor",
@@ -63,7 +70,9 @@ KEYS: dict[str, Key] = {
                        0.0, -0.1, 0.1, (-0.03, 0.03)),
     "torque_ripple": Key("amplitude of the motors' torque ripple, relative to the torque (it varies with the joint "
                          "angle, RIPPLE_CYCLES cycles per radian)", "fraction", 0.0, 0.0, 0.3, (0.05, 0.15)),
-}
+} | {k: Key(f"factor on the {k.removeprefix('motor_scale_').replace('_', ' ')} motor's torque alone (one module "
+            "weaker or stronger than its siblings: torque-constant spread, a derated or worn motor), on top of "
+            "torque_scale", "factor", 1.0, 0.0, 1.5, (0.8, 1.1), single=False) for k in MOTOR_KEYS}
 """The mismatch keys, in the order of a canonical spec."""
 
 RIPPLE_CYCLES = 126.0
@@ -244,10 +253,14 @@ def _standing(robot):
 class Motors:
     """What the six motors of a robot deliver besides the torque-speed line (the simulator's ``saturate``, whose
     no-load speed the mismatch scales): the command of ``latency_ticks`` ago, times ``torque_scale`` (a torque
-    constant off by that factor), times the ripple ``1 + torque_ripple sin(RIPPLE_CYCLES q)``."""
+    constant off by that factor; a motor's own ``motor_scale_<joint>`` on top), times the ripple
+    ``1 + torque_ripple sin(RIPPLE_CYCLES q)``."""
 
     def __init__(self, mismatch: Mismatch):
-        self.scale = mismatch.get("torque_scale")
+        overall = mismatch.get("torque_scale")
+        per_motor = [mismatch.get(k) for k in MOTOR_KEYS]
+        # one factor for all six (exactly torque_scale) unless a motor differs: then each motor's own product
+        self.scale = overall if all(f == 1.0 for f in per_motor) else [overall * f for f in per_motor]
         self.ripple = mismatch.get("torque_ripple")
         self.latency = int(mismatch.get("latency_ticks"))
         self._queue: deque = deque()
@@ -263,7 +276,8 @@ class Motors:
 
     def delivered(self, tau, q) -> list[float]:
         """What the motors deliver for the (delayed, saturated) command ``tau`` at joint angles ``q``."""
+        scales = self.scale if isinstance(self.scale, list) else [self.scale] * len(tau)
         if not self.ripple:
-            return [t * self.scale for t in tau]
-        a, n, s = self.ripple, RIPPLE_CYCLES, self.scale
-        return [t * s * (1.0 + a * math.sin(n * x)) for t, x in zip(tau, q, strict=True)]
+            return [t * s for t, s in zip(tau, scales, strict=True)]
+        a, n = self.ripple, RIPPLE_CYCLES
+        return [t * s * (1.0 + a * math.sin(n * x)) for t, s, x in zip(tau, scales, q, strict=True)]
