@@ -169,6 +169,23 @@ def test_batched_episodes_on_a_mismatched_robot_equal_one_at_a_time():
     assert batched[2]["balance_lost"] and not batched[0]["balance_lost"]  # the batch held different outcomes
 
 
+def test_one_batch_with_a_robot_per_episode_equals_each_episode_on_its_robot_alone():
+    """A randomised collection's batch: every episode on its own drawn robot (its own compiled model, motors, IMU
+    offset), a nominal one among them; each equals its episode run alone on that robot."""
+    from conftest import same_summary
+
+    from bipedbc.rollout.batch import run_batch
+    from bipedbc.sim.mismatch import draw_mismatch
+
+    robots = [draw_mismatch(3).spec(), "", draw_mismatch(4).spec(), "imu_offset=0.02,motor_scale_left_knee=0.6"]
+    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.3")] for a in (10, 25, 18, 40)]
+    batched = run_batch("teleop", pushes, 1.2, [0, 1, 2, 3], mismatch=robots)
+    for p, seed, r, s in zip(pushes, range(4), robots, batched, strict=True):
+        alone = run_episode("teleop", p, 1.2, seed=seed, record=False, mismatch=r).summary
+        assert same_summary(s, alone), r
+    assert len({s["max_trunk_angle_deg"] for s in batched}) == 4
+
+
 def test_robustness_measures_each_robot_with_the_thresholds_the_threshold_command_finds(tmp_path):
     from bipedbc.evaluation.protocol import SuiteConfig, square
     from bipedbc.evaluation.robustness import run_robustness

@@ -58,7 +58,7 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     in the loop, the operator as shadow labeller, :mod:`bipedbc.data.dagger`) keeps every sample up to the loss,
     since the states on the way to a loss are the ones the networks must learn to answer. Every episode runs on
     the robot ``mismatch`` describes or, with ``randomise``, on a robot of its own drawn from the mismatch grid's
-    ranges (:func:`~bipedbc.sim.mismatch.draw_mismatch` of the episode's seed; such episodes run one at a time).
+    ranges (:func:`~bipedbc.sim.mismatch.draw_mismatch` of the episode's seed), all in one batch.
     The robot is recorded in each episode's ``mismatch`` attribute."""
     indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise, mismatch, randomise = job
     human = human_params(operator_noise)
@@ -66,12 +66,8 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     schedules = [episode_schedule(s, pushes_kind) for s in seeds]
     ctls = [_episode_controller(s, dagger_model, beta, human) for s in seeds]
     robots = [draw_mismatch(s).spec() if randomise else mismatch for s in seeds]
-    if randomise:
-        summaries = [run_batch([c], [p], [d], [s], sensing=sensing, batch=1, stop_after_loss=0.0, log=LOG,
-                               mismatch=r)[0] for c, (p, d), s, r in zip(ctls, schedules, seeds, robots, strict=True)]
-    else:
-        summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
-                              batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=mismatch)
+    summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
+                          batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=robots)
     return [demonstration(i, s, pushes, summary, dagger_model, beta, r)
             for i, s, (pushes, _), summary, r in zip(indices, seeds, schedules, summaries, robots, strict=True)]
 

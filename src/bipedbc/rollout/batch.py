@@ -66,13 +66,16 @@ class Lockstep:
 
     def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
                  stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool | list[bool],
-                 threads: int, mismatch: str | None = None):
-        mismatch = parse_mismatch(mismatch)
-        robot = load_model("planar") if mismatch.nominal else robot_for(mismatch)
-        self.sims = [Simulator(p, d, robot, mismatch) for p, d in zip(pushes, durations, strict=True)]
-        self.per_robot_motors = not mismatch.nominal  # each simulator's own torque-speed line, latency, constant
-        self.imu_offset = self.sims[0].imu_offset if self.sims else 0.0
-        n = len(self.sims)
+                 threads: int, mismatch: str | list | None = None):
+        n = len(pushes)
+        # one robot for all, or one each (a randomised collection): each simulator compiles or shares its own
+        mismatches = [parse_mismatch(m) for m in (mismatch if isinstance(mismatch, list) else [mismatch] * n)]
+        robots = [load_model("planar") if m.nominal else robot_for(m) for m in mismatches]
+        self.sims = [Simulator(p, d, r, m) for p, d, r, m in zip(pushes, durations, robots, mismatches, strict=True)]
+        # each simulator's own torque-speed line, latency, constant
+        self.per_robot_motors = any(not m.nominal for m in mismatches)
+        self.imu_offsets = np.array([s.imu_offset for s in self.sims])
+        self._imu_offset = bool(np.any(self.imu_offsets))
         self.ids = np.arange(n)  # each live row's episode
         self.pushes, self.durations, self.seeds, self.sensing = pushes, durations, seeds, sensing
         self.sensors = SensorArray(sensing, seeds)
@@ -83,7 +86,7 @@ class Lockstep:
         self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
         self._stop_cols = [EVENTS.index(e) for e in stop_on]
         self.k = 0
-        r = robot
+        r = robots[0] if robots else load_model("planar")  # every variant has the nominal robot's joints and sensors
         self._jq, self._jd, self._rot = r.joint_qpos, r.joint_dofs, r.base_dofs[2]
         self.planar = r.base == "planar"
         self.qpos = np.empty((n, r.model.nq))
@@ -139,7 +142,7 @@ class Lockstep:
         """(angle (B,), rate (B,), q (B, 6), qd (B, 6)): what the sensors sample (:meth:`truth` with the
         mismatch's IMU offset, as :meth:`Simulator.imu_reading`)."""
         angle, rate, q, qd = self.truth()
-        return (angle + self.imu_offset if self.imu_offset else angle), rate, q, qd
+        return (angle + self.imu_offsets if self._imu_offset else angle), rate, q, qd
 
     def step(self, tau: np.ndarray) -> None:
         """Apply (B, 6) torques for one control period, check balance, apply the stop rule."""
@@ -219,7 +222,7 @@ class Lockstep:
         self.ids = np.concatenate([self.ids, np.asarray(episodes, dtype=int)])
         self.sims = self.sims + sims
         self._views += [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in sims]
-        for name in ("qpos", "qvel", "balance", "push_now"):
+        for name in ("qpos", "qvel", "balance", "push_now", "imu_offsets"):
             setattr(self, name, getattr(self, name)[sel])
         self.sensors.keep(sel)
         self.monitors.keep(sel)
@@ -229,7 +232,7 @@ class Lockstep:
     def keep(self, idx: np.ndarray) -> None:
         self.sims = [self.sims[i] for i in idx]
         self._views = [self._views[i] for i in idx]
-        for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance", "push_now"):
+        for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance", "push_now", "imu_offsets"):
             setattr(self, name, getattr(self, name)[idx])
         self.sensors.keep(idx)
         self.monitors.keep(idx)
@@ -373,7 +376,8 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     the first push's start). ``log`` names per-tick columns to keep, as in ``timeseries.csv`` (``t``,
     ``push_fx``, ``true_com_x``, ``est_<feature>``, ``wrench_fx|fz|my``, and the controller's ``log_signals``),
     returned in
-    ``summary["log"]`` (name -> array). ``mismatch`` applies to every episode; with ``faults`` every episode runs
+    ``summary["log"]`` (name -> array). ``mismatch`` applies to every episode (a list: one robot per episode); with
+    ``faults`` every episode runs
     alone (through :func:`~bipedbc.rollout.episode.run_episode`: a fault is one robot's event).
 
     ``shared_start`` (one hashable key per episode) says which episodes are the same until their pushes begin: the
@@ -384,6 +388,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     evaluation's episodes stand still for a second before their push."""
     durations = duration if isinstance(duration, list) else [duration] * len(pushes)
     jerk = record_jerk if isinstance(record_jerk, list) else [bool(record_jerk)] * len(pushes)
+    robots = mismatch if isinstance(mismatch, list) else [mismatch] * len(pushes)
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
     trunk = load_model("planar").trunk_body
@@ -393,13 +398,13 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
             for i in idx:
                 one = controller[i] if isinstance(controller, list) else controller
                 out[i] = _alone(one() if callable(one) else one, pushes[i], durations[i], seeds[i], sensing,
-                                model_dir, stop_after_loss, stop_on, jerk[i], log, mismatch, faults)
+                                model_dir, stop_after_loss, stop_on, jerk[i], log, robots[i], faults)
             continue
         t0 = time.perf_counter()
         given = [controller[i] for i in idx] if isinstance(controller, list) else None
         ctl, ctls = _controllers(controller, [seeds[i] for i in idx], model_dir, given)
         run = Lockstep([pushes[i] for i in idx], [durations[i] for i in idx], [seeds[i] for i in idx], sensing,
-                       stop_after_loss, stop_on, [jerk[i] for i in idx], threads, mismatch)
+                       stop_after_loss, stop_on, [jerk[i] for i in idx], threads, [robots[i] for i in idx])
         guard = SafetyGuard(batch=len(idx))
         logs = _TickLog(log, [s.n_ticks for s in run.sims]) if log else None
         # only the leaders run until the fork tick
