@@ -326,3 +326,40 @@ def test_every_controller_in_a_batch_logs_the_true_com_as_it_runs_alone(name):
         alone = run_episode(make_controller(name, seed=seed, model_dir=model), p, 1.0, seed=seed).log
         np.testing.assert_array_equal(s["log"]["true_com_x"], alone["true_com_x"])
         np.testing.assert_array_equal(s["log"]["est_com_x"], alone["est_com_x"])
+
+
+def test_the_goals_at_push_points_pair_bc_with_each_baseline_on_the_same_point_shape_and_seed():
+    """Three seeds at two points: the pulse goal is met where bc is within 1 N of frc on every seed, the ramp goal
+    missed where bc's held force is below 1.3x frc_i's on every seed, the sway goal met below 5 mm; a run without
+    the points part has none of these goals."""
+    from pathlib import Path
+
+    from bipedbc.evaluation.goals import goals
+
+    def row(ctl, point, shape, per, sway=None):
+        r = {"controller": ctl, "point": point, "shape": shape, "contact_loss_N": float(np.median(per)),
+             "contact_loss_per_seed_N": per, "evaluation_seeds": [0, 1, 2]}
+        if sway is not None:
+            r["hold_sway_m"], r["hold_sway_per_seed_m"] = float(np.median(sway)), sway
+        return r
+
+    points = []
+    for pt in (None, [0.0, 0.1]):
+        points += [row("frc", pt, "pulse_100ms", [30, 31, 30]), row("bc", pt, "pulse_100ms", [30, 30, 30]),
+                   row("teleop", pt, "pulse_100ms", [30, 31, 31]),
+                   row("frc_i", pt, "ramp_1s", [11, 11, 12], [0.001] * 3),
+                   row("teleop", pt, "ramp_1s", [15, 16, 15], [0.002] * 3),
+                   row("bc", pt, "ramp_1s", [12, 12, 13], [0.002, 0.003, 0.001])]
+    res = {"pulses": [], "ramps": [], "jerk": [], "points": points,
+           "impulse": {"per_controller": {}, "welch": []},
+           "front": {"on_or_beyond_front": {}, "family_front": [], "amplitude_N": None}}
+    by_id = {g["id"]: g for g in goals(res)}
+    assert by_id["points_pulses"]["verdict"] == "met" and by_id["points_pulses"]["ci"][0] >= -1
+    ramps = by_id["points_ramps"]
+    assert ramps["verdict"] == "missed" and ramps["ci"][1] < 1.3 and not ramps["met"]
+    assert "0:0.1 ramp_1s: bc 12.0 N, frc_i 11.0 N" in ramps["detail"]
+    assert by_id["points_teacher"]["verdict"] == "missed"  # 11 of teleop's 14-15 held on the ramp
+    assert by_id["points_sway"]["verdict"] == "met" and by_id["points_sway"]["ci"][1] < 5
+    assert set(by_id) == {"points_pulses", "points_ramps", "points_teacher", "points_sway"}  # the points part alone
+    full = json.loads((Path(__file__).resolve().parents[1] / "docs/results/pretrained_full.json").read_text())
+    assert not any(g["id"].startswith("points_") for g in goals(full))  # a suite without the points part

@@ -247,15 +247,81 @@ def _teacher(res, g):
     return (all(ok) if ok else None), detail, cells
 
 
+def _point_label(r: dict) -> str:
+    return "CoM" if r["point"] is None else f"{r['point'][0]:g}:{r['point'][1]:g}"
+
+
+def _at_points(res, g, baseline: str, bar: float, fn, at_least: bool = True):
+    """A goal over the ``points`` part: for every point and shape of ``g``, bc's per-seed threshold against
+    ``baseline``'s on the same point, shape and seed (``fn(bc, baseline)``); the point estimate from the medians."""
+    cells, ok, lines = Cells(bar, at_least), [], []
+    for r in res.get("points", []):
+        if r["controller"] != "bc" or r["shape"] not in g["shapes"]:
+            continue
+        b = find_row(res["points"], controller=baseline, point=r["point"], shape=r["shape"])
+        if not b:
+            continue
+        cells.add((_point_label(r), r["shape"]), paired(per_seed(r), per_seed(b), fn))
+        if r["contact_loss_N"] is not None and b["contact_loss_N"] is not None:
+            v = fn(r["contact_loss_N"], b["contact_loss_N"])
+            good = v >= bar if at_least else v <= bar
+            ok.append(good)
+            if not good:
+                lines.append(f"{_point_label(r)} {r['shape']}: bc {r['contact_loss_N']} N, {baseline} "
+                             f"{b['contact_loss_N']} N")
+    detail = (f"every point and push clears {bar:g}" if not lines else "short at " + "; ".join(lines)) if ok else ""
+    return (all(ok) if ok else None), detail, cells
+
+
+def _points_pulses(res, g):
+    return _at_points(res, g, g["baseline"], -g["tolerance_N"], lambda a, b: a - b)
+
+
+def _points_ramps(res, g):
+    return _at_points(res, g, g["baseline"], g["ratio"], _ratio)
+
+
+def _points_teacher(res, g):
+    return _at_points(res, g, g["teacher"], g["ratio"], _ratio)
+
+
+def _sway_per_seed(row: dict) -> list[float]:
+    per = row.get("hold_sway_per_seed_m")
+    vals = per if per is not None else [row.get("hold_sway_m")]
+    return [1000.0 * v for v in vals if v is not None]
+
+
+def _points_sway(res, g):
+    """The CoM's peak-to-peak sway (mm) over the last second of the hold at the largest amplitude survived, per
+    seed; the cells are the points and rises, the bar an upper bound."""
+    cells, worst, lines = Cells(g["max_sway_mm"], at_least=False), None, []
+    for r in res.get("points", []):
+        if r["controller"] != "bc" or r["shape"] not in g["shapes"]:
+            continue
+        mm = _sway_per_seed(r)
+        cells.add((_point_label(r), r["shape"]), mm)
+        if mm:
+            m = float(np.median(mm))
+            worst = m if worst is None else max(worst, m)
+            if m >= g["max_sway_mm"]:
+                lines.append(f"{_point_label(r)} {r['shape']}: {m:.1f} mm")
+    if worst is None:
+        return None, "", cells
+    detail = f"largest median sway {worst:.1f} mm" + ("" if not lines else "; at or over the bar: " + "; ".join(lines))
+    return worst < g["max_sway_mm"], detail, cells
+
+
 CHECKS = {"no_fallback": _no_fallback, "pulses": _pulses, "ramps": _ramps, "jerk": _jerk, "front": _front,
-          "impulse": _impulse, "teacher": _teacher}
+          "impulse": _impulse, "teacher": _teacher, "points_pulses": _points_pulses, "points_ramps": _points_ramps,
+          "points_teacher": _points_teacher, "points_sway": _points_sway}
 """How each kind of goal in goals.json reads the results."""
 
 
 def goals(res: dict, spec: list[dict] | None = None) -> list[dict]:
     """Every goal of ``spec`` (default: goals.json) checked against ``res``: ``goal``, ``met``, ``verdict``,
     ``estimate``, ``ci``, ``detail``."""
-    ctls = {r["controller"] for r in res["pulses"]} | {r["controller"] for r in res["ramps"]}
+    ctls = {r["controller"] for part in ("pulses", "ramps", "points") for r in res.get(part, [])}
+    suite = bool(res["pulses"] or res["ramps"])  # a run of the points part alone has only the points' goals
     if not {"bc", "frc"} <= ctls:
         return [{"goal": "goals compare bc with frc, frc_i and teleop", "met": None, "verdict": "not shown",
                  "estimate": None, "ci": None, "detail": "not all of these controllers were evaluated"}]
@@ -264,6 +330,10 @@ def goals(res: dict, spec: list[dict] | None = None) -> list[dict]:
         if g["id"] == "teacher" and g["teacher"] not in ctls:
             continue
         if g["id"] == "impulse" and not {"bc", g["baseline"]} <= set(res["impulse"]["per_controller"]):
+            continue
+        if g.get("part") == "points" and not res.get("points"):  # judged only where the points part ran
+            continue
+        if g.get("part") is None and not suite:
             continue
         met, detail, cells = CHECKS[g["id"]](res, g)
         stat = cells.summary()

@@ -70,7 +70,11 @@ class Lockstep:
         n = len(pushes)
         # one robot for all, or one each (a randomised collection): each simulator compiles or shares its own
         mismatches = [parse_mismatch(m) for m in (mismatch if isinstance(mismatch, list) else [mismatch] * n)]
-        robots = [load_model("planar") if m.nominal else robot_for(m) for m in mismatches]
+        compiled: dict[str, object] = {}  # one compiled robot per distinct mismatch (a shared start needs the same)
+        for m in mismatches:
+            if m.spec() not in compiled:
+                compiled[m.spec()] = load_model("planar") if m.nominal else robot_for(m)
+        robots = [compiled[m.spec()] for m in mismatches]
         self.sims = [Simulator(p, d, r, m) for p, d, r, m in zip(pushes, durations, robots, mismatches, strict=True)]
         # each simulator's own torque-speed line, latency, constant
         self.per_robot_motors = any(not m.nominal for m in mismatches)
