@@ -24,7 +24,7 @@ import numpy as np
 from bipedbc.cli.parser import seed_list
 from bipedbc.core.errors import ConfigError
 from bipedbc.evaluation.goals import goals_over_models, per_seed
-from bipedbc.evaluation.protocol import SuiteConfig
+from bipedbc.evaluation.protocol import POINT_PUSHES, POINTS, SuiteConfig
 from bipedbc.evaluation.seeds import nested_interval
 from bipedbc.evaluation.suite import evaluate
 
@@ -45,6 +45,16 @@ def _models(text: str) -> dict[str, Path]:
             raise ConfigError(f"--models: {path} is not a model directory")
         out[label] = Path(path)
     return out
+
+
+def _subset(text: str | None, known: dict, option: str) -> tuple:
+    if text is None:
+        return tuple(known.values())
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in known]
+    if bad or not names:
+        raise ConfigError(f"{option}: {', '.join(bad) or 'nothing'} is not one of {', '.join(known)}")
+    return tuple(known[n] for n in names)
 
 
 def table(results: dict[str, dict]) -> list[dict]:
@@ -105,9 +115,14 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--eval-seeds", type=seed_list, default=(0, 1, 2))
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--points", default=None,
+                    help="only these points (CoM, or X:Z as the table writes them), comma-separated")
+    ap.add_argument("--shapes", default=None, help=f"only these of {', '.join(POINT_PUSHES)}, comma-separated")
     args = ap.parse_args(argv)
     try:
         models = _models(args.models)
+        points = _subset(args.points, {_point(p): p for p in POINTS}, "--points")
+        shapes = _subset(args.shapes, {s: s for s in POINT_PUSHES}, "--shapes")
     except ConfigError as e:
         print(f"points_over_seeds: {e}", file=sys.stderr)
         return 2
@@ -116,7 +131,7 @@ def main(argv: list[str]) -> int:
     for label, model in models.items():
         print(f"=== {label}: {model} ===", flush=True)
         cfg = SuiteConfig(controllers=(*BASELINES, "bc"), model=str(model), parts=("points",),
-                          evaluation_seeds=tuple(args.eval_seeds))
+                          evaluation_seeds=tuple(args.eval_seeds), points=points, point_pushes=shapes)
         results[label] = evaluate(cfg, args.out / label, workers=args.workers, store=store,
                                   command=" ".join(["points_over_seeds", *argv]))
     doc = {"schema": "bipedbc.points_over_seeds/1", "command": "python experiments/points_over_seeds.py " +

@@ -332,8 +332,6 @@ def test_the_goals_at_push_points_pair_bc_with_each_baseline_on_the_same_point_s
     """Three seeds at two points: the pulse goal is met where bc is within 1 N of frc on every seed, the ramp goal
     missed where bc's held force is below 1.3x frc_i's on every seed, the sway goal met below 5 mm; a run without
     the points part has none of these goals."""
-    from pathlib import Path
-
     from bipedbc.evaluation.goals import goals
 
     def row(ctl, point, shape, per, sway=None):
@@ -363,3 +361,29 @@ def test_the_goals_at_push_points_pair_bc_with_each_baseline_on_the_same_point_s
     assert set(by_id) == {"points_pulses", "points_ramps", "points_teacher", "points_sway"}  # the points part alone
     full = json.loads((Path(__file__).resolve().parents[1] / "docs/results/pretrained_full.json").read_text())
     assert not any(g["id"].startswith("points_") for g in goals(full))  # a suite without the points part
+
+
+def test_the_points_over_seeds_script_judges_the_point_goals_over_two_models_and_their_seeds(tmp_path):
+    """experiments/points_over_seeds.py with two shipped models at one point and one shape, two evaluation seeds:
+    each model's results, a table cell per controller (bc: two models x two seeds), the point goals judged over
+    both models."""
+    import bipedbc
+
+    pkg = Path(bipedbc.__file__).resolve().parent
+    script = Path(__file__).resolve().parents[1] / "experiments" / "points_over_seeds.py"
+    models = f"a={pkg / 'pretrained'},b={pkg / 'pretrained_student'}"
+    r = subprocess.run([sys.executable, str(script), "--models", models,
+                        "--points", "0:0.1", "--shapes", "pulse_100ms", "--eval-seeds", "0,1", "--workers", "1",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((tmp_path / "points_over_seeds.json").read_text())
+    (row,) = doc["table"]
+    assert (row["shape"], row["point"]) == ("pulse_100ms", "0:0.1")
+    assert [len(g) for g in row["bc"]["per_model_seed_N"]] == [2, 2] and len(row["frc"]["per_model_seed_N"]) == 1
+    for label in ("a", "b"):
+        res = json.loads((tmp_path / label / "results.json").read_text())
+        assert {x["controller"] for x in res["points"]} == {"frc", "frc_i", "teleop", "bc"}
+    pulses = next(g for g in doc["goals"] if g["id"] == "points_pulses")
+    assert pulses["verdict"] in ("met", "not shown", "missed") and pulses["ci"] is not None
+    assert next(g for g in doc["goals"] if g["id"] == "points_ramps")["verdict"] == "not shown"  # no ramp was run
+    assert "| pulse_100ms | 0:0.1 |" in (tmp_path / "points_over_seeds.md").read_text()
