@@ -140,8 +140,12 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     for k in (0, 1):
         report = (out / f"seed_{k}" / "report.md").read_text()
         for section in ("## Goals", "## 1. Resistance", "## 2. Jerk", "## 3. Sustained", "## 4. Resistance against",
-                        "## 5. Impulse", "The learned controllers step by step", "paper's design"):
+                        "## 5. Impulse", "The learned controllers step by step"):
             assert section in report
+        # the comparison models (plain cloning, the paper's design): trained and evaluated for the first seed only
+        assert ("paper's design: 9 features" in report) == (k == 0)
+        assert (out / f"seed_{k}" / "models" / "paper").exists() == (k == 0)
+        assert (out / f"seed_{k}" / "evaluation_round0").exists() == (k == 0)
         res = json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text())
         assert res["schema"] == "bipedbc.evaluate/1" and res["evaluation_seeds"] == [0]
         assert {r["controller"] for r in res["pulses"]} == {"frc", "frc_i", "bc", "teleop"}

@@ -142,14 +142,17 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
-              store: Path | None = None, mismatch: str = "", randomise: bool = False) -> dict:
+              store: Path | None = None, mismatch: str = "", randomise: bool = False,
+              comparisons: bool = True) -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
     episodes and cases (default: its own directory; a multi-seed study shares one). ``mismatch`` (a canonical spec,
     ``--robot hardware``): the robot every step runs on, demonstrations to evaluation, as a lab would train a model
     for its own robot. ``randomise``: demonstrations and DAgger rounds on robots drawn from the mismatch grid
-    (``collect --randomise``), the selection and the evaluation on the nominal robot."""
+    (``collect --randomise``), the selection and the evaluation on the nominal robot. ``comparisons``: also train
+    the paper's design (nine robot features) and evaluate it and the plain-cloning round 0 on pulses and ramps,
+    for the report's step-by-step table; a multi-seed study does that for its first training seed only."""
     if mismatch and randomise:
         raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
     size = SIZES[size_name]
@@ -179,7 +182,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     t = time.perf_counter()
     models = out / "models"
     _train_round(data, models / "round0", size, seed, log, inputs)
-    if inputs != "robot":
+    if inputs != "robot" and comparisons:
         log("      and the paper's design for comparison: the nine robot features, plain cloning")
         _train_round(data, models / "paper", size, seed, log, "robot")
     step("train_round0", t)
@@ -206,7 +209,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
     log(f"  final model: {final} (bc.onnx: both nets in one graph)")
     step("select", t)
-    log("[5/5] evaluation: frc, frc_i, teleop, bc (final model); plain-cloning models on pulses and ramps")
+    log("[5/5] evaluation: frc, frc_i, teleop, bc (final model)"
+        + ("; plain-cloning models on pulses and ramps" if comparisons else ""))
     t = time.perf_counter()
     kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": 0,
           "evaluation_seeds": tuple(range(size.evaluation_seeds)), "mismatch": mismatch}
@@ -217,8 +221,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
                + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
-    plain = {"round0": models / "round0"}
-    if inputs != "robot":
+    plain = {"round0": models / "round0"} if comparisons else {}
+    if inputs != "robot" and comparisons:
         plain["paper"] = models / "paper"
     res0 = {}
     for name, model in plain.items():
@@ -245,16 +249,20 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
     t = summary["timings_s"]
     inputs = summary["inputs"]
     cols = ([("paper", "paper's design: 9 features, plain cloning")] if "paper" in res0 else []) + \
-        [("round0", f"{inputs}, plain cloning"), ("final", f"{inputs}, final ({Path(summary['final_model']).name})")]
+        ([("round0", f"{inputs}, plain cloning")] if "round0" in res0 else []) + \
+        [("final", f"{inputs}, final ({Path(summary['final_model']).name})")]
     L = ["# bipedbc reproduce", "",
          f"Size `{summary['size']}`: {json.dumps(summary['study'])}; network inputs `{inputs}`; seed "
          f"{summary['seed']}; sensing {summary['sensing']}.",
          "Timings (s): " + ", ".join(f"{k} {v:.0f}" for k, v in t.items()) + ".", "",
          "## The learned controllers step by step", "",
          "First amplitude with loss of foot contact or a fall (fraction of the reference limit); the FRC "
-         "and teleop columns of the tables below are the baselines.", "",
+         "and teleop columns of the tables below are the baselines."
+         + ("" if "round0" in res0 else " The comparison models (plain cloning, the paper's design) are evaluated "
+            "for the study's first training seed only."), "",
          "| push | " + " | ".join(c[1] for c in cols) + " |", "|---|" + "---|" * len(cols)]
-    base = res0["round0"]
+    base = res0.get("round0", {"pulses": [r for r in res["pulses"] if r["controller"] == "bc"],
+                               "ramps": [r for r in res["ramps"] if r["controller"] == "bc"]})
 
     def cell(rows, r0):
         key = ("width_ms", "series") if "width_ms" in r0 else ("rise_s",)
@@ -299,7 +307,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
-                                cluster, store, mismatch)
+                                cluster, store, mismatch, comparisons=k == seeds[0])
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)
