@@ -320,23 +320,22 @@ class _TickLog:
     def __init__(self, names: tuple[str, ...], n_ticks: list[int]):
         self.names = names
         self.data = np.zeros((len(n_ticks), max(n_ticks, default=0), len(names)))
-        self.est = [(j, FEATURE_NAMES.index(n[4:])) for j, n in enumerate(names) if n.startswith("est_")]
-        self.wrench = [(j, ("wrench_fx", "wrench_fz", "wrench_my").index(n)) for j, n in enumerate(names)
-                       if n.startswith("wrench_")]
+        est = [(j, FEATURE_NAMES.index(n[4:])) for j, n in enumerate(names) if n.startswith("est_")]
+        wrench = [(j, ("wrench_fx", "wrench_fz", "wrench_my").index(n)) for j, n in enumerate(names)
+                  if n.startswith("wrench_")]
         self.t = names.index("t") if "t" in names else None
         self.push = names.index("push_fx") if "push_fx" in names else None
         self.com = names.index("true_com_x") if "true_com_x" in names else None
         runner = {"t", "push_fx", "true_com_x"}  # filled by the runner (push: after the step; CoM: from the simulators)
         self.signals = [(j, n) for j, n in enumerate(names)
                         if n not in runner and not n.startswith(("est_", "wrench_"))]
-        self._est_cols = np.array([j for j, _ in self.est], dtype=int)
-        self._est_src = np.array([i for _, i in self.est], dtype=int)
-        self._w_cols = np.array([j for j, _ in self.wrench], dtype=int)
-        self._w_src = np.array([i for _, i in self.wrench], dtype=int)
+        # the columns taken from the estimate's features and from the wrench, and where each comes from
+        self._est_cols, self._est_src = (np.array([c[k] for c in est], dtype=int) for k in (0, 1))
+        self._w_cols, self._w_src = (np.array([c[k] for c in wrench], dtype=int) for k in (0, 1))
 
     def record(self, n: int, ctl, ctls, t: float) -> np.ndarray:
-        """This tick's values of the ``n`` live episodes, before the step (the push and CoM columns stay 0 until
-        :meth:`put`); returns the (B, columns) block for the runner's columns."""
+        """This tick's values of the ``n`` live episodes, before the step, as a (B, columns) block; the push and CoM
+        columns are 0 for the runner to fill before :meth:`put`."""
         if ctl is not None:
             est, wrench = ctl.last_estimate.features, ctl.last_wrench
             signals = ctl.log_signals() if self.signals else {}
