@@ -25,6 +25,7 @@ from bipedbc.cli.parser import seed_list
 from bipedbc.core.errors import ConfigError
 from bipedbc.evaluation.goals import goals_over_models, per_seed
 from bipedbc.evaluation.protocol import POINT_PUSHES, POINTS, SuiteConfig
+from bipedbc.evaluation.robustness import option_subset
 from bipedbc.evaluation.seeds import nested_interval
 from bipedbc.evaluation.suite import evaluate
 
@@ -45,16 +46,6 @@ def _models(text: str) -> dict[str, Path]:
             raise ConfigError(f"--models: {path} is not a model directory")
         out[label] = Path(path)
     return out
-
-
-def _subset(text: str | None, known: dict, option: str) -> tuple:
-    if text is None:
-        return tuple(known.values())
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    bad = [n for n in names if n not in known]
-    if bad or not names:
-        raise ConfigError(f"{option}: {', '.join(bad) or 'nothing'} is not one of {', '.join(known)}")
-    return tuple(known[n] for n in names)
 
 
 def table(results: dict[str, dict]) -> list[dict]:
@@ -121,8 +112,9 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     try:
         models = _models(args.models)
-        points = _subset(args.points, {_point(p): p for p in POINTS}, "--points")
-        shapes = _subset(args.shapes, {s: s for s in POINT_PUSHES}, "--shapes")
+        by_label = {_point(p): p for p in POINTS}
+        points = tuple(by_label[n] for n in option_subset("points", args.points, tuple(by_label)) or by_label)
+        shapes = option_subset("shapes", args.shapes, tuple(POINT_PUSHES)) or tuple(POINT_PUSHES)
     except ConfigError as e:
         print(f"points_over_seeds: {e}", file=sys.stderr)
         return 2

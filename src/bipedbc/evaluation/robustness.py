@@ -52,7 +52,7 @@ def variants(keys: tuple[str, ...] | None = None) -> list[tuple[str, str]]:
     return out
 
 
-def _subset(option: str, text: str | None, known: tuple[str, ...]) -> tuple[str, ...] | None:
+def option_subset(option: str, text: str | None, known: tuple[str, ...]) -> tuple[str, ...] | None:
     """``--OPTION A,B,...`` -> the names, each one of ``known`` (None stays None); anything else is a one-line
     ConfigError."""
     if text is None:
@@ -66,13 +66,13 @@ def _subset(option: str, text: str | None, known: tuple[str, ...]) -> tuple[str,
 
 def check_keys(text: str | None) -> tuple[str, ...] | None:
     """``--variants KEY,...`` -> the keys (None: all)."""
-    return _subset("variants", text, tuple(KEYS))
+    return option_subset("variants", text, tuple(KEYS))
 
 
 def check_measures(text: str | None) -> tuple[str, ...]:
     """``--measures NAME,...`` -> the measures (None: all)."""
     known = (*MEASURES, JITTER)
-    return _subset("measures", text, known) or known
+    return option_subset("measures", text, known) or known
 
 
 def build_robustness_cases(cfg: SuiteConfig, grid: list[tuple[str, str]], measures: tuple[str, ...]) -> list[Case]:

@@ -20,7 +20,7 @@ from bipedbc.evaluation.threshold import (
     search_bounds,
     threshold_search,
 )
-from bipedbc.rollout.batch import run_batch
+from bipedbc.rollout.batch import per_episode, run_batch
 from bipedbc.rollout.cache import EpisodeCache, read_json, write_json
 from bipedbc.rollout.episode import run_episode
 from bipedbc.rollout.jerk import jerk_costs
@@ -78,8 +78,7 @@ def run_pushes_batched(cache: Path, spec: dict | list[dict], pushes: list[Push],
     controller each (``spec`` a list: controllers that batch together, the FRC family, on one robot), the
     uncached ones advanced together (:func:`bipedbc.rollout.batch.run_batch`, the episodes of one controller and
     seed sharing their start; ``jerk`` for all, or per episode); same cache and same outcomes as :func:`run_push`."""
-    specs = spec if isinstance(spec, list) else [spec] * len(pushes)
-    jerks = jerk if isinstance(jerk, list) else [jerk] * len(pushes)
+    specs, jerks = per_episode(spec, len(pushes)), per_episode(jerk, len(pushes))
     store = EpisodeCache(cache)
     keys = [_episode_key(c, p, sensing, s, j, sway) for c, p, s, j in zip(specs, pushes, seeds, jerks, strict=True)]
     out = [store.get(*k) for k in keys]

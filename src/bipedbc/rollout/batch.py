@@ -61,20 +61,24 @@ def default_threads() -> int:
         raise ConfigError(f"BIPEDBC_PHYSICS_THREADS must be an integer, not {env!r}") from None
 
 
+def per_episode(value, n: int) -> list:
+    """``value`` as one entry per episode: a list as it is (one per episode already), anything else ``n`` times."""
+    return value if isinstance(value, list) else [value] * n
+
+
 class Lockstep:
     """B episodes' simulators, sensors and balance monitors, advanced one tick at a time together."""
 
     def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
-                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: bool | list[bool],
-                 threads: int, mismatch: str | list | None = None):
+                 stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: list[bool],
+                 threads: int, mismatch: list):
         n = len(pushes)
-        # one robot for all, or one each (a randomised collection): each simulator compiles or shares its own
-        mismatches = [parse_mismatch(m) for m in (mismatch if isinstance(mismatch, list) else [mismatch] * n)]
-        compiled: dict[str, object] = {}  # one compiled robot per distinct mismatch (a shared start needs the same)
-        for m in mismatches:
-            if m.spec() not in compiled:
-                compiled[m.spec()] = load_model("planar") if m.nominal else robot_for(m)
-        robots = [compiled[m.spec()] for m in mismatches]
+        # one robot per episode (the same for all, or one each in a randomised collection); episodes on the same robot
+        # share its compiled model (a shared start needs that): the nominal one compiled here, the others cached by
+        # robot_for
+        mismatches = [parse_mismatch(m) for m in mismatch]
+        nominal = load_model("planar")
+        robots = [nominal if m.nominal else robot_for(m) for m in mismatches]
         self.sims = [Simulator(p, d, r, m) for p, d, r, m in zip(pushes, durations, robots, mismatches, strict=True)]
         # each simulator's own torque-speed line, latency, constant
         self.per_robot_motors = any(not m.nominal for m in mismatches)
@@ -90,17 +94,16 @@ class Lockstep:
         self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
         self._stop_cols = [EVENTS.index(e) for e in stop_on]
         self.k = 0
-        r = robots[0] if robots else load_model("planar")  # every variant has the nominal robot's joints and sensors
+        r = nominal  # every variant has the nominal robot's joints and sensors
         self._jq, self._jd, self._rot = r.joint_qpos, r.joint_dofs, r.base_dofs[2]
         self.planar = r.base == "planar"
         self.qpos = np.empty((n, r.model.nq))
         self.qvel = np.empty((n, r.model.nv))
         self._bal = r.balance_sensors
         self.balance = np.empty((n, self._bal.stop - self._bal.start))  # the balance sensors' rows
-        wants = record_jerk if isinstance(record_jerk, list) else [bool(record_jerk)] * n
         # per episode: the true motion the jerk cost needs (None: not recorded); None: no episode records it
-        self.jerk = [np.zeros((s.n_ticks, 4)) if w else None for s, w in zip(self.sims, wants, strict=True)] \
-            if any(wants) else None
+        self.jerk = [np.zeros((s.n_ticks, 4)) if w else None for s, w in zip(self.sims, record_jerk, strict=True)] \
+            if any(record_jerk) else None
         self.push_now = np.zeros(n)
         self.threads = max(1, min(threads, n))
         # live views of each episode's MjData arrays (reading them through the attributes costs more)
@@ -389,9 +392,9 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     end); then the others start there as copies of their leader's state, simulator, sensors, monitors, guard and
     controller. Every episode computes what it computes alone, without simulating the common start again: an
     evaluation's episodes stand still for a second before their push."""
-    durations = duration if isinstance(duration, list) else [duration] * len(pushes)
-    jerk = record_jerk if isinstance(record_jerk, list) else [bool(record_jerk)] * len(pushes)
-    robots = mismatch if isinstance(mismatch, list) else [mismatch] * len(pushes)
+    durations = per_episode(duration, len(pushes))
+    jerk = per_episode(record_jerk, len(pushes))
+    robots = per_episode(mismatch, len(pushes))
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
     trunk = load_model("planar").trunk_body

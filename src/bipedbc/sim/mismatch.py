@@ -258,9 +258,8 @@ class Motors:
 
     def __init__(self, mismatch: Mismatch):
         overall = mismatch.get("torque_scale")
-        per_motor = [mismatch.get(k) for k in MOTOR_KEYS]
-        # one factor for all six (exactly torque_scale) unless a motor differs: then each motor's own product
-        self.scale = overall if all(f == 1.0 for f in per_motor) else [overall * f for f in per_motor]
+        # each motor's factor (torque_scale exactly where the motor's own factor is the nominal 1)
+        self.scales = [overall * mismatch.get(k) for k in MOTOR_KEYS]
         self.ripple = mismatch.get("torque_ripple")
         self.latency = int(mismatch.get("latency_ticks"))
         self._queue: deque = deque()
@@ -276,8 +275,7 @@ class Motors:
 
     def delivered(self, tau, q) -> list[float]:
         """What the motors deliver for the (delayed, saturated) command ``tau`` at joint angles ``q``."""
-        scales = self.scale if isinstance(self.scale, list) else [self.scale] * len(tau)
         if not self.ripple:
-            return [t * s for t, s in zip(tau, scales, strict=True)]
+            return [t * s for t, s in zip(tau, self.scales, strict=True)]
         a, n = self.ripple, RIPPLE_CYCLES
-        return [t * s * (1.0 + a * math.sin(n * x)) for t, s, x in zip(tau, scales, q, strict=True)]
+        return [t * s * (1.0 + a * math.sin(n * x)) for t, s, x in zip(tau, self.scales, q, strict=True)]

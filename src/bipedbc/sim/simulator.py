@@ -112,15 +112,15 @@ class Simulator:
         self._push_points = [p.point for p in self.pushes]
         # per tick: 0 = no force, 1 = one CoM push constant over the tick (one MuJoCo call), 2 = general
         ticks = self._push_force[:, :-1].reshape(len(self.pushes), self.n_ticks, self.substeps)
-        active = (ticks != 0.0).any(axis=(0, 2)) if self.pushes else np.zeros(self.n_ticks, dtype=bool)
+        acting = (ticks != 0.0).any(axis=2)  # (pushes, ticks): which pushes act during each tick
         constant = (ticks == ticks[:, :, :1]).all(axis=(0, 2)) if self.pushes else np.ones(self.n_ticks, dtype=bool)
         simple = len(self.pushes) == 1 and self.pushes[0].point is None
-        self._mode = np.where(~active, 0, np.where(constant & simple, 1, 2)).tolist()
+        mode = np.where(~acting.any(axis=0), 0, np.where(constant & simple, 1, 2))
+        self._mode = mode.tolist()
         self._tick_force = (ticks[:, :, 0].sum(axis=0) if self.pushes else np.zeros(self.n_ticks)).tolist()
         # general ticks: the pushes that act during the tick, and the total force of each physics step
-        self._tick_pushes = {k: [i for i in range(len(self.pushes)) if ticks[i, k].any()]
-                             for k in np.flatnonzero(np.asarray(self._mode) == 2).tolist()}
-        self._step_force = (self._push_force.sum(axis=0) if self.pushes else np.zeros(n_phys)).tolist()
+        self._tick_pushes = {k: np.flatnonzero(acting[:, k]).tolist() for k in np.flatnonzero(mode == 2).tolist()}
+        self._step_force = self._push_force.sum(axis=0).tolist()
 
     def take_state(self, other: Simulator) -> None:
         """Continue from ``other``'s state (a simulator of the same compiled robot): MuJoCo's whole data (so the

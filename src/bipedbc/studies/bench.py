@@ -72,8 +72,9 @@ def physics_only(seed: int = 0, repeats: int = 3) -> dict:
             replay.ctrl[:] = ctrl[k]
             replay.xfrc_applied[trunk] = xfrc[k]
             mujoco.mj_step(m, replay, sim.substeps)
-        total += time.perf_counter() - t0
-        best = min(best, time.perf_counter() - t0)
+        took = time.perf_counter() - t0
+        total += took
+        best = min(best, took)
     return {"tick_us": 1e6 * best / sim.n_ticks, "episodes_per_s": 1.0 / best, "mean_episodes_per_s": repeats / total,
             "final_qpos_error": float(np.max(np.abs(replay.qpos - d.qpos)))}
 

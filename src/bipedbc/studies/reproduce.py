@@ -182,7 +182,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     t = time.perf_counter()
     models = out / "models"
     _train_round(data, models / "round0", size, seed, log, inputs)
-    if inputs != "robot" and comparisons:
+    paper = comparisons and inputs != "robot"  # the paper's design differs from round 0 only with other inputs
+    if paper:
         log("      and the paper's design for comparison: the nine robot features, plain cloning")
         _train_round(data, models / "paper", size, seed, log, "robot")
     step("train_round0", t)
@@ -222,7 +223,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"} if comparisons else {}
-    if inputs != "robot" and comparisons:
+    if paper:
         plain["paper"] = models / "paper"
     res0 = {}
     for name, model in plain.items():
