@@ -11,11 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from bipedbc.control.estimator import StateEstimate, StateEstimator
+from bipedbc.control.estimator import RowEstimates, StateEstimate, StateEstimator
 from bipedbc.control.joint_torque import GRFQP, JointTorqueController
-from bipedbc.core.ops import ops_for, take
+from bipedbc.core.ops import SCALAR, ops_for, take
 from bipedbc.core.params import ROBOT, SIM
 from bipedbc.core.types import Measurement
+
+ROW_BY_ROW_MAX = 8
+"""A batch of at most this many robots runs its state estimate and joint torque controller (stateless, and most
+of a tick's fixed cost) robot by robot on the one-robot path: measured with ``experiments/row_by_row.py``, the
+two cost about 17 us per robot on floats against about 300 us per tick on (B,) arrays at any B up to a few dozen.
+The same numbers either way (:mod:`bipedbc.core.ops`)."""
 
 
 class BalanceController:
@@ -32,6 +38,9 @@ class BalanceController:
         self.ops = ops_for(batch)
         self.estimator = estimator if estimator is not None else StateEstimator(ops=self.ops)
         self.jtc = JointTorqueController(ops=self.ops)
+        if batch is not None:  # the one-robot forms of both, for small batches (ROW_BY_ROW_MAX)
+            self._one_estimator = self.estimator.one_robot()
+            self._one_jtc = JointTorqueController(self.jtc.p, SCALAR)
         self.mass = ROBOT.total_mass
         self.height = ROBOT.com_height
         self.dt = SIM.control_period
@@ -70,12 +79,29 @@ class BalanceController:
         return {}
 
     def step(self, meas: Measurement) -> np.ndarray:
-        est = self.estimator.update(meas)
+        est = self.estimate(meas)
         return self.torques(est, self.wrench(est))
 
-    def torques(self, est: StateEstimate, w: np.ndarray) -> np.ndarray:
+    def estimate(self, meas: Measurement) -> StateEstimate | RowEstimates:
+        """The state estimate of this tick: a batch of at most ROW_BY_ROW_MAX robots robot by robot."""
+        if self.batch is not None and self.batch <= ROW_BY_ROW_MAX:
+            one = self._one_estimator
+            return RowEstimates.of([one.update(Measurement(a, g, q, qd)) for a, g, q, qd in
+                                    zip(meas.imu_angle.tolist(), meas.gyro.tolist(), meas.q, meas.qd, strict=True)])
+        return self.estimator.update(meas)
+
+    def torques(self, est: StateEstimate | RowEstimates, w: np.ndarray) -> np.ndarray:
         """The joint torque controller for wrench ``w``; keeps what it computed in ``last_*``."""
-        tau = self.jtc.torques(w, est)
+        if isinstance(est, RowEstimates):  # robot by robot (:meth:`estimate`)
+            one = self._one_jtc
+            taus, grfs = [], []
+            for wi, e in zip(w, est.rows, strict=True):
+                taus.append(one.torques(wi, e))
+                grfs.append(one.last_grf)
+            self.jtc.last_grf, self.jtc.last_wrench = np.array(grfs), w
+            tau = np.array(taus)
+        else:
+            tau = self.jtc.torques(w, est)
         self.last_estimate = est
         self.last_wrench = w
         self.last_grf = self.jtc.last_grf
@@ -84,6 +110,10 @@ class BalanceController:
     def produced_wrench(self) -> np.ndarray:
         """The CoM wrench [F_x, F_z, M_y] the last tick's foot forces make (what the QP achieved, not
         what was asked): the input of the momentum observers that estimate the external wrench."""
-        m0, m1, m2, m3 = GRFQP.moment_row(self.last_estimate.contact_points, self.last_estimate.com3)
+        est = self.last_estimate
+        if isinstance(est, RowEstimates):
+            m0, m1, m2, m3 = np.array([GRFQP.moment_row(r.contact_points, r.com3) for r in est.rows]).T
+        else:
+            m0, m1, m2, m3 = GRFQP.moment_row(est.contact_points, est.com3)
         f0, f1, f2, f3 = self.ops.columns(self.last_grf)
         return self.ops.pack((f0 + f2, f1 + f3, m0 * f0 + m1 * f1 + m2 * f2 + m3 * f3))

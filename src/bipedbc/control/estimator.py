@@ -43,11 +43,27 @@ class StateEstimate:
     """Sagittal (y) velocity of each contact point (m/s), for the posture term."""
 
 
+@dataclass
+class RowEstimates:
+    """A small batch's estimate computed robot by robot on the one-robot path (floats): each robot's own
+    :class:`StateEstimate` in ``rows`` and their features stacked (B, 9), the only field the wrench laws read.
+    For a few robots this is several times faster than the same expressions on (B,) arrays, whose cost is
+    NumPy's per operation, and the numbers are the same (:mod:`bipedbc.core.ops`)."""
+
+    rows: list[StateEstimate]
+    features: np.ndarray
+
+    @classmethod
+    def of(cls, rows: list[StateEstimate]) -> RowEstimates:
+        return cls(rows, np.array([r.features for r in rows]))
+
+
 class StateEstimator:
     """Leg-kinematics state estimator of the planar (frontal-plane) robot. No MuJoCo inside."""
 
     def __init__(self, params: RobotParams = ROBOT, ops=SCALAR):
         self.ops = ops
+        self.params = params
         self.kin = PlanarKinematics(params)
         stance = nominal_stance(params)
         q = stance.joints
@@ -58,6 +74,10 @@ class StateEstimator:
         self.anchor_roll = tuple(leg.roll for leg in legs)
         self.radius = params.foot_radius
         self.T = DCM_TIME_CONSTANT
+
+    def one_robot(self) -> StateEstimator:
+        """The same estimator for one robot (floats)."""
+        return StateEstimator(self.params, SCALAR)
 
     def update(self, meas: Measurement) -> StateEstimate:
         kin, ops = self.kin, self.ops

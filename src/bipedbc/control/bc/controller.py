@@ -178,7 +178,7 @@ class BCController(BalanceController):
 
     def observe(self, meas) -> np.ndarray:
         """Estimate the state and push it into the window; returns the window (a view)."""
-        self._est = self.estimator.update(meas)
+        self._est = self.estimate(meas)
         return self._push(self._inputs(self._est))
 
     def act(self, xi_ref: np.ndarray, w_ref: np.ndarray) -> np.ndarray:
