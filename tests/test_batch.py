@@ -22,7 +22,9 @@ def test_math_and_numpy_agree_bit_for_bit():
     x = np.random.default_rng(0).normal(0.0, 2.0, 20000)
     assert np.array_equal(np.cos(x), [math.cos(v) for v in x])
     assert np.array_equal(np.sin(x), [math.sin(v) for v in x])
-    assert np.array_equal(np.arctan2(x, x[::-1]), [math.atan2(a, b) for a, b in zip(x, x[::-1], strict=True)])
+    # (not for every argument: for small angles, atan2(s, c) with c near 1, NumPy's vectorised arctan2 differs in
+    # the last bit; the batched balance readings take math.atan2 robot by robot, and the ramp episodes of
+    # test_frc_controllers_with_their_own_gains_batch_as_one... check the result)
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
@@ -99,27 +101,31 @@ def test_a_shared_start_on_a_mismatched_robot_changes_no_episode():
     assert len({s["balance_lost"] for s in shared}) == 2
 
 
-def test_pd_controllers_with_their_own_gains_batch_as_one_and_each_computes_its_own_episode():
-    """The FRC family's members (PD gains of the tuning search) run in one batch: each robot with its own gains
-    computes the episode it computes alone (and is named as itself); a member with integral action does not
-    join PD controllers."""
+@pytest.mark.parametrize("shapes", [1, 3])
+def test_pd_controllers_with_their_own_gains_batch_as_one_and_each_computes_its_own_episode(shapes):
+    """frc and the FRC family's members (PD gains of the tuning search) run in one batch: each robot with its own
+    gains computes the episode it computes alone (and is named as itself), under pulses and ramp-and-hold forces;
+    a controller with integral action does not join them. Four robots run their estimate robot by robot
+    (ROW_BY_ROW_MAX), twelve on arrays."""
+    from bipedbc.control.base import ROW_BY_ROW_MAX
     from bipedbc.control.frc import FRCController
-    from bipedbc.core.params import FRCGains
-    from bipedbc.evaluation.protocol import build_controller, family_members
+    from bipedbc.evaluation.protocol import build_controller, controller_spec, family_members
 
-    members = family_members(3)
-    pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.4")] for a in (14, 22, 30)]
-    ctls = [build_controller(m, 0) for m in members]
+    specs = family_members(3) + [controller_spec("frc")]
+    kinds = ["square:amp={a},width=0.1,start=0.4", "ramp:peak={a},rise=0.5,hold=0.5,start=0.4",
+             "square:amp={a},width=0.05,start=0.4,count=2,interval=0.3"][:shapes]
+    runs = [(s, parse_push(k.format(a=a))) for k in kinds for s, a in zip(specs, (14, 22, 30, 12), strict=True)]
+    ctls = [build_controller(s, 0) for s, _ in runs]
     assert type(ctls[0].batch_of(ctls)) is FRCController
-    batch = run_batch(ctls, pushes, 1.2, [0, 0, 0], batch=3, stop_after_loss=0.0, stop_on=FAILURE_EVENTS,
-                      shared_start=[m["label"] for m in members])
-    for m, p, b in zip(members, pushes, batch, strict=True):
-        one = run_episode(build_controller(m, 0), p, 1.2, seed=0, record=False, stop_after_loss=0.0,
+    assert (len(runs) <= ROW_BY_ROW_MAX) == (shapes == 1)
+    batch = run_batch(ctls, [[p] for _, p in runs], 1.8, [0] * len(runs), batch=len(runs), stop_after_loss=0.0,
+                      stop_on=FAILURE_EVENTS, shared_start=[s["label"] for s, _ in runs])
+    for (s, p), b in zip(runs, batch, strict=True):
+        one = run_episode(build_controller(s, 0), [p], 1.8, seed=0, record=False, stop_after_loss=0.0,
                           stop_on=FAILURE_EVENTS).summary
-        assert b["controller"] == m["label"] and _same(b, one), m["label"]
-    assert len({b["max_trunk_angle_deg"] for b in batch}) == 3
-    pi = FRCController(FRCGains(kp=(1.0, 1.0, 1.0), kd=(1.0, 1.0, 1.0), ki_x=5.0), "pi")
-    assert ctls[0].batch_of(ctls + [pi]) is None
+        assert b["controller"] == s["label"] and _same(b, one), (s["label"], p)
+    assert len({b["max_trunk_angle_deg"] for b in batch}) == len(runs)
+    assert ctls[0].batch_of(ctls + [build_controller(controller_spec("frc_i"), 0)]) is None
 
 
 def test_jerk_samples_recorded_for_some_episodes_of_a_batch_are_those_of_a_batch_that_records_all():

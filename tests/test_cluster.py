@@ -180,3 +180,28 @@ def test_tune_frc_on_ray_finds_what_the_local_pool_finds(cluster, tmp_path):
         best[name] = json.loads((tmp_path / name / "frc_best.json").read_text())
     keys = ("trial", "objective_mean_fraction_of_limit", "jitter_Nm", "fractions_by_push", "gains")
     assert {k: best["ray"][k] for k in keys} == {k: best["local"][k] for k in keys}
+
+
+FAILING_JOB = """
+import sys
+from pathlib import Path
+from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
+from bipedbc.evaluation.suite import run_cases
+# a case whose push no node can build: the job fails on the cluster, not on the driver
+case = Case("pulses", "threshold", controller_spec("frc"), "square:amp=1,width=-0.1,start=1")
+try:
+    run_cases([case], SuiteConfig(), Path(sys.argv[1]), workers=1, progress=False, batch=1, cluster=sys.argv[2])
+except Exception as e:
+    print(type(e).__name__)
+    print(str(e))
+"""
+
+
+def test_a_job_that_fails_on_a_node_raises_its_own_one_line_error_on_the_driver(cluster, tmp_path):
+    """Ray wraps a task's exception with the node's traceback; the driver raises the job's own exception, so the
+    command line's error stays the one line the local run gives."""
+    r = subprocess.run([sys.executable, "-c", FAILING_JOB, str(tmp_path / "ev"), cluster], env=dict(ENV),
+                       capture_output=True, text=True, timeout=600)
+    kind, *message = r.stdout.strip().splitlines()
+    assert kind == "PushSpecError", r.stdout + r.stderr
+    assert message == ["push spec 'square:amp=1,width=-0.1,start=1': field 'width' must be > 0, got -0.1"]

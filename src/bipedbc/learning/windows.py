@@ -63,26 +63,57 @@ def load_split(path: str | Path, split: str, net: str, residual_gamma=None, inpu
     """Per-episode inputs and targets. ``inputs``: "robot" (the nine features) or "robot+felt" (plus
     the felt wrench); with ``residual_gamma`` the target is xi_ref - gamma xi_R. ``operator``: the episodes of
     whose operator (human, synthetic, all; :func:`~bipedbc.data.dataset.trains`)."""
+    names, feats, targets = _read_split(Path(path), split, inputs, operator)
     key = TARGETS[net]
+    if key not in targets:
+        raise DatasetError(f"{path}: the '{split}' split has no '{key}' targets")
+    targs = []
+    for x, y in zip(feats, targets[key], strict=True):
+        if residual_gamma is not None:
+            y = y - np.asarray(residual_gamma, dtype=np.float32) * x[:, DCM_FEATURES]
+        targs.append(y)
+    return Split(list(feats), targs, list(names))
+
+
+_READ: dict[tuple, tuple] = {}
+"""The last splits read (:func:`_read_split`), by file identity: a training round reads the same two splits for
+each of its two nets, and reading a split (compressed per-episode datasets) takes seconds."""
+_READ_KEEP = 2
+
+
+def _read_split(path: Path, split: str, inputs: str, operator: str) -> tuple:
+    """(names, features, {target key: targets}) of one split, every array read-only. Kept for the next call with
+    the same file (path, size and modification time), split, inputs and operator."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, split, inputs, operator)
+    if key in _READ:
+        return _READ[key]
     with open_dataset(path) as f:
         if "mask" not in f or split not in f["mask"]:
             raise DatasetError(f"{path}: no '{split}' split")
         names = [n.decode() for n in f["mask"][split][()]]
-        feats, targs = [], []
         names = [n for n in names if trains(f["data"][n].attrs, operator)]
+        feats, targets = [], {k: [] for k in TARGETS.values()}
         for n in names:
             g = f["data"][n]
             x = g["robot_features"][()].astype(np.float32)
             if inputs == "robot+felt":
                 x = np.concatenate([x, g["felt_wrench"][()].astype(np.float32)], axis=1)
-            y = g[key][()].astype(np.float32)
-            if residual_gamma is not None:
-                y = y - np.asarray(residual_gamma, dtype=np.float32) * x[:, DCM_FEATURES]
             if len(x) == 0:
                 continue
             feats.append(x)
-            targs.append(y)
-    return Split(feats, targs, names)
+            for k in list(targets):  # a key an episode lacks is no split's target
+                if k in g:
+                    targets[k].append(g[k][()].astype(np.float32))
+                else:
+                    del targets[k]
+    for a in [*feats, *(y for ys in targets.values() for y in ys)]:
+        a.flags.writeable = False
+    out = (tuple(names), tuple(feats), {k: tuple(v) for k, v in targets.items()})
+    while len(_READ) >= _READ_KEEP:
+        _READ.pop(next(iter(_READ)))
+    _READ[key] = out
+    return out
 
 
 def varying_axes(targets: np.ndarray) -> np.ndarray:

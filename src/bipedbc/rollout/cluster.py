@@ -181,5 +181,9 @@ def run_on_ray(fn: Callable, jobs: Iterable, cluster: str, ordered: bool = False
 def _get(ray, ref):
     try:
         return ray.get(ref)
-    except ray.exceptions.RayTaskError as e:  # the job's own exception, raised again here as itself
-        raise e.as_instanceof_cause() from None
+    except ray.exceptions.RayTaskError as e:
+        # the job's own exception, raised again here as itself with its own message (the node's traceback, which
+        # Ray folds into the message, only with BIPEDBC_DEBUG)
+        if os.environ.get("BIPEDBC_DEBUG") or not isinstance(e.cause, Exception):
+            raise e.as_instanceof_cause() from None
+        raise e.cause from None

@@ -48,8 +48,11 @@ def saturate_batch(tau: np.ndarray, qvel: np.ndarray) -> np.ndarray:
 
 def balance_readings(raw: np.ndarray, angle: np.ndarray) -> tuple:
     """:meth:`Simulator.balance_reading` of B simulators from their (B, 20) balance sensor rows and trunk angles:
-    feet (B, 4), roll (B, 2), dcm_x (B,), angle (B,), normal forces (B, 2) (the same expressions)."""
-    roll = np.stack((np.arctan2(raw[:, 6], raw[:, 8]), np.arctan2(raw[:, 9], raw[:, 11])), axis=1)
+    feet (B, 4), roll (B, 2), dcm_x (B,), angle (B,), normal forces (B, 2) (the same expressions). The roll angles
+    go through ``math.atan2`` robot by robot: NumPy's vectorised arctan2 differs from it in the last bit for about
+    3 % of small angles, which would make a batched episode's maximum foot slip differ from the one run alone."""
+    atan2 = math.atan2
+    roll = np.array([(atan2(r[6], r[8]), atan2(r[9], r[11])) for r in raw.tolist()]).reshape(len(raw), 2)
     return raw[:, [0, 2, 3, 5]], roll, raw[:, 12] + DCM_TIME_CONSTANT * raw[:, 15], angle, raw[:, 18:20]
 
 

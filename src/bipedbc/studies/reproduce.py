@@ -33,6 +33,7 @@ from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, verdict_cell
 from bipedbc.evaluation.suite import evaluate, run_cases
+from bipedbc.rollout.pool import run_jobs
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
 
@@ -70,26 +71,58 @@ SIZES = {
 }
 
 
-def _train_round(data: Path, out: Path, size: StudySize, seed: int, log, inputs: str = "robot") -> None:
+TRAIN_THREADS = 1
+"""PyTorch threads per net. The two nets of a round train side by side, one per worker, and the model is the same
+on any machine (a thread count that follows the cores would change the floating-point sums with them). Measured
+on 2 cores (two epochs each, the default size): W Net 10.6 s on two threads, 12.2 s on one; DCM Net 6.5 s and
+9.1 s: side by side on one thread each a round's training takes about 70 % of one after the other on two."""
+
+
+def _train_net(job: tuple) -> dict:
+    """One net of one training round (a job of :func:`_train_rounds`)."""
     # the learning layer needs PyTorch (the bipedbc[train] extra): imported only when a round is trained
+    import torch
+
     from bipedbc.learning.config import ArchConfig, TrainConfig, default_for, to_dict
-    from bipedbc.learning.onnx_check import export_and_check, export_fused_and_check
+    from bipedbc.learning.onnx_check import export_and_check
     from bipedbc.learning.train import train
 
-    done = out / "done.json"
-    if done.exists():
-        log(f"  {out}: trained (skipped)")
-        return
-    for net in NETS:
+    data, out, net, inputs, epochs, train_windows, seed, progress = job
+    threads = torch.get_num_threads()
+    torch.set_num_threads(TRAIN_THREADS)
+    try:
         arch, cfg = default_for(net, "mlp")
         arch = ArchConfig.from_dict({**to_dict(arch), "inputs": inputs})
-        cfg = TrainConfig.from_dict({**to_dict(cfg), "epochs": size.epochs, "seed": seed,
-                                     "max_train_windows": size.train_windows})
-        r = train(data, net, arch, cfg, out / net, resume=True)
-        log(f"  {net}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}")
-        export_and_check(out / net)
-    export_fused_and_check(out)
-    done.write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}) + "\n")
+        cfg = TrainConfig.from_dict({**to_dict(cfg), "epochs": epochs, "seed": seed,
+                                     "max_train_windows": train_windows})
+        r = train(data, net, arch, cfg, Path(out) / net, resume=True, progress=progress)
+        export_and_check(Path(out) / net)
+    finally:
+        torch.set_num_threads(threads)
+    return {"out": out, "net": net, "best_epoch": r["best_epoch"], "epochs": r["epochs"], "val_loss": r["val_loss"]}
+
+
+def _train_rounds(data: Path, rounds: list[tuple[Path, str]], size: StudySize, seed: int, log, workers: int = 2,
+                  progress: bool = True) -> None:
+    """Train the rounds ``rounds`` ((model directory, inputs) each) on ``data``: every net of them a job, spread
+    over ``workers`` processes (the first job shows its progress), then each round's fused graph."""
+    from bipedbc.learning.onnx_check import export_fused_and_check
+
+    todo = []
+    for out, inputs in rounds:
+        if (out / "done.json").exists():
+            log(f"  {out}: trained (skipped)")
+        else:
+            todo.append((out, inputs))
+    jobs = [(str(data), str(out), net, inputs, size.epochs, size.train_windows, seed, progress and not jobs_before)
+            for jobs_before, (out, inputs, net) in enumerate((o, i, n) for o, i in todo for n in NETS)]
+    for r in run_jobs(_train_net, jobs, workers, ordered=True):
+        name = "" if len(todo) == 1 else f"{Path(r['out']).name} "
+        log(f"  {name}{r['net']}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}")
+    for out, _ in todo:
+        export_fused_and_check(out)
+        (out / "done.json").write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
+                                       + "\n")
 
 
 def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
@@ -181,11 +214,11 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log(f"[2/5] behaviour cloning (round 0): paper MLPs, {size.epochs} epochs, inputs {inputs}")
     t = time.perf_counter()
     models = out / "models"
-    _train_round(data, models / "round0", size, seed, log, inputs)
     paper = comparisons and inputs != "robot"  # the paper's design differs from round 0 only with other inputs
     if paper:
         log("      and the paper's design for comparison: the nine robot features, plain cloning")
-        _train_round(data, models / "paper", size, seed, log, "robot")
+    _train_rounds(data, [(models / "round0", inputs)] + ([(models / "paper", "robot")] if paper else []), size, seed,
+                  log, workers, progress)
     step("train_round0", t)
     total = size.demos
     for r, (episodes, beta) in enumerate(size.dagger_rounds, start=1):
@@ -197,7 +230,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                     randomise=randomise)
         if s["interrupted"]:
             raise KeyboardInterrupt
-        _train_round(data, models / f"round{r}", size, seed, log, inputs)
+        _train_rounds(data, [(models / f"round{r}", inputs)], size, seed, log, workers, progress)
         step(f"dagger_round{r}", t)
     log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
     t = time.perf_counter()
