@@ -391,3 +391,20 @@ def test_the_points_over_seeds_script_judges_the_point_goals_over_two_models_and
     assert pulses["verdict"] in ("met", "not shown", "missed") and pulses["ci"] is not None
     assert next(g for g in doc["goals"] if g["id"] == "points_ramps")["verdict"] == "not shown"  # no ramp was run
     assert "| pulse_100ms | 0:0.1 |" in (tmp_path / "points_over_seeds.md").read_text()
+
+
+def test_results_under_keys_the_driver_did_not_ask_for_stop_the_run(tmp_path):
+    """A worker names each result by its case's key, which includes the code that measured it; a key the driver did
+    not ask for means the workers run other code (bipedbc's source changed during the run): a clear error, not a
+    missing result later."""
+    from bipedbc.core.errors import BipedbcError
+    from bipedbc.evaluation.protocol import Case
+    from bipedbc.evaluation.searches import run_group
+    from bipedbc.evaluation.suite import _check_keys
+
+    case = Case("jerk", "jerk", controller_spec("frc"), "square:amp=5,width=0.1,start=0.3")
+    done = run_group(([case], "ideal", str(tmp_path), 8))
+    _check_keys(done, {case.key})
+    other = Case("jerk", "jerk", controller_spec("frc"), "square:amp=6,width=0.1,start=0.3")
+    with pytest.raises(BipedbcError, match="source changed"):
+        _check_keys(done, {other.key})

@@ -35,6 +35,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from bipedbc.control.bc.controller import BCController
+from bipedbc.core.errors import BipedbcError
 from bipedbc.evaluation.aggregate import assemble
 from bipedbc.evaluation.protocol import (
     FRONT_FRACTION,
@@ -110,15 +111,18 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
                 results[c.key] = done
         jobs = _unfinished(jobs, results)
     bar = tqdm(total=len(cases), initial=len(results), unit="case", desc="evaluate", disable=not progress)
+    expected = {c.key for c in cases}
     try:
         if cluster is None:
             for done in run_jobs(_run_job, jobs, workers):
+                _check_keys(done, expected)
                 for key, r in done:
                     results[key] = r
                 bar.update(len(done))
         else:
             ctrl_c = CtrlC()
             for done, episodes in run_jobs(_run_job_detached, jobs, workers, ctrl_c=ctrl_c, cluster=cluster):
+                _check_keys(done, expected)
                 with ctrl_c.deferred():
                     for name, outcome in episodes.items():
                         if outcome is not None:
@@ -130,6 +134,16 @@ def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, 
     finally:
         bar.close()
     return results
+
+
+def _check_keys(done: list[tuple[str, dict]], expected: set[str]) -> None:
+    """A case key names what a case measures and the code that measures it (:func:`~bipedbc.rollout.cache.digest`),
+    so a worker returns the driver's keys unless it runs other code: bipedbc's source changed while the command
+    ran (a worker process started after an edit). Its results are cached under its own code; the driver's are
+    not there."""
+    if any(key not in expected for key, _ in done):
+        raise BipedbcError("the worker processes run other code than this command: bipedbc's source changed while it "
+                           "ran; rerun the command")
 
 
 def _group_key(spec: dict) -> str:

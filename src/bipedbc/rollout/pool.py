@@ -57,7 +57,7 @@ class CtrlC:
 
 class WorkerPool:
     """A pool kept open across many calls (each :meth:`map` pays no process start-up), or none for one
-    worker. Leaving the ``with`` block terminates it, whatever happened inside."""
+    worker. Leaving the ``with`` block stops it, whatever happened inside (:meth:`close`)."""
 
     def __init__(self, workers: int):
         self.pool = mp.get_context("spawn").Pool(workers, initializer=ignore_sigint) if workers > 1 else None
@@ -65,12 +65,18 @@ class WorkerPool:
     def __enter__(self) -> WorkerPool:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(graceful=exc_type is None)
 
-    def close(self) -> None:
+    def close(self, graceful: bool = False) -> None:
+        """Stop the workers: after the last job (``graceful``) let them exit on their own, otherwise (an error, a
+        Ctrl-C, a consumer that stopped early) terminate them. Terminating idle workers leaves the semaphores of
+        the pool's queues to the resource tracker, which warns about them when the program ends."""
         if self.pool is not None:
-            self.pool.terminate()
+            if graceful:
+                self.pool.close()
+            else:
+                self.pool.terminate()
             self.pool.join()
             self.pool = None
 
