@@ -13,8 +13,10 @@ $(STAMP): pyproject.toml
 
 .venv: $(STAMP)
 
+# the main job: the multi-seed study at its default size (three training seeds, about 18 min on 2 cores); the
+# goals table with verdicts and intervals is its last output
 reproduce: .venv
-	$(VENV)/bin/bipedbc reproduce --out runs/reproduce
+	$(VENV)/bin/bipedbc reproduce --seeds 0-2 --out runs/reproduce
 
 demo: .venv
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/bipedbc demo --out runs/demo
