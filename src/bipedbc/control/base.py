@@ -19,9 +19,10 @@ from bipedbc.core.types import Measurement
 
 ROW_BY_ROW_MAX = 8
 """A batch of at most this many robots runs its state estimate and joint torque controller (stateless, and most
-of a tick's fixed cost) robot by robot on the one-robot path: measured with ``experiments/row_by_row.py``, the
-two cost about 17 us per robot on floats against about 300 us per tick on (B,) arrays at any B up to a few dozen.
-The same numbers either way (:mod:`bipedbc.core.ops`)."""
+of a tick's fixed cost) robot by robot on the one-robot path. On (B,) arrays the two cost about 0.3 ms per tick
+whatever B up to a few dozen (NumPy's cost per operation); on floats about 30-40 us per robot in a pushed episode.
+``experiments/row_by_row.py`` measures both in real batched episodes (docs/scaling.md): the break-even is near 8
+robots for frc, teleop and bc. The same numbers either way (:mod:`bipedbc.core.ops`)."""
 
 
 class BalanceController:
