@@ -1,0 +1,72 @@
+"""How the synthetic operator's lean parameters set the teacher's ramp-and-hold resistance: the first failing peak
+(1 N grid) of the suite's 1 s and 2 s ramp-and-hold forces at the CoM for teleop with one HumanParams field
+changed at a time, on a few evaluation seeds (docs/bc.md, "The teacher's ramp resistance").
+
+    python experiments/teacher_lean.py --vary lean_margin=0.05,0.07,0.09,0.11 --vary lean_gain=1.0 \
+        [--seeds 0,1] [--out FILE]
+
+Every threshold is the suite's search (``contact_and_slip_thresholds``) on the nominal robot with realistic
+sensing; the row ``default`` is today's HUMAN. Prints one line per variant; ``--out`` writes the rows as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+from dataclasses import fields, replace
+from pathlib import Path
+
+from bipedbc.core.params import HUMAN
+from bipedbc.evaluation.threshold import contact_and_slip_thresholds
+from bipedbc.sim.pushes import parse_push
+from bipedbc.teleop.bfi import TeleopController, make_operator
+
+RAMPS = {"ramp_1s": "ramp:peak=1,rise=1,hold=2,start=1", "ramp_2s": "ramp:peak=1,rise=2,hold=2,start=1"}
+
+
+def threshold(job: tuple) -> tuple:
+    change, ramp, seed = job
+    human = replace(HUMAN, **change)
+    r = contact_and_slip_thresholds(lambda: TeleopController(make_operator(None, seed, human)), parse_push(RAMPS[ramp]),
+                                    seed=seed, start=8)
+    return json.dumps(change), ramp, seed, r["contact_loss_N"]
+
+
+def variants(specs: list[str]) -> list[dict]:
+    names = {f.name for f in fields(HUMAN)}
+    out = [{}]
+    for spec in specs:
+        name, _, values = spec.partition("=")
+        if name not in names or not values:
+            raise SystemExit(f"--vary: expected a HumanParams field=V1,V2,..., got {spec!r}")
+        out += [{name: float(v)} for v in values.split(",")]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vary", action="append", default=[], metavar="FIELD=V1,V2")
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path)
+    a = ap.parse_args()
+    seeds = [int(s) for s in a.seeds.split(",")]
+    jobs = [(v, r, s) for v in variants(a.vary) for r in RAMPS for s in seeds]
+    rows: dict[str, dict] = {}
+    with mp.get_context("spawn").Pool(a.workers) as pool:
+        for change, ramp, seed, first in pool.imap(threshold, jobs):
+            rows.setdefault(change, {}).setdefault(ramp, {})[seed] = first
+    for change, by_ramp in rows.items():
+        label = "default" if change == "{}" else change
+        print(f"{label:34s} " + "  ".join(f"{r}: {' '.join(str(by_ramp[r][s]) for s in seeds)} N" for r in RAMPS))
+    if a.out:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps({"command": "python experiments/teacher_lean.py " + " ".join(
+            f"--vary {v}" for v in a.vary) + f" --seeds {a.seeds}", "human": {f.name: getattr(HUMAN, f.name)
+                                                                              for f in fields(HUMAN)},
+            "rows": [{"change": json.loads(c), "first_failing_peak_N": r} for c, r in rows.items()]}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
