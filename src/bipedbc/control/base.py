@@ -86,9 +86,7 @@ class BalanceController:
     def estimate(self, meas: Measurement) -> StateEstimate | RowEstimates:
         """The state estimate of this tick: a batch of at most ROW_BY_ROW_MAX robots robot by robot."""
         if self.batch is not None and self.batch <= ROW_BY_ROW_MAX:
-            one = self._one_estimator
-            return RowEstimates.of([one.update(Measurement(a, g, q, qd)) for a, g, q, qd in
-                                    zip(meas.imu_angle.tolist(), meas.gyro.tolist(), meas.q, meas.qd, strict=True)])
+            return RowEstimates.of([self._one_estimator.update(m) for m in meas.robots()])
         return self.estimator.update(meas)
 
     def torques(self, est: StateEstimate | RowEstimates, w: np.ndarray) -> np.ndarray:

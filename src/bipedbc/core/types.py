@@ -18,3 +18,8 @@ class Measurement:
     """Six joint angles (rad), JOINT_NAMES order."""
     qd: np.ndarray
     """Six joint velocities (rad/s)."""
+
+    def robots(self) -> list[Measurement]:
+        """A batch's measurement ((B,) angles and rates, (B, 6) joints) as one measurement per robot."""
+        return [Measurement(a, g, q, qd) for a, g, q, qd in
+                zip(self.imu_angle.tolist(), self.gyro.tolist(), self.q, self.qd, strict=True)]

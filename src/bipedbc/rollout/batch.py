@@ -29,7 +29,6 @@ import numpy as np
 from bipedbc.control.safety import SafetyGuard
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.features import FEATURE_NAMES
-from bipedbc.core.types import Measurement
 from bipedbc.robot.model import load_model
 from bipedbc.rollout.balance import EVENTS, BalanceMonitors
 from bipedbc.rollout.controllers import make_controller
@@ -422,8 +421,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
             if ctl is not None:
                 tau = ctl.step(meas)
             else:
-                tau = np.array([c.step(Measurement(float(meas.imu_angle[i]), float(meas.gyro[i]), meas.q[i],
-                                                   meas.qd[i])) for i, c in enumerate(ctls)])
+                tau = np.array([c.step(m) for m, c in zip(meas.robots(), ctls, strict=True)])
             tau = guard.torques(tau)
             k = run.k
             rows = logs.record(len(run.sims), ctl, ctls, k * run.sims[0].dt) if log else None

@@ -74,8 +74,10 @@ SIZES = {
 TRAIN_THREADS = 1
 """PyTorch threads per net. The two nets of a round train side by side, one per worker, and the model is the same
 on any machine (a thread count that follows the cores would change the floating-point sums with them). Measured
-on 2 cores (two epochs each, the default size): W Net 10.6 s on two threads, 12.2 s on one; DCM Net 6.5 s and
-9.1 s: side by side on one thread each a round's training takes about 70 % of one after the other on two."""
+on 2 cores (two epochs each, the default size, data loading included): W Net 10.6 s on two threads, 12.2 s on
+one; DCM Net 6.5 s and 9.1 s. In the 3-seed study a round's training took about as long as one net after the
+other on two threads had (W Net on one thread sets the pace): the gain is the machine-independent model, not
+time."""
 
 
 def _train_net(job: tuple) -> dict:
@@ -114,8 +116,9 @@ def _train_rounds(data: Path, rounds: list[tuple[Path, str]], size: StudySize, s
             log(f"  {out}: trained (skipped)")
         else:
             todo.append((out, inputs))
-    jobs = [(str(data), str(out), net, inputs, size.epochs, size.train_windows, seed, progress and not jobs_before)
-            for jobs_before, (out, inputs, net) in enumerate((o, i, n) for o, i in todo for n in NETS)]
+    nets = [(out, inputs, net) for out, inputs in todo for net in NETS]
+    jobs = [(str(data), str(out), net, inputs, size.epochs, size.train_windows, seed, progress and i == 0)
+            for i, (out, inputs, net) in enumerate(nets)]
     for r in run_jobs(_train_net, jobs, workers, ordered=True):
         name = "" if len(todo) == 1 else f"{Path(r['out']).name} "
         log(f"  {name}{r['net']}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}")
