@@ -150,8 +150,8 @@ def _run_shipped(fn: Callable, job, bundles: dict[str, tuple]):
 
 def run_on_ray(fn: Callable, jobs: Iterable, cluster: str, ordered: bool = False) -> Iterator:
     """``fn(job)`` for every job as Ray tasks, yielding results as they finish (``ordered``: in the jobs' order),
-    with the model directories the jobs name shipped to the nodes. Leaving early (Ctrl-C, an error) cancels the
-    tasks not yet finished."""
+    with the model directories the jobs name shipped to the nodes. Leaving early (Ctrl-C, an error) disconnects from
+    the cluster, which stops the tasks not yet finished."""
     ray = connect(cluster)
     jobs = list(jobs)
     bundles = model_bundles(jobs)
@@ -174,8 +174,11 @@ def run_on_ray(fn: Callable, jobs: Iterable, cluster: str, ordered: bool = False
                 done, pending = ray.wait(pending, num_returns=1)
                 yield _get(ray, done[0])
     finally:
-        for r in pending:
-            ray.cancel(r, force=True)
+        if pending:
+            # Leaving early: disconnect, and the cluster stops the tasks of a driver that left. Cancelling them one
+            # by one (ray.cancel) races with their replies in Ray's core worker, which then aborts the driver
+            # (a failed RAY_CHECK, "Tried to complete task that was not pending") and loses the exit status.
+            ray.shutdown()
 
 
 def _get(ray, ref):
