@@ -3,7 +3,7 @@
 changed at a time, on a few evaluation seeds (docs/bc.md, "The teacher's ramp resistance").
 
     python experiments/teacher_lean.py --vary lean_margin=0.05,0.07,0.09,0.11 --vary lean_gain=1.0 \
-        [--seeds 0,1] [--out FILE]
+        [--with lean_release_time_constant=0.05] [--seeds 0,1] [--out FILE]
 
 Every threshold is the suite's search (``contact_and_slip_thresholds``) on the nominal robot with realistic
 sensing; the row ``default`` is today's HUMAN. Prints one line per variant; ``--out`` writes the rows as JSON.
@@ -22,48 +22,65 @@ from bipedbc.evaluation.threshold import contact_and_slip_thresholds
 from bipedbc.sim.pushes import parse_push
 from bipedbc.teleop.bfi import TeleopController, make_operator
 
-RAMPS = {"ramp_1s": "ramp:peak=1,rise=1,hold=2,start=1", "ramp_2s": "ramp:peak=1,rise=2,hold=2,start=1"}
+PUSHES = {"ramp_1s": "ramp:peak=1,rise=1,hold=2,start=1", "ramp_2s": "ramp:peak=1,rise=2,hold=2,start=1",
+          "pulse_100ms": "square:amp=1,width=0.1,start=1", "pulse_500ms": "square:amp=1,width=0.5,start=1"}
+RAMPS = ("ramp_1s", "ramp_2s")
 
 
 def threshold(job: tuple) -> tuple:
     change, ramp, seed = job
     human = replace(HUMAN, **change)
-    r = contact_and_slip_thresholds(lambda: TeleopController(make_operator(None, seed, human)), parse_push(RAMPS[ramp]),
+    r = contact_and_slip_thresholds(lambda: TeleopController(make_operator(None, seed, human)), parse_push(PUSHES[ramp]),
                                     seed=seed, start=8)
     return json.dumps(change), ramp, seed, r["contact_loss_N"]
 
 
-def variants(specs: list[str]) -> list[dict]:
-    names = {f.name for f in fields(HUMAN)}
-    out = [{}]
+def _field(spec: str, option: str) -> tuple[str, str]:
+    name, _, values = spec.partition("=")
+    if name not in {f.name for f in fields(HUMAN)} or not values:
+        raise SystemExit(f"{option}: expected a HumanParams field=V1,V2,..., got {spec!r}")
+    return name, values
+
+
+def variants(specs: list[str], common: list[str] = ()) -> list[dict]:
+    """The default row, then one row per value of every ``--vary``, each with the ``--with`` fields too."""
+    fixed = {}
+    for spec in common:
+        name, value = _field(spec, "--with")
+        fixed[name] = float(value)
+    out = [{}] + ([dict(fixed)] if fixed else [])
     for spec in specs:
-        name, _, values = spec.partition("=")
-        if name not in names or not values:
-            raise SystemExit(f"--vary: expected a HumanParams field=V1,V2,..., got {spec!r}")
-        out += [{name: float(v)} for v in values.split(",")]
+        name, values = _field(spec, "--vary")
+        out += [{**fixed, name: float(v)} for v in values.split(",")]
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vary", action="append", default=[], metavar="FIELD=V1,V2")
+    ap.add_argument("--with", dest="common", action="append", default=[], metavar="FIELD=V",
+                    help="a change made in every row but the default one")
+    ap.add_argument("--pushes", default=",".join(RAMPS), help=f"of {', '.join(PUSHES)}")
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path)
     a = ap.parse_args()
     seeds = [int(s) for s in a.seeds.split(",")]
-    jobs = [(v, r, s) for v in variants(a.vary) for r in RAMPS for s in seeds]
+    pushes = a.pushes.split(",")
+    if not set(pushes) <= set(PUSHES):
+        raise SystemExit(f"--pushes: expected some of {', '.join(PUSHES)}, got {a.pushes!r}")
+    jobs = [(v, r, s) for v in variants(a.vary, a.common) for r in pushes for s in seeds]
     rows: dict[str, dict] = {}
     with mp.get_context("spawn").Pool(a.workers) as pool:
         for change, ramp, seed, first in pool.imap(threshold, jobs):
             rows.setdefault(change, {}).setdefault(ramp, {})[seed] = first
     for change, by_ramp in rows.items():
         label = "default" if change == "{}" else change
-        print(f"{label:34s} " + "  ".join(f"{r}: {' '.join(str(by_ramp[r][s]) for s in seeds)} N" for r in RAMPS))
+        print(f"{label:34s} " + "  ".join(f"{r}: {' '.join(str(by_ramp[r][s]) for s in seeds)} N" for r in pushes))
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps({"command": "python experiments/teacher_lean.py " + " ".join(
-            f"--vary {v}" for v in a.vary) + f" --seeds {a.seeds}", "human": {f.name: getattr(HUMAN, f.name)
+            f"--vary {v}" for v in a.vary) + "".join(f" --with {c}" for c in a.common) + f" --pushes {a.pushes} --seeds {a.seeds}", "human": {f.name: getattr(HUMAN, f.name)
                                                                               for f in fields(HUMAN)},
             "rows": [{"change": json.loads(c), "first_failing_peak_N": r} for c, r in rows.items()]}, indent=1) + "\n")
 

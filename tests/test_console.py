@@ -25,7 +25,7 @@ from bipedbc.teleop.operator import BFIFeedback
 
 G = 9.81
 MASS, STATURE, COM_RATIO = 88.0, 1.85, 0.553  # the paper's operator (params.HUMAN restated)
-HALF_FEET, LEAN_MARGIN = 0.15, 0.09
+HALF_FEET, LEAN_MARGIN = 0.15, 0.07
 BIN = [str(Path(sys.executable).parent / "bipedbc")]
 PULSE = "square:amp=6,width=0.1,start=0.4"
 SETTLE = "0.8"  # --settle: the episodes here end 0.8 s after their push

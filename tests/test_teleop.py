@@ -88,6 +88,52 @@ def test_human_leans_into_a_sustained_push_and_keeps_the_cop_on_its_feet():
     assert abs(h.fx + 100.0) < 10.0  # its feet resist the felt force
 
 
+def test_human_stops_leaning_soon_after_a_held_force_gives_way():
+    """Unloading: the lean builds up over the lean time constant but is given up within the reflex delay and a
+    few release time constants, well before the neural loop alone would (its delay plus two 0.3 s low-passes)."""
+    def held(t):
+        return 100.0 * min(max(t - 0.5, 0.0), 1.0) if t < 3.0 else 0.0
+
+    dt = SIM.control_period
+    lean_max = HUMAN.foot_distance / 2 - HUMAN.lean_margin
+    h = SyntheticHuman(HUMAN, seed=0)
+    refs = []
+    for k in range(int(4.0 / dt)):
+        h.step(BFIFeedback(force_x=held(k * dt)))
+        refs.append(h.x_ref)
+    refs = np.array(refs)
+    assert refs[int(2.9 / dt)] < -0.9 * lean_max  # leaned into the held force
+    settle = HUMAN.reflex_delay + 4 * HUMAN.lean_release_time_constant
+    assert HUMAN.lean_release_time_constant < HUMAN.lean_time_constant
+    assert np.all(np.abs(refs[int((3.0 + settle) / dt):]) < 0.25 * lean_max)  # let go of it
+
+
+def test_symmetric_lean_filter_is_the_plain_low_pass():
+    """With equal time constants the lean is the plain twice low-passed delayed force (no release path)."""
+    from dataclasses import replace
+
+    def held(t):
+        return 60.0 if 0.5 < t < 1.5 else 0.0
+
+    same = replace(HUMAN, lean_release_time_constant=HUMAN.lean_time_constant, lean_anticipation=0.0,
+                   sway_noise=0.0, cop_noise=0.0, lean_gain_spread=0.0, delay_spread=0.0)
+    h = SyntheticHuman(same, seed=0)
+    dt, g = SIM.control_period, SIM.control_period / same.lean_time_constant
+    n = int(round(same.delay / dt))
+    lp = lp2 = 0.0
+    felt = []
+    for k in range(int(2.5 / dt)):
+        f = held(k * dt)
+        h.step(BFIFeedback(force_x=f))
+        d = felt[k - n] if k >= n else 0.0
+        felt.append(f)
+        lp += g * (d - lp)
+        lp2 += g * (lp - lp2)
+        want = -same.lean_gain * lp * same.com_height / (same.mass * 9.81)
+        lean_max = same.foot_distance / 2 - same.lean_margin
+        assert h.x_ref == pytest.approx(min(max(want, -lean_max), lean_max), abs=1e-9)
+
+
 def test_replay_operator_round_trip(tmp_path):
     h = SyntheticHuman(seed=3)
     rows = []
@@ -146,6 +192,16 @@ def test_teleop_leans_into_a_ramp_where_frc_gives_way():
     assert not tele.summary["balance_lost"]
     assert tele.log["true_com_x"][k] < -0.02  # leaned against the push
     assert frc.log["true_com_x"][k] > 0.0  # a fixed reference gives way to it
+
+
+def test_teleop_survives_the_release_of_a_held_force_that_outlasts_frc_i():
+    """16 N held for 2 s after a 1 s rise: frc_i loses a foot's contact; the teleoperated robot leans into it and
+    catches the lean when the force is let go (the unloading response of the operator)."""
+    push = [parse_push("ramp:peak=16,rise=1,hold=2,start=1")]
+    tele = run_episode("teleop", push, duration=5.5, seed=0, record=False)
+    frc_i = run_episode("frc_i", push, duration=5.5, seed=0, record=False)
+    assert not tele.summary["balance_lost"] and tele.summary["contact_loss_time_s"] is None
+    assert frc_i.summary["contact_loss_time_s"] is not None
 
 
 def test_replay_operator_reads_hdf5(tmp_path):

@@ -295,10 +295,15 @@ class HumanParams:
     """Low-pass time constant of the perceived force that the operator's CoP answers directly (s): the
     pre-programmed part of the reaction puts the CoP where it balances the felt force, p += F h/(m g).
     Estimate."""
-    lean_margin: float = 0.09
-    """How close to the edge of its support the operator lets its CoM lean (m): enough margin to catch
-    the lean if the force suddenly disappears, within one reaction time (with 0.04-0.08 m the robot
-    fell when a held 15 N force was released). Estimate."""
+    lean_release_time_constant: float = 0.05
+    """Time constant of the same low-pass once the force the reflex path feels has fallen below it (s): a person
+    who feels a held load give way lets go of the lean at once (the unloading response) instead of waiting for the
+    neural loop and the slow filter. Without it the robot toppled at the release of held forces it had resisted
+    (docs/bc.md, "The teacher's ramp resistance"). Equal to lean_time_constant: a symmetric lean. Estimate."""
+    lean_margin: float = 0.07
+    """How close to the edge of its support the operator lets its CoM lean (m): enough margin to catch the
+    lean when the force disappears, within the reflex's reaction time (with a 50 ms release response; a
+    symmetric lean needed 0.09). Estimate, chosen by the ramp-and-hold measurement in docs/bc.md."""
     reflex_delay: float = 0.06
     """Latency of the automatic postural response to the felt force, the path that sets p_ff (s).
     Nashner (1977) and Horak & Nashner (1986): automatic postural responses start 90-100 ms after a

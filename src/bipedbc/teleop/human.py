@@ -20,7 +20,8 @@ Balance behaviour, after the motor-control literature the paper cites (parameter
   CoM reference moves against the push, x_ref = -lean_gain * (F_slow + T_a dF_slow/dt) h / (m g), up
   to a margin from the edge of the support: the person leans into the force, early when it builds
   up, instead of returning to a fixed upright posture. F_slow is low-passed (0.3 s) so that sustained
-  forces are leaned into and brief impacts barely are;
+  forces are leaned into and brief impacts barely are; when the force gives way, the lean follows the faster
+  reflex path down (50 ms): the person lets go of it before the neural loop would (the unloading response);
 - a hip-strategy moment -K_theta theta - B_theta dtheta, realised by tilting the GRF (equation 2);
 - motor noise on the CoP and a slow sway of the reference; trial-to-trial spread of the delay and of
   the lean gain (seeded), so that demonstrations vary like a person's.
@@ -90,6 +91,7 @@ class SyntheticHumans:
         # the felt force, smoothed twice for the lean (impacts barely count), once for the fast reflex: first-order
         # low-passes with time constants (gain dt / tau per tick)
         self._lean_gain_lp = self.dt / params.lean_time_constant
+        self._release_gain_lp = self.dt / params.lean_release_time_constant
         self._fast_gain_lp = self.dt / params.resist_time_constant
         self.reset()
 
@@ -140,6 +142,19 @@ class SyntheticHumans:
         self._noise = np.stack([r.standard_normal((self._CHUNK, 2)) for r in self.rngs])
         self._i = 0
 
+    def _lean_filter(self, f_d, f_reflex) -> tuple:
+        """The felt force smoothed twice for the lean. It builds up with the neural loop's delay and the lean's
+        time constant; once the force the reflex path feels has fallen below the smoothed one (a held load given
+        way), the lean follows that faster signal with the release time constant instead."""
+        g, lp, lp2 = self._lean_gain_lp, self._force_lp, self._force_lp2
+        if self._release_gain_lp == g:
+            lp = lp + g * (f_d - lp)
+            return lp, lp2 + g * (lp - lp2)
+        r = self._release_gain_lp
+        released = np.abs(f_reflex) < np.abs(lp)
+        lp = np.where(released, lp + r * (f_reflex - lp), lp + g * (f_d - lp))
+        return lp, np.where(np.abs(lp) < np.abs(lp2), lp2 + r * (lp - lp2), lp2 + g * (lp - lp2))
+
     def step(self, force_x: np.ndarray, moment_y: np.ndarray) -> tuple:
         p, m, h, dt = self.p, self.m, self.h, self.dt
         g = GRAVITY
@@ -156,8 +171,7 @@ class SyntheticHumans:
         self._hist[:, k % L] = np.stack((self.x, self.vx, force_x), axis=1)
         self._k = k + 1
         # pre-programmed lean into a sustained perceived force (low-passed: impacts barely count)
-        self._force_lp = force_lp = self._force_lp + self._lean_gain_lp * (f_d - self._force_lp)
-        self._force_lp2 = force_lp2 = self._force_lp2 + self._lean_gain_lp * (force_lp - self._force_lp2)
+        self._force_lp, self._force_lp2 = force_lp, force_lp2 = self._lean_filter(f_d, f_reflex)
         self._force_fast = force_fast = self._force_fast + self._fast_gain_lp * (f_reflex - self._force_fast)
         self._sway = sway = self._sway + self._sway_gain * ((0.0 + self._sway_input * noise[:, 0]) - self._sway)
         rate = (force_lp - force_lp2) / p.lean_time_constant  # smooth d/dt of the felt force
