@@ -1,9 +1,10 @@
-"""How the synthetic operator's lean parameters set the teacher's ramp-and-hold resistance: the first failing peak
-(1 N grid) of the suite's 1 s and 2 s ramp-and-hold forces at the CoM for teleop with one HumanParams field
+"""How the synthetic operator's parameters set the teacher's resistance: the first failing amplitude (1 N grid) of
+the suite's pushes at the CoM (by default the 1 s and 2 s ramp-and-hold forces) for teleop with HumanParams fields
 changed at a time, on a few evaluation seeds (docs/bc.md, "The teacher's ramp resistance").
 
     python experiments/teacher_lean.py --vary lean_margin=0.05,0.07,0.09,0.11 --vary lean_gain=1.0 \
-        [--with lean_release_time_constant=0.05] [--seeds 0,1] [--out FILE]
+        [--with lean_release_time_constant=0.05] [--row lean_margin=0.09,lean_release_time_constant=0.3] \
+        [--pushes ramp_1s,ramp_2s,pulse_100ms,pulse_500ms] [--seeds 0,1] [--out FILE]
 
 Every threshold is the suite's search (``contact_and_slip_thresholds``) on the nominal robot with realistic
 sensing; the row ``default`` is today's HUMAN. Prints one line per variant; ``--out`` writes the rows as JSON.
@@ -55,9 +56,23 @@ def variants(specs: list[str], common: list[str] = ()) -> list[dict]:
     return out
 
 
+def rows_of(specs: list[str]) -> list[dict]:
+    """One row per ``--row FIELD=V,FIELD=V``: several fields changed together."""
+    out = []
+    for spec in specs:
+        row = {}
+        for part in spec.split(","):
+            name, value = _field(part, "--row")
+            row[name] = float(value)
+        out.append(row)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vary", action="append", default=[], metavar="FIELD=V1,V2")
+    ap.add_argument("--row", action="append", default=[], metavar="FIELD=V,FIELD=V",
+                    help="one more row with these fields changed together")
     ap.add_argument("--with", dest="common", action="append", default=[], metavar="FIELD=V",
                     help="a change made in every row but the default one")
     ap.add_argument("--pushes", default=",".join(RAMPS), help=f"of {', '.join(PUSHES)}")
@@ -69,7 +84,7 @@ def main() -> None:
     pushes = a.pushes.split(",")
     if not set(pushes) <= set(PUSHES):
         raise SystemExit(f"--pushes: expected some of {', '.join(PUSHES)}, got {a.pushes!r}")
-    jobs = [(v, r, s) for v in variants(a.vary, a.common) for r in pushes for s in seeds]
+    jobs = [(v, r, s) for v in variants(a.vary, a.common) + rows_of(a.row) for r in pushes for s in seeds]
     rows: dict[str, dict] = {}
     with mp.get_context("spawn").Pool(a.workers) as pool:
         for change, ramp, seed, first in pool.imap(threshold, jobs):
@@ -80,7 +95,7 @@ def main() -> None:
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps({"command": "python experiments/teacher_lean.py " + " ".join(
-            f"--vary {v}" for v in a.vary) + "".join(f" --with {c}" for c in a.common) + f" --pushes {a.pushes} --seeds {a.seeds}", "human": {f.name: getattr(HUMAN, f.name)
+            f"--vary {v}" for v in a.vary) + "".join(f" --with {c}" for c in a.common) + "".join(f" --row {r}" for r in a.row) + f" --pushes {a.pushes} --seeds {a.seeds}", "human": {f.name: getattr(HUMAN, f.name)
                                                                               for f in fields(HUMAN)},
             "rows": [{"change": json.loads(c), "first_failing_peak_N": r} for c, r in rows.items()]}, indent=1) + "\n")
 
