@@ -137,6 +137,25 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
         assert g["ci"] is None or (len(g["ci"]) == 2 and g["ci"][0] <= g["ci"][1])
     assert "several training seeds" in (out / "report.md").read_text()
     assert "training seeds [0, 1] of [0, 1]" in r.stdout
+    # the thresholds over both models: every push of the suite, each training seed's median beside the mean
+    rows = {t["push"]: t for t in study["thresholds"]}
+    assert {"100 ms square", "irregular pushes"} <= set(rows) and any(p.startswith("ramp ") for p in rows)
+    for t in study["thresholds"]:
+        bc = t["controllers"]["bc"]
+        assert set(bc["per_training_seed"]) == {"0", "1"}
+        values = [x for g in bc["per_evaluation_seed"].values() for x in g if x is not None]
+        assert bc["mean"] == pytest.approx(sum(values) / len(values))
+        assert bc["ci95"] is None or bc["ci95"][0] <= bc["mean"] <= bc["ci95"][1]
+        # a baseline does not depend on the training seed: the same cases, shared by both pipelines
+        assert len(set(t["controllers"]["frc"]["per_training_seed"].values())) == 1
+    # the published table, generated from the study's results.json
+    md = tmp_path / "results.md"
+    r3 = subprocess.run([sys.executable, "-m", "bipedbc.cli", "results", str(out / "results.json"), "--out", str(md),
+                         "--no-readme"], capture_output=True, text=True, timeout=120)
+    assert r3.returncode == 0, r3.stderr
+    text = md.read_text()
+    assert "multi-seed study" in text and "training seeds 0, 1 (2 of 2 finished)" in text
+    assert "| 100 ms square |" in text and all(g["goal"] in text for g in study["goals"])
     for k in (0, 1):
         report = (out / f"seed_{k}" / "report.md").read_text()
         for section in ("## Goals", "## 1. Resistance", "## 2. Jerk", "## 3. Sustained", "## 4. Resistance against",

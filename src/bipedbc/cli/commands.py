@@ -402,8 +402,10 @@ def cmd_reproduce(args) -> int:
                 raise ConfigError("--randomise runs one pipeline: use --seed, not --seeds")
             if args.install_pretrained:
                 raise ConfigError("--install-pretrained takes one pipeline's model: use --seed, not --seeds")
+            command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else None
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
-                                xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args))
+                                xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
+                                command=command)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),

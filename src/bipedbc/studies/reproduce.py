@@ -31,7 +31,8 @@ from bipedbc.data.collect import collect
 from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
 from bipedbc.evaluation.provenance import provenance
-from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, verdict_cell
+from bipedbc.evaluation.results_table import estimate_cell, goal_rows, verdict_cell
+from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_models, thresholds_table
 from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.rollout.pool import run_jobs
 from bipedbc.studies.tune_frc import TUNING_PUSHES
@@ -329,7 +330,7 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
 def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default", workers: int = 2,
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
-                    mismatch: str = "") -> dict:
+                    mismatch: str = "", command: str | None = None) -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
@@ -351,10 +352,12 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     results = {k: json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text()) for k in done}
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
-             "mismatch": mismatch,
+             "mismatch": mismatch, "command": command or f"bipedbc reproduce --seeds {','.join(map(str, seeds))} "
+                                                          f"--out {out}",
              "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
              "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
-             "goals": goals, **provenance(), "total_s": time.perf_counter() - t0,
+             "goals": goals, "thresholds": thresholds_over_models(results) if results else [],
+             **provenance(), "total_s": time.perf_counter() - t0,
              "per_seed": {str(k): {"final_model": d["final_model"], "results": f"seed_{k}/evaluation/results.json",
                                    "goals": [{x: g.get(x) for x in ("goal", "verdict", "estimate", "ci", "met")}
                                              for g in d["goals"]]} for k, d in sorted(done.items())}}
@@ -375,11 +378,10 @@ def _write_study_report(out: Path, study: dict, results: dict) -> None:
     L += ["## Goals over every training seed and evaluation seed", "",
           "Per goal the paired quantity of its worst cell: mean over training x evaluation seeds and a 95 % interval "
           "from a nested bootstrap (training seeds, then their evaluation seeds). **met**: every cell's interval "
-          "clears the bar; **missed**: one falls short; *not shown*: otherwise.", "",
-          *GOALS_HEADER]
-    for g in study["goals"]:
-        point = {True: "met", False: "**missed**", None: "n/a"}[g["met"]]
-        L.append(f"| {g['goal']} | {verdict_cell(g)} | {estimate_cell(g)} | {point} | {g['detail']} |")
+          "clears the bar; **missed**: one falls short; *not shown*: otherwise.", "", *goal_rows(study["goals"])]
+    if study["thresholds"]:
+        L += ["", "## Thresholds over every training seed and evaluation seed", "", THRESHOLDS_NOTE, "",
+              *thresholds_table(study["thresholds"])]
     L += ["", "## Per training seed", "", "| goal | " + " | ".join(f"seed {k}" for k in seeds) + " |",
           "|---|" + "---|" * len(seeds)]
     for g in study["goals"]:
