@@ -291,10 +291,11 @@ class HumanParams:
     lean_time_constant: float = 0.30
     """Low-pass time constant of the perceived force that drives the lean (s): sustained forces are
     leaned into, brief impacts barely (context dependence). Estimate."""
-    resist_time_constant: float = 0.05
+    resist_time_constant: float = 0.03
     """Low-pass time constant of the perceived force that the operator's CoP answers directly (s): the
     pre-programmed part of the reaction puts the CoP where it balances the felt force, p += F h/(m g).
-    Estimate."""
+    Estimate, of the order of the muscles' activation dynamics; with 50 ms the teacher held 0.4 N less on the
+    500 ms pulse (docs/bc.md, "The teacher's ramp resistance")."""
     lean_release_time_constant: float = 0.05
     """Time constant of the same low-pass once the force the reflex path feels has fallen below it (s): a person
     who feels a held load give way lets go of the lean at once (the unloading response) instead of waiting for the
