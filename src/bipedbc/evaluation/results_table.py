@@ -249,11 +249,11 @@ def study_markdown(study: dict, path: Path, command: str, bench: dict | None = N
 
 def readme_block(res: dict, path: Path, results_md: str) -> str:
     if res.get("schema") == STUDY_SCHEMA:
-        table, source = thresholds_table(res["thresholds"]), study_source_line(res, path)
+        table, source, more = thresholds_table(res["thresholds"]), study_source_line(res, path), "Goals"
     else:
-        table, source = threshold_table(res), source_line(res, path)
-    return "\n".join([README_START, "", *table, "", source + f" Goals and smoothness: [{results_md}]({results_md}).",
-                      "", README_END])
+        table, source, more = threshold_table(res), source_line(res, path), "Goals and smoothness"
+    return "\n".join([README_START, "", *table, "", source + f" {more}: [{results_md}]({results_md}).", "",
+                      README_END])
 
 
 def update_readme(readme: Path, block: str) -> None:
