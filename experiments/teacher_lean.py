@@ -31,8 +31,8 @@ RAMPS = ("ramp_1s", "ramp_2s")
 def threshold(job: tuple) -> tuple:
     change, ramp, seed = job
     human = replace(HUMAN, **change)
-    r = contact_and_slip_thresholds(lambda: TeleopController(make_operator(None, seed, human)), parse_push(PUSHES[ramp]),
-                                    seed=seed, start=8)
+    r = contact_and_slip_thresholds(lambda: TeleopController(make_operator(None, seed, human)),
+                                    parse_push(PUSHES[ramp]), seed=seed, start=8)
     return json.dumps(change), ramp, seed, r["contact_loss_N"]
 
 
@@ -94,10 +94,12 @@ def main() -> None:
         print(f"{label:34s} " + "  ".join(f"{r}: {' '.join(str(by_ramp[r][s]) for s in seeds)} N" for r in pushes))
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps({"command": "python experiments/teacher_lean.py " + " ".join(
-            f"--vary {v}" for v in a.vary) + "".join(f" --with {c}" for c in a.common) + "".join(f" --row {r}" for r in a.row) + f" --pushes {a.pushes} --seeds {a.seeds}", "human": {f.name: getattr(HUMAN, f.name)
-                                                                              for f in fields(HUMAN)},
-            "rows": [{"change": json.loads(c), "first_failing_peak_N": r} for c, r in rows.items()]}, indent=1) + "\n")
+        command = ("python experiments/teacher_lean.py" + "".join(f" --vary {v}" for v in a.vary)
+                   + "".join(f" --with {c}" for c in a.common) + "".join(f" --row {r}" for r in a.row)
+                   + f" --pushes {a.pushes} --seeds {a.seeds}")
+        human = {f.name: getattr(HUMAN, f.name) for f in fields(HUMAN)}
+        table = [{"change": json.loads(c), "first_failing_peak_N": r} for c, r in rows.items()]
+        a.out.write_text(json.dumps({"command": command, "human": human, "rows": table}, indent=1) + "\n")
 
 
 if __name__ == "__main__":
