@@ -16,6 +16,13 @@ import numpy as np
 from bipedbc.evaluation.seeds import nested_interval
 
 PULSE_KEY = "contact_loss_N"
+ORDER = ("frc", "frc_i", "teleop", "bc")
+"""The columns of every results table: the baselines, the teacher, the cloned controller; others after them."""
+
+
+def in_table_order(controllers) -> list[str]:
+    seen = list(dict.fromkeys(controllers))
+    return [c for c in ORDER if c in seen] + [c for c in seen if c not in ORDER]
 
 
 def pulse_name(row: dict, series_count: int) -> str:
@@ -78,12 +85,8 @@ def _push_row(kind: str, name: str, by_seed: dict[int, dict[str, dict]]) -> dict
                             for c in ctls}}
 
 
-ORDER = ("frc", "frc_i", "teleop", "bc")
-
-
 def _controllers(rows: list[dict]) -> list[str]:
-    seen = list(dict.fromkeys(c for r in rows for c in r["controllers"]))
-    return [c for c in ORDER if c in seen] + [c for c in seen if c not in ORDER]
+    return in_table_order(c for r in rows for c in r["controllers"])
 
 
 def _cell(c: dict | None, unit: str) -> str:
