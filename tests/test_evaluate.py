@@ -136,6 +136,8 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     for g in study["goals"]:
         assert g["ci"] is None or (len(g["ci"]) == 2 and g["ci"][0] <= g["ci"][1])
     assert "several training seeds" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert (out / "study_thresholds.png").stat().st_size > 1000 and "study_thresholds.png" in report
     assert "training seeds [0, 1] of [0, 1]" in r.stdout
     # the thresholds over both models: every push of the suite, each training seed's median beside the mean
     rows = {t["push"]: t for t in study["thresholds"]}

@@ -10,6 +10,7 @@ import numpy as np
 
 from bipedbc.evaluation.goals import find_row
 from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, goals_note, verdict_cell
+from bipedbc.evaluation.study_table import in_table_order
 from bipedbc.viz.figures import plt
 
 
@@ -131,8 +132,9 @@ def _grouped_bars(ax, groups: list, labels: list[str], value, tick_labels: list[
 
 
 def _seed_points(ax, groups: list, labels: list[str], row, tick_labels: list[str]) -> None:
-    """Thresholds as fractions of the reference limit on a linear axis from 0: every evaluation seed a point,
-    the median a bar-like tick, its 95 % interval a whisker (``row(label, group)``: the results row or None)."""
+    """Thresholds as fractions of the reference limit on a linear axis from 0: every seed a point, the row's
+    central value (an evaluation's median, a study's mean) a bar-like tick, its 95 % interval a whisker
+    (``row(label, group)``: the results row or None)."""
     x = np.arange(len(groups))
     bw = 0.8 / max(len(labels), 1)
     for i, c in enumerate(labels):
@@ -205,6 +207,34 @@ def _save(fig, out: Path, name: str) -> str:
     fig.savefig(out / name, dpi=110)
     plt.close(fig)
     return name
+
+
+STUDY_FIGURE = "study_thresholds.png"
+
+
+def study_figure(thresholds: list[dict], out: Path) -> str | None:
+    """A multi-seed study's thresholds (``study_table.thresholds_over_models``) as fractions of each push's
+    reference limit: every (training seed, evaluation seed) pair a point, the mean a tick, the nested-bootstrap
+    interval a whisker. The pushes without a limit in newtons (the irregular pushes) are left out."""
+    rows = [t for t in thresholds if t["reference_limit"]]
+    if not rows:
+        return None
+    ctls = in_table_order(c for t in rows for c in t["controllers"])
+
+    def row(c: str, t: dict) -> dict | None:
+        x = t["controllers"].get(c)
+        if x is None or x["mean"] is None:
+            return None
+        return {"reference_limit_N": t["reference_limit"], "contact_loss_N": x["mean"], "contact_loss_ci95_N":
+                x["ci95"], "contact_loss_per_seed_N": [v for g in x["per_evaluation_seed"].values() for v in g]}
+
+    fig, ax = plt.subplots(figsize=(1.8 * len(rows) + 3, 4))
+    _seed_points(ax, rows, ctls, row, [t["push"].replace(" + ", "\n+ ") for t in rows])
+    ax.set_ylabel("first failing amplitude / reference limit")
+    ax.set_title("every training x evaluation seed a point; mean and 95 % interval (nested bootstrap)", fontsize=9)
+    ax.tick_params(axis="x", labelsize=8)
+    ax.legend(fontsize=8)
+    return _save(fig, out, STUDY_FIGURE)
 
 
 def make_figures(res: dict, out: Path) -> dict:

@@ -31,6 +31,7 @@ from bipedbc.data.collect import collect
 from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
 from bipedbc.evaluation.provenance import provenance
+from bipedbc.evaluation.report import study_figure
 from bipedbc.evaluation.results_table import estimate_cell, goal_rows, verdict_cell
 from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_models, thresholds_table
 from bipedbc.evaluation.suite import evaluate, run_cases
@@ -382,6 +383,9 @@ def _write_study_report(out: Path, study: dict, results: dict) -> None:
     if study["thresholds"]:
         L += ["", "## Thresholds over every training seed and evaluation seed", "", THRESHOLDS_NOTE, "",
               *thresholds_table(study["thresholds"])]
+        fig = study_figure(study["thresholds"], out)
+        if fig:
+            L += ["", f"![thresholds over the seeds]({fig})"]
     L += ["", "## Per training seed", "", "| goal | " + " | ".join(f"seed {k}" for k in seeds) + " |",
           "|---|" + "---|" * len(seeds)]
     for g in study["goals"]:
