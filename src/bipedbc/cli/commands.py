@@ -50,6 +50,12 @@ def _verdict(goal: dict) -> str:
     return f"{v.upper() if v == 'missed' else v}{interval}; point estimate {point}"
 
 
+def _invoked_as() -> str | None:
+    """The command line as typed (``bipedbc ...``), for the results files; None when not run as ``bipedbc`` (from
+    Python, ``python -m bipedbc.cli``), where the caller names its own."""
+    return "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else None
+
+
 def _interrupted(command: str, kept: Path) -> int:
     print(f"bipedbc {command}: interrupted; what finished is kept in {kept}: rerun the same command to resume",
           file=sys.stderr)
@@ -343,8 +349,8 @@ def cmd_evaluate(args) -> int:
     if args.widths is not None:
         cfg = replace(cfg, widths_ms=args.widths, series_widths_ms=tuple(w for w in cfg.series_widths_ms
                                                                         if w in args.widths))
-    command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else \
-        f"bipedbc evaluate --controllers {args.controllers} --model {args.model} --out {args.out}"
+    command = _invoked_as() or (f"bipedbc evaluate --controllers {args.controllers} --model {args.model} "
+                                f"--out {args.out}")
     try:
         if args.robustness:
             if "bc" in controllers:
@@ -402,7 +408,7 @@ def cmd_reproduce(args) -> int:
                 raise ConfigError("--randomise runs one pipeline: use --seed, not --seeds")
             if args.install_pretrained:
                 raise ConfigError("--install-pretrained takes one pipeline's model: use --seed, not --seeds")
-            command = "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else None
+            command = _invoked_as()
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
                                 command=command)

@@ -32,7 +32,7 @@ from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.report import study_figure
-from bipedbc.evaluation.results_table import estimate_cell, goal_rows, verdict_cell
+from bipedbc.evaluation.results_table import STUDY_GOALS_NOTE, estimate_cell, goal_rows, verdict_cell
 from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_models, thresholds_table
 from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.rollout.pool import run_jobs
@@ -376,10 +376,7 @@ def _write_study_report(out: Path, study: dict, results: dict) -> None:
     if study["failed_seeds"]:
         L += ["**Failed pipelines** (not in the aggregate, listed so they are not lost):", ""]
         L += [f"- training seed {k}: {msg}" for k, msg in study["failed_seeds"].items()] + [""]
-    L += ["## Goals over every training seed and evaluation seed", "",
-          "Per goal the paired quantity of its worst cell: mean over training x evaluation seeds and a 95 % interval "
-          "from a nested bootstrap (training seeds, then their evaluation seeds). **met**: every cell's interval "
-          "clears the bar; **missed**: one falls short; *not shown*: otherwise.", "", *goal_rows(study["goals"])]
+    L += ["## Goals over every training seed and evaluation seed", "", STUDY_GOALS_NOTE, "", *goal_rows(study["goals"])]
     if study["thresholds"]:
         L += ["", "## Thresholds over every training seed and evaluation seed", "", THRESHOLDS_NOTE, "",
               *thresholds_table(study["thresholds"])]

@@ -152,8 +152,8 @@ class SyntheticHumans:
             return lp, lp2 + g * (lp - lp2)
         r = self._release_gain_lp
         released = np.abs(f_reflex) < np.abs(lp)
-        lp = np.where(released, lp + r * (f_reflex - lp), lp + g * (f_d - lp))
-        return lp, np.where(np.abs(lp) < np.abs(lp2), lp2 + r * (lp - lp2), lp2 + g * (lp - lp2))
+        lp = lp + np.where(released, r, g) * (np.where(released, f_reflex, f_d) - lp)
+        return lp, lp2 + np.where(np.abs(lp) < np.abs(lp2), r, g) * (lp - lp2)
 
     def step(self, force_x: np.ndarray, moment_y: np.ndarray) -> tuple:
         p, m, h, dt = self.p, self.m, self.h, self.dt
