@@ -76,10 +76,14 @@ def _front(items) -> dict:
     amp = None
     for c, r in items:
         p = pts.setdefault(c.spec["label"], {"label": c.spec["label"], "family": bool(c.spec.get("family"))})
+        p["evaluation_seeds"] = r["evaluation_seeds"]
         if c.kind == "threshold":
             p["contact_loss_N"] = r["contact_loss_N"]
+            p["contact_loss_per_seed_N"] = r.get("contact_loss_per_seed_N", [r["contact_loss_N"]])
         else:
             p["J_A"], p["J_L"], p["lost_at_common_amplitude"] = r["J_A"], r["J_L"], r["lost"]
+            p["J_A_per_seed"] = r.get("J_A_per_seed", [r["J_A"]])
+            p["lost_per_seed"] = r.get("lost_per_seed", [bool(r["lost"])])
             amp = r["amplitude_N"]
     points = [p for p in pts.values() if p.get("contact_loss_N") is not None and p.get("J_A") is not None]
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bipedbc.evaluation.front import front_cells
 from bipedbc.evaluation.seeds import combine_verdicts, nested_interval, verdict
 
 GOALS_FILE = Path(__file__).with_name("goals.json")
@@ -199,9 +200,15 @@ def _jerk(res, g):
 
 
 def _front(res, g):
-    on = res["front"]["on_or_beyond_front"].get("bc")
-    return (on, f"front of {len(res['front']['family_front'])} family members at {res['front']['amplitude_N']} N "
-                "(drawn from the seeds' median thresholds and jerk costs: no interval)", Cells(1.0))
+    fr = res["front"]
+    on = fr["on_or_beyond_front"].get("bc")
+    cells = front_cells(fr)
+    if cells is None:
+        return on, f"front of {len(fr['family_front'])} family members at {fr['amplitude_N']} N (no per-seed values: " \
+                   "no interval)", Cells(1.0)
+    return (on, f"margin to the front of {len(fr['family_front'])} of {len(cells.family)} family members at "
+                f"{fr['amplitude_N']} N: the fraction of its threshold or J_A by which bc leads the closest member "
+                "(positive: on or beyond the front)", cells)
 
 
 def _impulse(res, g):
