@@ -14,13 +14,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing as mp
 from dataclasses import fields, replace
 from pathlib import Path
 
 from bipedbc.core.params import HUMAN
-from bipedbc.evaluation.threshold import contact_and_slip_thresholds
-from bipedbc.sim.pushes import parse_push
+from bipedbc.evaluation.protocol import IMPULSE_GRID, impulse_push
+from bipedbc.evaluation.threshold import (
+    contact_and_slip_thresholds,
+    failed,
+    first_failing_amplitude,
+    push_outcome,
+    search_bounds,
+)
+from bipedbc.sim.limit import reference_limit
+from bipedbc.sim.pushes import irregular_push, parse_push
 from bipedbc.teleop.bfi import TeleopController, make_operator
 
 PUSHES = {"ramp_1s": "ramp:peak=1,rise=1,hold=2,start=1", "ramp_2s": "ramp:peak=1,rise=2,hold=2,start=1",
@@ -28,9 +37,39 @@ PUSHES = {"ramp_1s": "ramp:peak=1,rise=1,hold=2,start=1", "ramp_2s": "ramp:peak=
 RAMPS = ("ramp_1s", "ramp_2s")
 
 
+IMPULSE_SETS, IMPULSE_CASES = 2, 5
+"""``impulse``: the quick suite's irregular pushes (push set seed 0), in N·s; each set's threshold is the minimum
+over its cases, and the row shows the mean over sets and seeds beside frc's from the same search."""
+
+
+def _impulse(controller, seed: int) -> float:
+    """The suite's impulse thresholds of ``controller`` on one evaluation seed: the mean over sets of the set
+    minimum, each case the first failing impulse on the 0.1 N·s grid."""
+    sets = []
+    for i in range(IMPULSE_SETS):
+        firsts = []
+        for j in range(IMPULSE_CASES):
+            unit, sign = impulse_push(0, i, j)
+            u = parse_push(unit)
+            g = int(round(reference_limit(u)["reference_limit_impulse_Ns"] / IMPULSE_GRID))
+
+            def fails(a, u=u, sign=sign):
+                push = irregular_push(sign * a * IMPULSE_GRID, u.width, u.start, u.seed, u.point)
+                return failed(push_outcome(controller, push, seed=seed))
+            first = first_failing_amplitude(fails, *search_bounds(g))
+            firsts.append(math.inf if first is None else first * IMPULSE_GRID)
+        sets.append(min(firsts))
+    return round(sum(sets) / len(sets), 3)
+
+
 def threshold(job: tuple) -> tuple:
     change, ramp, seed = job
     human = replace(HUMAN, **change)
+    if ramp == "impulse":
+        return json.dumps(change), ramp, seed, _impulse(lambda: TeleopController(make_operator(None, seed, human)),
+                                                        seed)
+    if ramp == "impulse_frc":
+        return json.dumps(change), ramp, seed, _impulse("frc", seed)
     r = contact_and_slip_thresholds(lambda: TeleopController(make_operator(None, seed, human)),
                                     parse_push(PUSHES[ramp]), seed=seed, start=8)
     return json.dumps(change), ramp, seed, r["contact_loss_N"]
@@ -75,23 +114,26 @@ def main() -> None:
                     help="one more row with these fields changed together")
     ap.add_argument("--with", dest="common", action="append", default=[], metavar="FIELD=V",
                     help="a change made in every row but the default one")
-    ap.add_argument("--pushes", default=",".join(RAMPS), help=f"of {', '.join(PUSHES)}")
+    ap.add_argument("--pushes", default=",".join(RAMPS), help=f"of {', '.join(PUSHES)}, impulse")
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path)
     a = ap.parse_args()
     seeds = [int(s) for s in a.seeds.split(",")]
     pushes = a.pushes.split(",")
-    if not set(pushes) <= set(PUSHES):
+    if not set(pushes) <= set(PUSHES) | {"impulse"}:
         raise SystemExit(f"--pushes: expected some of {', '.join(PUSHES)}, got {a.pushes!r}")
     jobs = [(v, r, s) for v in variants(a.vary, a.common) + rows_of(a.row) for r in pushes for s in seeds]
+    if "impulse" in pushes:  # frc's on the same pushes and seeds, once
+        jobs = [({}, "impulse_frc", s) for s in seeds] + jobs
     rows: dict[str, dict] = {}
     with mp.get_context("spawn").Pool(a.workers) as pool:
         for change, ramp, seed, first in pool.imap(threshold, jobs):
             rows.setdefault(change, {}).setdefault(ramp, {})[seed] = first
     for change, by_ramp in rows.items():
         label = "default" if change == "{}" else change
-        print(f"{label:34s} " + "  ".join(f"{r}: {' '.join(str(by_ramp[r][s]) for s in seeds)} N" for r in pushes))
+        print(f"{label:34s} " + "  ".join(f"{r}: {' '.join(str(by_ramp[r][s]) for s in seeds)}"
+                                          for r in (["impulse_frc"] if "impulse_frc" in by_ramp else []) + pushes))
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         command = ("python experiments/teacher_lean.py" + "".join(f" --vary {v}" for v in a.vary)

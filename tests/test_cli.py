@@ -121,6 +121,8 @@ def test_the_published_results_are_generated_from_the_committed_results_files(tm
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "docs" / "results.md").read_text() == (repo / "docs" / "results.md").read_text()
     assert (tmp_path / "README.md").read_text() == text
+    assert (tmp_path / "docs" / "results_thresholds.png").stat().st_size > 1000  # the study's figure, linked
+    assert "](results_thresholds.png)" in (repo / "docs" / "results.md").read_text()
     r = bipedbc("results", "docs/results/pretrained_full.json", "--out", "docs/results_pretrained.md", "--no-readme",
                 cwd=tmp_path)
     assert r.returncode == 0, r.stderr

@@ -185,6 +185,15 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     r2 = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert r2.returncode == 0 and "trained (skipped)" in r2.stdout
     assert json.loads((out / "results.json").read_text())["goals"] == study["goals"]
+    # the model the study ships: its final models scored alike by the selection rule, the best one installed
+    from bipedbc.studies.reproduce import choose_from_study, install_pretrained
+    shipped = choose_from_study(out, study, "realistic", 2, False)
+    finals = {k: d["final_model"] for k, d in study["per_seed"].items()}
+    assert shipped["model"] == finals[str(shipped["training_seed"])] and shipped["evaluation_seeds"] == [0]
+    assert shipped["mean_scores"][str(shipped["training_seed"])] == max(shipped["mean_scores"].values())
+    assert json.loads((out / "shipped.json").read_text()) == shipped
+    dest = install_pretrained(Path(shipped["model"]), tmp_path / "shipped", shipped)
+    assert json.loads((dest / "SOURCE.json").read_text())["chosen_from"]["training_seeds"] == [0, 1]
 
 
 def test_a_malformed_seed_list_is_a_one_line_error(tmp_path):

@@ -17,7 +17,7 @@ from bipedbc.data.collect import collect
 from bipedbc.data.dataset import info, validate
 from bipedbc.evaluation.protocol import FULL_SEEDS, QUICK_SEEDS
 from bipedbc.evaluation.provenance import provenance
-from bipedbc.evaluation.results_table import write_results
+from bipedbc.evaluation.results_table import STUDY_SCHEMA, load_results, write_results
 from bipedbc.evaluation.robustness import (
     check_keys,
     check_measures,
@@ -390,7 +390,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from bipedbc.studies.reproduce import install_pretrained, reproduce, reproduce_seeds
+    from bipedbc.studies.reproduce import choose_from_study, install_pretrained, reproduce, reproduce_seeds
 
     size = "full" if args.full else ("tiny" if args.tiny else "default")
     filters = None
@@ -406,8 +406,6 @@ def cmd_reproduce(args) -> int:
         if args.seeds is not None:
             if args.randomise:
                 raise ConfigError("--randomise runs one pipeline: use --seed, not --seeds")
-            if args.install_pretrained:
-                raise ConfigError("--install-pretrained takes one pipeline's model: use --seed, not --seeds")
             command = _invoked_as()
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
@@ -430,7 +428,17 @@ def cmd_reproduce(args) -> int:
     if args.install_pretrained:
         dest = PRETRAINED.parent / ("pretrained_hardware" if args.robot == "hardware" else
                                     "pretrained_randomised" if args.randomise else "pretrained")
-        print(f"installed the final model as {install_pretrained(Path(r['final_model']), dest)}")
+        source = None
+        if args.seeds is not None:  # the study's final models scored alike, by the pipeline's selection rule
+            try:
+                source = choose_from_study(args.out, r, args.sensing, args.workers, True, cluster_from(args.cluster))
+            except KeyboardInterrupt:
+                return _interrupted("reproduce", args.out)
+            print(f"chose training seed {source['training_seed']}'s final model (mean tuning score "
+                  + ", ".join(f"seed {k} {v:.3f}" for k, v in source["mean_scores"].items())
+                  + f"; {args.out / 'shipped.json'})")
+        model = Path(source["model"] if source else r["final_model"])
+        print(f"installed the final model as {install_pretrained(model, dest, source)}")
     return 0
 
 
@@ -450,7 +458,14 @@ def cmd_results(args) -> int:
     extra = (["--out", str(args.out)] if args.out != Path("docs/results.md") else []) + \
         (["--no-readme"] if args.no_readme else [])
     command = " ".join(["bipedbc results", str(args.results), *extra])
-    write_results(args.results, args.out, None if args.no_readme else args.readme, command)
+    figure = None
+    res = load_results(args.results)
+    if res.get("schema") == STUDY_SCHEMA and res.get("thresholds"):  # the study's figure, beside its results file
+        from bipedbc.evaluation.report import study_figure
+
+        name = study_figure(res["thresholds"], args.out.parent, f"{args.out.stem}_thresholds.png")
+        figure = None if name is None else args.out.parent / name
+    write_results(args.results, args.out, None if args.no_readme else args.readme, command, figure)
     print(f"wrote {args.out}" + ("" if args.no_readme else f" and the results block of {args.readme}"))
     return 0
 

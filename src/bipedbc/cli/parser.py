@@ -355,7 +355,9 @@ def _add_reproduce(sub) -> None:
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained; with --robot hardware into "
-                        "bipedbc/pretrained_hardware, the model behind --model pretrained-hardware")
+                        "bipedbc/pretrained_hardware, the model behind --model pretrained-hardware. With --seeds: "
+                        "the study's final models are scored alike by the selection rule (tuning pushes, "
+                        "evaluation seeds 0-2) and the best is installed (OUT/shipped.json)")
     _robot_options(p, faults=False)
     p.add_argument("--randomise", action="store_true",
                    help="demonstrations and DAgger rounds on robots drawn from the mismatch grid (collect "

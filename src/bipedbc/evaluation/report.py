@@ -212,7 +212,7 @@ def _save(fig, out: Path, name: str) -> str:
 STUDY_FIGURE = "study_thresholds.png"
 
 
-def study_figure(thresholds: list[dict], out: Path) -> str | None:
+def study_figure(thresholds: list[dict], out: Path, name: str = STUDY_FIGURE) -> str | None:
     """A multi-seed study's thresholds (``study_table.thresholds_over_models``) as fractions of each push's
     reference limit: every (training seed, evaluation seed) pair a point, the mean a tick, the nested-bootstrap
     interval a whisker. The pushes without a limit in newtons (the irregular pushes) are left out."""
@@ -234,7 +234,7 @@ def study_figure(thresholds: list[dict], out: Path) -> str | None:
     ax.set_title("every training x evaluation seed a point; mean and 95 % interval (nested bootstrap)", fontsize=9)
     ax.tick_params(axis="x", labelsize=8)
     ax.legend(fontsize=8)
-    return _save(fig, out, STUDY_FIGURE)
+    return _save(fig, out, name)
 
 
 def make_figures(res: dict, out: Path) -> dict:

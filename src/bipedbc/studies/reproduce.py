@@ -395,7 +395,39 @@ def _write_study_report(out: Path, study: dict, results: dict) -> None:
     (out / "report.md").write_text("\n".join(L) + "\n")
 
 
-def install_pretrained(model: Path, dest: Path = PRETRAINED) -> Path:
+SHIP_SEEDS = (0, 1, 2)
+"""The evaluation seeds the study's final models are scored on, one score each, to choose the model to ship."""
+
+
+def choose_from_study(out: Path, study: dict, sensing: str, workers: int, progress: bool,
+                      cluster: str | None = None, seeds: tuple[int, ...] = SHIP_SEEDS) -> dict:
+    """The model a study ships: its training seeds' final models scored by the pipeline's own selection rule
+    (:func:`select_model`: the mean fraction of the limit survived on the tuning pushes, never the evaluation's),
+    on the same evaluation ``seeds`` for all, the mean over seeds deciding. Writes ``OUT/shipped.json``."""
+    finals = {int(k): Path(d["final_model"]) for k, d in study["per_seed"].items()}
+    pushes = SIZES[study["size"]].selection_pushes
+    seeds = seeds[:SIZES[study["size"]].evaluation_seeds]
+    if not finals:
+        raise BipedbcError("no training seed of the study finished: there is no model to ship")
+    scores: dict[int, list[float]] = {k: [] for k in finals}
+    for s in seeds:
+        sel = select_model(list(finals.values()), out / "ship_selection", sensing, s, workers, progress, cluster,
+                           pushes, study["mismatch"])
+        for k, m in finals.items():
+            scores[k].append(next(c["score"] for c in sel["candidates"] if c["model"] == str(m)))
+    mean = {k: sum(v) / len(v) for k, v in scores.items()}
+    chosen = max(sorted(mean), key=lambda k: mean[k])  # ties to the lowest training seed
+    shipped = {"rule": "max mean fraction of the limit survived on the tuning pushes (the pipeline's selection "
+                       "rule), averaged over evaluation seeds", "evaluation_seeds": list(seeds),
+               "pushes": list(pushes), "scores": {str(k): v for k, v in scores.items()},
+               "mean_scores": {str(k): v for k, v in mean.items()}, "training_seed": chosen,
+               "model": str(finals[chosen]), "study": str(out / "results.json"), "study_command": study["command"],
+               "study_commit": study.get("git_commit"), "training_seeds": study["finished_seeds"]}
+    (out / "shipped.json").write_text(json.dumps(shipped, indent=2) + "\n")
+    return shipped
+
+
+def install_pretrained(model: Path, dest: Path = PRETRAINED, source: dict | None = None) -> Path:
     """Copy what inference needs (both nets' model.json, the fused bc.onnx and controller.json, if any)
     into the package."""
     src, dst = ModelDir(model), ModelDir(dest)
@@ -406,5 +438,6 @@ def install_pretrained(model: Path, dest: Path = PRETRAINED) -> Path:
     dst.controller_file.unlink(missing_ok=True)
     if src.controller_file.exists():
         shutil.copy2(src.controller_file, dst.controller_file)
-    (dest / "SOURCE.json").write_text(json.dumps({"from": str(model), "installed": time.strftime("%Y-%m-%d")}) + "\n")
+    (dest / "SOURCE.json").write_text(json.dumps({"from": str(model), "installed": time.strftime("%Y-%m-%d"),
+                                                  **({"chosen_from": source} if source else {})}, indent=1) + "\n")
     return dest
