@@ -154,13 +154,16 @@ def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
 
 
 def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool,
-                 cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES, mismatch: str = "") -> dict:
+                 cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES, mismatch: str = "",
+                 evaluation_seed: int = 0) -> dict:
     """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
     limit survived on ``pushes`` (default ``tune_frc.TUNING_PUSHES``: widths and a rise time the evaluation
     never uses), so the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list.
-    ``mismatch``: the robot the candidates are scored on (the one they were trained for)."""
+    ``mismatch``: the robot the candidates are scored on (the one they were trained for). The searches run on
+    ``evaluation_seed``'s sensor noise (every pipeline selects on seed 0; ``seed`` names the run only)."""
     rows = []
-    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m), mismatch), p) for p in pushes]
+    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m), mismatch), p,
+                                    seed=evaluation_seed) for p in pushes]
                       for m in candidates}
     all_cases = [c for cs in cases_by_model.values() for c in cs]
     results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress, cluster=cluster)
@@ -412,7 +415,7 @@ def choose_from_study(out: Path, study: dict, sensing: str, workers: int, progre
     scores: dict[int, list[float]] = {k: [] for k in finals}
     for s in seeds:
         sel = select_model(list(finals.values()), out / "ship_selection", sensing, s, workers, progress, cluster,
-                           pushes, study["mismatch"])
+                           pushes, study["mismatch"], evaluation_seed=s)
         for k, m in finals.items():
             scores[k].append(next(c["score"] for c in sel["candidates"] if c["model"] == str(m)))
     mean = {k: sum(v) / len(v) for k, v in scores.items()}
