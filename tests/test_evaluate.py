@@ -138,6 +138,7 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     assert "several training seeds" in (out / "report.md").read_text()
     report = (out / "report.md").read_text()
     assert (out / "study_thresholds.png").stat().st_size > 1000 and "study_thresholds.png" in report
+    assert (out / "study_jerk_front.png").stat().st_size > 1000 and "study_jerk_front.png" in report
     assert "training seeds [0, 1] of [0, 1]" in r.stdout
     # the thresholds over both models: every push of the suite, each training seed's median beside the mean
     rows = {t["push"]: t for t in study["thresholds"]}

@@ -248,3 +248,29 @@ def test_at_a_point_every_bound_divides_by_the_arm_factor_and_at_the_ground_ther
         assert (r["reference_limit_N"], r["static_no_lean_N"], r["static_lean_N"], r["closed_form_square_N"]) == \
             (None, None, None, None)
     assert reference_limit(parse_push("square:amp=1,width=0.1,point=0:-0.4"), model)["moment_arm_factor"] == 0.0
+
+
+def test_the_regime_by_regime_integration_decides_as_the_step_loop_on_the_demonstrations_pushes():
+    """Every survive-or-fall decision the reference limits of 12 episodes' pushes (squares, series, ramps,
+    irregular pushes, at the CoM and at trunk points) ask for, taken by both integrations: the same answers, and
+    so the same limits."""
+    import bipedbc.sim.limit as limit
+    from bipedbc.data.schedule import _LIMITS, episode_schedule
+
+    asked = []
+
+    def both(model, force, gain=30.0):
+        fast = limit_fast(model, force, gain)
+        asked.append(fast == limit.survives_stepwise(model, force, gain))
+        return fast
+
+    limit_fast = limit._survives
+    _LIMITS.clear()
+    limit._survives = both
+    try:
+        for i in range(12):
+            episode_schedule(7_000_000 + i, "mixed")
+    finally:
+        limit._survives = limit_fast
+        _LIMITS.clear()
+    assert len(asked) > 500 and all(asked)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from bipedbc.evaluation.goals import find_row
+from bipedbc.evaluation.seeds import nested_interval
 from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, goals_note, verdict_cell
 from bipedbc.evaluation.study_table import in_table_order
 from bipedbc.viz.figures import plt
@@ -234,6 +235,79 @@ def study_figure(thresholds: list[dict], out: Path, name: str = STUDY_FIGURE) ->
     ax.set_title("every training x evaluation seed a point; mean and 95 % interval (nested bootstrap)", fontsize=9)
     ax.tick_params(axis="x", labelsize=8)
     ax.legend(fontsize=8)
+    return _save(fig, out, name)
+
+
+STUDY_JERK_FRONT_FIGURE = "study_jerk_front.png"
+
+
+def study_jerk_front_figure(results: list[dict], out: Path, name: str = STUDY_JERK_FRONT_FIGURE) -> str | None:
+    """A study's jerk and front over its models (one evaluation ``results.json`` each, the same evaluation seeds):
+    left, J_A at every jerk amplitude, every (training seed, evaluation seed) a point, the mean a tick and the
+    nested-bootstrap interval a whisker, on a linear axis from 0 (lost episodes left out); right, the front: the
+    FRC family's members and frc (each evaluation seed's point, faint, and the medians), and bc on every training x
+    evaluation seed, as the 100 ms threshold's fraction of its limit against J_A at the common amplitude."""
+    if not results or not results[0]["jerk"]:
+        return None
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.5))
+    amps = sorted({r["amplitude_N"] for r in results[0]["jerk"]})
+    ctls = in_table_order(r["controller"] for r in results[0]["jerk"])
+    bw = 0.8 / max(len(ctls), 1)
+    for i, c in enumerate(ctls):
+        for k, a in enumerate(amps):
+            rows = [find_row(res["jerk"], controller=c, amplitude_N=a) for res in results]
+            groups = [[v for v, lost in zip(r.get("J_A_per_seed", [r["J_A"]]), r.get("lost_per_seed", [r["lost"]]),
+                                            strict=True) if v is not None and not lost] for r in rows if r]
+            groups = groups[:1] if c != "bc" else groups  # a baseline's cases are the same for every model
+            flat = [v for g in groups for v in g]
+            if not flat:
+                continue
+            xi = k + (i - (len(ctls) - 1) / 2) * bw
+            ax.scatter(np.full(len(flat), xi) + np.linspace(-0.25, 0.25, len(flat)) * bw, flat, s=8, alpha=0.5,
+                       color=COLORS.get(c), label=c if k == 0 else None)
+            ax.scatter([xi], [np.mean(flat)], marker="_", s=200, color=COLORS.get(c), zorder=3)
+            ci = nested_interval(groups)
+            if ci:
+                ax.plot([xi, xi], list(ci), color=COLORS.get(c), lw=1.5, zorder=3)
+    ax.set_xticks(np.arange(len(amps)), [f"{a:g} N" for a in amps])
+    ax.set_ylim(0, None)
+    ax.set_xlabel("100 ms pulse amplitude")
+    ax.set_ylabel("J_A ((rad/s^3)^2)")
+    ax.legend(fontsize=8)
+    fr = results[0]["front"]
+    pts = {p["label"]: p for p in fr["points"]}
+    lim = next((r["reference_limit_N"] for r in results[0]["pulses"] if r["width_ms"] == 100 and not r["series"]),
+               None)
+    if lim:
+        for label, p in pts.items():
+            if label == "bc" or p.get("J_A") is None or p.get("contact_loss_N") is None:
+                continue
+            color = "0.6" if p["family"] else COLORS.get(label)
+            t, j = p.get("contact_loss_per_seed_N", []), p.get("J_A_per_seed", [])
+            ax_pts = [(a / lim, b) for a, b in zip(t, j, strict=False) if a is not None and b is not None]
+            if ax_pts:
+                bx.scatter(*zip(*ax_pts), s=8, alpha=0.3, color=color)
+            bx.scatter([p["contact_loss_N"] / lim], [p["J_A"]], s=40, color=color,
+                       label="frc family" if p["family"] and label == fr["family_front"][0] else
+                       (None if p["family"] else label), zorder=3)
+        bc = []
+        for res in results:
+            p = next((q for q in res["front"]["points"] if q["label"] == "bc"), None)
+            if p is None:
+                continue
+            for a, b, lost in zip(p.get("contact_loss_per_seed_N", [p["contact_loss_N"]]),
+                                  p.get("J_A_per_seed", [p["J_A"]]), p.get("lost_per_seed", [False]), strict=True):
+                if a is not None and b is not None and not lost:
+                    bc.append((a / lim, b))
+        if bc:
+            bx.scatter(*zip(*bc), s=12, alpha=0.6, color=COLORS["bc"], label="bc (every training x evaluation seed)",
+                       zorder=4)
+        bx.set_xlim(0, 1.15)
+        bx.set_ylim(0, None)
+        bx.axvline(1.0, color="k", lw=0.8, ls="--")
+        bx.set_xlabel("100 ms pulse: first failing amplitude / reference limit")
+        bx.set_ylabel(f"J_A at {fr['amplitude_N']:g} N")
+        bx.legend(fontsize=7)
     return _save(fig, out, name)
 
 

@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import lfilter
 
 from bipedbc.core.params import GRAVITY, LIMIT, ROBOT
 from bipedbc.robot.mjcf import nominal_stance
@@ -76,8 +77,9 @@ class PendulumModel:
         return self.mass * GRAVITY * (self.half_support + self.lean) / self.height
 
 
-def _survives(model: PendulumModel, force: np.ndarray, gain: float = 30.0) -> bool:
-    """Integrate the DCM under the force samples (one per ``model.dt``) with the reference policy."""
+def survives_stepwise(model: PendulumModel, force: np.ndarray, gain: float = 30.0) -> bool:
+    """Integrate the DCM under the force samples (one per ``model.dt``) with the reference policy, one step at a
+    time: the definition :func:`_survives` computes faster."""
     w, m, b = model.omega, model.mass, model.half_support
     e = math.exp(w * model.dt)
     u_all = force / (m * w * w)  # the force as an equivalent CoP offset
@@ -92,6 +94,47 @@ def _survives(model: PendulumModel, force: np.ndarray, gain: float = 30.0) -> bo
         xi = (xi - p + u) * e + (p - u)
         if xi > b or xi < -b:
             return False
+    return True
+
+
+CHUNK = 4096
+"""Steps :func:`_survives` integrates per call of the linear filter (measured: 4096 fastest of 512-16384)."""
+
+
+def _survives(model: PendulumModel, force: np.ndarray, gain: float = 30.0) -> bool:
+    """:func:`survives_stepwise`, a regime at a time. Between switches of the policy's regime (CoP free, or held at
+    either foot) the DCM obeys one affine recurrence, xi' = a xi + c_k: free, a = 1 + g - g e and c_k = g T_k (e - 1)
+    (T the lean target); at the foot s b (s = +-1), a = e and c_k = (u_k - s b) (e - 1). Each stretch runs in
+    ``scipy.signal.lfilter`` up to the first step whose regime differs or whose DCM leaves the support, so a
+    bisection step costs a few array passes instead of 10^4 Python steps (8x faster on the demonstrations' pushes).
+    The sums differ from the step loop's in the last bits only; tests/test_limit.py checks that the decisions are
+    the same."""
+    w, m, b = model.omega, model.mass, model.half_support
+    e = math.exp(w * model.dt)
+    u_all = force / (m * w * w)
+    target_all = np.where(force != 0.0, -np.copysign(model.lean, force), 0.0)
+    n, k, xi = len(u_all), 0, 0.0
+    while k < n:
+        q = (1.0 + gain) * xi + u_all[k] - gain * target_all[k]
+        regime = 1 if q > b else (-1 if q < -b else 0)
+        end = min(n, k + CHUNK)
+        u, target = u_all[k:end], target_all[k:end]
+        if regime == 0:
+            a, c = 1.0 + gain - gain * e, gain * target * (e - 1.0)
+        else:
+            a, c = e, (u - regime * b) * (e - 1.0)
+        after = lfilter([1.0], [1.0, -a], c, zi=[a * xi])[0]  # the DCM after each step of the stretch
+        before = np.concatenate(([xi], after[:-1]))
+        q = (1.0 + gain) * before + u - gain * target
+        switched = np.flatnonzero(np.where(q > b, 1, np.where(q < -b, -1, 0)) != regime)
+        left = np.flatnonzero(np.abs(after) > b)
+        j_switch = switched[0] if len(switched) else len(after)
+        if len(left) and left[0] < j_switch:
+            return False
+        if j_switch == len(after):
+            xi, k = float(after[-1]), end
+        else:
+            xi, k = float(before[j_switch]), k + int(j_switch)
     return True
 
 

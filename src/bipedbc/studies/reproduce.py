@@ -31,7 +31,7 @@ from bipedbc.data.collect import collect
 from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
 from bipedbc.evaluation.provenance import provenance
-from bipedbc.evaluation.report import study_figure
+from bipedbc.evaluation.report import study_figure, study_jerk_front_figure
 from bipedbc.evaluation.results_table import STUDY_GOALS_NOTE, estimate_cell, goal_rows, verdict_cell
 from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_models, thresholds_table
 from bipedbc.evaluation.suite import evaluate, run_cases
@@ -386,6 +386,11 @@ def _write_study_report(out: Path, study: dict, results: dict) -> None:
         fig = study_figure(study["thresholds"], out)
         if fig:
             L += ["", f"![thresholds over the seeds]({fig})"]
+    fig = study_jerk_front_figure([results[k] for k in sorted(results)], out)
+    if fig:
+        L += ["", "Jerk (every training x evaluation seed a point, the mean and its nested interval) and the "
+                  "resistance-smoothness front (the FRC family's members, frc and bc on every seed):", "",
+              f"![jerk and front over the seeds]({fig})"]
     L += ["", "## Per training seed", "", "| goal | " + " | ".join(f"seed {k}" for k in seeds) + " |",
           "|---|" + "---|" * len(seeds)]
     for g in study["goals"]:
