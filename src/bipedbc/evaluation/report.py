@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from bipedbc.evaluation.goals import find_row
-from bipedbc.evaluation.seeds import nested_interval
 from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, goals_note, verdict_cell
+from bipedbc.evaluation.seeds import nested_interval
 from bipedbc.evaluation.study_table import in_table_order
 from bipedbc.viz.figures import plt
 
@@ -286,7 +286,7 @@ def study_jerk_front_figure(results: list[dict], out: Path, name: str = STUDY_JE
             t, j = p.get("contact_loss_per_seed_N", []), p.get("J_A_per_seed", [])
             ax_pts = [(a / lim, b) for a, b in zip(t, j, strict=False) if a is not None and b is not None]
             if ax_pts:
-                bx.scatter(*zip(*ax_pts), s=8, alpha=0.3, color=color)
+                bx.scatter(*zip(*ax_pts, strict=True), s=8, alpha=0.3, color=color)
             bx.scatter([p["contact_loss_N"] / lim], [p["J_A"]], s=40, color=color,
                        label="frc family" if p["family"] and label == fr["family_front"][0] else
                        (None if p["family"] else label), zorder=3)
@@ -300,8 +300,8 @@ def study_jerk_front_figure(results: list[dict], out: Path, name: str = STUDY_JE
                 if a is not None and b is not None and not lost:
                     bc.append((a / lim, b))
         if bc:
-            bx.scatter(*zip(*bc), s=12, alpha=0.6, color=COLORS["bc"], label="bc (every training x evaluation seed)",
-                       zorder=4)
+            bx.scatter(*zip(*bc, strict=True), s=12, alpha=0.6, color=COLORS["bc"],
+                       label="bc (every training x evaluation seed)", zorder=4)
         bx.set_xlim(0, 1.15)
         bx.set_ylim(0, None)
         bx.axvline(1.0, color="k", lw=0.8, ls="--")
