@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 
 .venv: $(STAMP)
 
-# the main job: the multi-seed study at its default size (three training seeds, 19-20 min on 2 cores); the
+# the main job: the multi-seed study at its default size (three training seeds, 18.3 min measured on 2 cores); the
 # goals table with verdicts and intervals is its last output
 reproduce: .venv
 	$(VENV)/bin/bipedbc reproduce --seeds 0-2 --out runs/reproduce
