@@ -111,7 +111,7 @@ def test_the_published_results_are_generated_from_the_committed_results_files(tm
 
     repo = Path(__file__).resolve().parents[1]
     (tmp_path / "docs" / "results").mkdir(parents=True)
-    for name in (Path(STUDY_RESULTS).name, "pretrained_full.json", "bench.json"):
+    for name in (Path(STUDY_RESULTS).name, "pretrained_full.json", "study_seed0_full.json", "bench.json"):
         shutil.copy(repo / "docs" / "results" / name, tmp_path / "docs" / "results")
     text = (repo / "README.md").read_text()
     start, end = text.index("<!-- results:start"), text.index("<!-- results:end -->")
@@ -128,6 +128,11 @@ def test_the_published_results_are_generated_from_the_committed_results_files(tm
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "docs" / "results_pretrained.md").read_text() == \
         (repo / "docs" / "results_pretrained.md").read_text()
+    r = bipedbc("results", "docs/results/study_seed0_full.json", "--out", "docs/results_study_seed0.md", "--no-readme",
+                cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "docs" / "results_study_seed0.md").read_text() == \
+        (repo / "docs" / "results_study_seed0.md").read_text()
     assert "| 100 ms square | 33.9 N |" in text  # the 100 ms pulse's limit: m g (d/2) / h / (1 - exp(-w T))
     study = json.loads((repo / STUDY_RESULTS).read_text())
     assert len(study["finished_seeds"]) >= 3 and f"training seeds {study['finished_seeds'][0]}-" in text
