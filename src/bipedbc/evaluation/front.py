@@ -82,18 +82,24 @@ class FrontCells:
         return {"estimate": est, "ci": [float(lo), float(hi)], "verdict": verdict}
 
 
+PER_SEED_KEYS = ("evaluation_seeds", "contact_loss_per_seed_N", "J_A_per_seed", "lost_per_seed")
+"""What a point of a results document's ``front`` needs for the interval (older documents lack them)."""
+
+
+def seed_values(point: dict) -> tuple[list, list]:
+    """A front point's per-seed 100 ms thresholds and J_A, None where the search found no failure or the jerk
+    episode was lost."""
+    j = [None if lost else v for v, lost in zip(point["J_A_per_seed"], point["lost_per_seed"], strict=True)]
+    return point["contact_loss_per_seed_N"], j
+
+
 def front_cells(front: dict, label: str = "bc") -> FrontCells | None:
     """The :class:`FrontCells` of ``label`` from a results document's ``front`` object (None without the
-    per-seed values, which older documents lack)."""
+    per-seed values)."""
     pts = {p["label"]: p for p in front["points"]}
-    keys = ("evaluation_seeds", "contact_loss_per_seed_N", "J_A_per_seed", "lost_per_seed")
-    if label not in pts or not all(k in p for p in pts.values() for k in keys):
+    if label not in pts or not all(k in p for p in pts.values() for k in PER_SEED_KEYS):
         return None
-
-    def tj(p):
-        j = [None if lost else v for v, lost in zip(p["J_A_per_seed"], p["lost_per_seed"], strict=True)]
-        return p["contact_loss_per_seed_N"], j
-
     me = pts[label]
-    family = {q: tj(p) for q, p in pts.items() if p["family"] and p["evaluation_seeds"] == me["evaluation_seeds"]}
-    return FrontCells(me["evaluation_seeds"], *tj(me), family)
+    family = {q: seed_values(p) for q, p in pts.items()
+              if p["family"] and p["evaluation_seeds"] == me["evaluation_seeds"]}
+    return FrontCells(me["evaluation_seeds"], *seed_values(me), family)

@@ -152,7 +152,8 @@ def _ramps(res, g):
     return (all(ok) if ok else None), "; ".join(lines), cells
 
 
-def _jerk_per_seed(row: dict, key: str) -> dict:
+def jerk_per_seed(row: dict, key: str) -> dict:
+    """Seed -> ``key`` (J_A or J_L) of a jerk row, None where the episode was lost."""
     if f"{key}_per_seed" not in row:
         return {0: None if row["lost"] else row[key]}
     return {i: (None if lost else v) for i, (v, lost) in enumerate(zip(row[f"{key}_per_seed"], row["lost_per_seed"],
@@ -186,9 +187,9 @@ def _jerk(res, g):
         f = find_row(res["jerk"], controller=g["baseline"], amplitude_N=r["amplitude_N"])
         if f:
             angular.add(("J_A", r["amplitude_N"]),
-                        paired(_jerk_per_seed(r, "J_A"), _jerk_per_seed(f, "J_A"), lambda a, b: a / max(b, 1e-12)))
+                        paired(jerk_per_seed(r, "J_A"), jerk_per_seed(f, "J_A"), lambda a, b: a / max(b, 1e-12)))
             linear.add(("J_L", r["amplitude_N"]),
-                       paired(_jerk_per_seed(r, "J_L"), _jerk_per_seed(f, "J_L"), lambda a, b: a / max(b, 1e-12)))
+                       paired(jerk_per_seed(r, "J_L"), jerk_per_seed(f, "J_L"), lambda a, b: a / max(b, 1e-12)))
         if r["lost"]:
             continue
         if f and not f["lost"]:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bipedbc.evaluation.goals import find_row
+from bipedbc.evaluation.front import PER_SEED_KEYS, seed_values
+from bipedbc.evaluation.goals import find_row, jerk_per_seed
 from bipedbc.evaluation.results_table import GOALS_HEADER, estimate_cell, goals_note, verdict_cell
 from bipedbc.evaluation.seeds import nested_interval
 from bipedbc.evaluation.study_table import in_table_order
@@ -256,8 +257,7 @@ def study_jerk_front_figure(results: list[dict], out: Path, name: str = STUDY_JE
     for i, c in enumerate(ctls):
         for k, a in enumerate(amps):
             rows = [find_row(res["jerk"], controller=c, amplitude_N=a) for res in results]
-            groups = [[v for v, lost in zip(r.get("J_A_per_seed", [r["J_A"]]), r.get("lost_per_seed", [r["lost"]]),
-                                            strict=True) if v is not None and not lost] for r in rows if r]
+            groups = [[v for v in jerk_per_seed(r, "J_A").values() if v is not None] for r in rows if r]
             groups = groups[:1] if c != "bc" else groups  # a baseline's cases are the same for every model
             flat = [v for g in groups for v in g]
             if not flat:
@@ -278,27 +278,28 @@ def study_jerk_front_figure(results: list[dict], out: Path, name: str = STUDY_JE
     pts = {p["label"]: p for p in fr["points"]}
     lim = next((r["reference_limit_N"] for r in results[0]["pulses"] if r["width_ms"] == 100 and not r["series"]),
                None)
+    def seed_points(p: dict) -> list[tuple[float, float]]:  # (threshold / limit, J_A) of each seed with both
+        if not all(k in p for k in PER_SEED_KEYS):
+            return []
+        return [(a / lim, b) for a, b in zip(*seed_values(p), strict=True) if a is not None and b is not None]
+
     if lim:
         for label, p in pts.items():
             if label == "bc" or p.get("J_A") is None or p.get("contact_loss_N") is None:
                 continue
             color = "0.6" if p["family"] else COLORS.get(label)
-            t, j = p.get("contact_loss_per_seed_N", []), p.get("J_A_per_seed", [])
-            ax_pts = [(a / lim, b) for a, b in zip(t, j, strict=False) if a is not None and b is not None]
-            if ax_pts:
-                bx.scatter(*zip(*ax_pts, strict=True), s=8, alpha=0.3, color=color)
+            faint = seed_points(p)
+            if faint:
+                bx.scatter(*zip(*faint, strict=True), s=8, alpha=0.3, color=color)
             bx.scatter([p["contact_loss_N"] / lim], [p["J_A"]], s=40, color=color,
                        label="frc family" if p["family"] and label == fr["family_front"][0] else
                        (None if p["family"] else label), zorder=3)
-        bc = []
-        for res in results:
-            p = next((q for q in res["front"]["points"] if q["label"] == "bc"), None)
-            if p is None:
-                continue
-            for a, b, lost in zip(p.get("contact_loss_per_seed_N", [p["contact_loss_N"]]),
-                                  p.get("J_A_per_seed", [p["J_A"]]), p.get("lost_per_seed", [False]), strict=True):
-                if a is not None and b is not None and not lost:
-                    bc.append((a / lim, b))
+        def bc_points(p: dict) -> list[tuple[float, float]]:  # a document without per-seed values: its medians
+            if all(k in p for k in PER_SEED_KEYS) or p.get("contact_loss_N") is None or p.get("J_A") is None:
+                return seed_points(p)
+            return [(p["contact_loss_N"] / lim, p["J_A"])]
+
+        bc = [xy for res in results for p in res["front"]["points"] if p["label"] == "bc" for xy in bc_points(p)]
         if bc:
             bx.scatter(*zip(*bc, strict=True), s=12, alpha=0.6, color=COLORS["bc"],
                        label="bc (every training x evaluation seed)", zorder=4)
