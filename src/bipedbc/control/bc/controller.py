@@ -86,7 +86,8 @@ class BCController(BalanceController):
         # the robot's own external-wrench observer, as the BFI loop runs it
         self.felt = ExternalWrenchEstimator(TELEOP) if self.nets.felt else None
         self._x = np.zeros(rows + (len(self.nets.feature_names),), dtype=np.float32)
-        self._bound = self.nets.bind_ring(self.ring) if batch is None else None
+        self._bound = None  # one robot: the IO bindings of bind_ring, made at its first tick (a controller built
+        # to join a batch never needs them)
         self.reset()
 
     def batch_of(self, ctls: list) -> BCController | None:
@@ -193,6 +194,8 @@ class BCController(BalanceController):
         window = self.observe(meas)
         if self.batch is not None:
             return self.act(*self.nets.batch(window))
+        if self._bound is None and self.nets.can_bind:
+            self._bound = self.nets.bind_ring(self.ring)
         if self._bound is not None:  # the same graph on the same rows, bound in place (bind_ring)
             bindings, xi, w = self._bound
             self.nets.session.run_with_iobinding(bindings[self.head])

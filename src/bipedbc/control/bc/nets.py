@@ -53,6 +53,11 @@ class BCNets:
         xi, w = self.batch(window[None])  # a view of the ring buffer, no copy
         return xi[0], w[0]
 
+    @property
+    def can_bind(self) -> bool:
+        """Whether :meth:`bind_ring` can bind this graph (the fused one)."""
+        return self.kind == "onnx_fused"
+
     def bind_ring(self, ring: np.ndarray):
         """For the fused graph: one ONNX Runtime IO binding per window position of ``ring`` (the
         controller's doubled buffer), each reading its 100 rows in place and writing into two shared
