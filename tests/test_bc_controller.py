@@ -102,8 +102,9 @@ def test_a_batch_gives_each_robot_its_own_controllers_torques_as_robots_leave(va
 
 
 def test_the_tick_through_the_bound_fused_graph_is_the_plain_call(tmp_path):
-    """step() of one robot runs the fused graph bound to the ring in place (from its first tick); the same ticks through observe, the
-    networks on the returned window and act give the same torques, and the window is the last 100 inputs."""
+    """step() of one robot runs the fused graph bound to the ring in place (from its first tick); the same ticks
+    through observe, the networks on the returned window and act give the same torques, and the window is the last
+    100 inputs."""
     model = _model(tmp_path / "model")
     bound, plain = BCController(model), BCController(model)
     assert bound._bound is None  # bound at its first tick (a controller built to join a batch never binds)

@@ -287,3 +287,48 @@ def test_equation_4_for_one_robot_in_floats_equals_the_batch_formula_bit_for_bit
     ones[0].reset()
     ones[0](w_ref[0], xi_ref[0], xi_r[0] + 1.0)
     np.testing.assert_array_equal(ones[0].xi_used, xi_r[0] + 1.0)
+
+
+def test_an_operator_that_answers_the_moment_leans_further_against_a_force_above_its_com_and_less_below():
+    """A held force F applied d above the operator's CoM tips it by F (h + d) about its feet: the operator that also
+    answers the sustained felt moment (``moment_lean`` 1) ends the hold leaned further against the force than the
+    force-only one; d below, less far. Without a moment both are the same operator, draw for draw."""
+    from dataclasses import replace
+
+    from bipedbc.teleop.human import SyntheticHumans
+
+    dt, h = SIM.control_period, HUMAN.com_height
+
+    def hold(gain: float, d: float) -> tuple[np.ndarray, np.ndarray]:
+        ops = SyntheticHumans(replace(HUMAN, moment_lean=gain), (3,))
+        xs, refs = [], []
+        for k in range(int(4.0 / dt)):
+            f = 40.0 * min(max(k * dt - 0.5, 0.0), 1.0)
+            ops.step(np.array([f]), np.array([d * f]))
+            xs.append(ops.x[0])
+            refs.append(ops.cop[0])
+        return np.array(xs), np.array(refs)
+
+    plain, aware = hold(0.0, 0.0), hold(1.0, 0.0)
+    assert np.array_equal(plain[0], aware[0]) and np.array_equal(plain[1], aware[1])
+    last = slice(-int(1.0 / dt), None)
+    for d in (0.4 * h, -0.4 * h):
+        x_plain, x_aware = hold(0.0, d)[0][last].mean(), hold(1.0, d)[0][last].mean()
+        assert x_plain < 0.0 and x_aware < 0.0  # both lean against the push
+        assert (x_aware < x_plain - 0.005) if d > 0 else (x_aware > x_plain + 0.005), (d, x_plain, x_aware)
+
+
+def test_the_operator_that_leans_against_the_moment_holds_a_force_below_the_com_that_the_force_only_one_cannot():
+    """An 18 N ramp-and-hold 8 cm below the CoM (docs/bc.md, "The operator against moments"): the force-only
+    operator over-leans (it answers the force as if it acted at the CoM) and loses a foot; the one that also answers
+    the moment, which here opposes the force's tipping, holds it."""
+    from dataclasses import replace
+
+    from bipedbc.teleop.bfi import make_operator
+
+    push = [parse_push("ramp:peak=18,rise=2,hold=2,start=1,point=0:-0.08")]
+    lost = {}
+    for gain in (0.0, 1.0):
+        ctl = TeleopController(make_operator(None, 0, replace(HUMAN, moment_lean=gain)))
+        lost[gain] = run_episode(ctl, push, duration=6.5, seed=0, record=False).summary["balance_lost"]
+    assert lost == {0.0: True, 1.0: False}

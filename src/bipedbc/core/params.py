@@ -305,6 +305,15 @@ class HumanParams:
     """How close to the edge of its support the operator lets its CoM lean (m): enough margin to catch the
     lean when the force disappears, within the reflex's reaction time (with a 50 ms release response; a
     symmetric lean needed 0.09). Estimate, chosen by the ramp-and-hold measurement in docs/bc.md."""
+    moment_lean: float = 1.0
+    """How much of the sustained felt moment the operator's CoP balances beside the felt force: the CoP moves by
+    moment_lean * M / (m g), M smoothed and let go of as the lean's force is (the reflex path, ``lean_time_constant``,
+    ``lean_release_time_constant``). A force F applied d above the CoM tips the body about its feet by F (h + d), so
+    the CoP that holds it lies (F h + M) / (m g) from the CoM, not F h / (m g) (static equilibrium of the whole
+    body; a person pulled at the shoulders resists further out on the feet than one pulled at the hips); below the
+    CoM, M opposes the tipping and the CoP stays nearer. 0: the force alone (before issue 18; the teacher held
+    1.15x frc_i's ramp-and-hold force 8 cm below the CoM). Chosen by the measurement in docs/bc.md, "The operator
+    against moments". Estimate."""
     reflex_delay: float = 0.06
     """Latency of the automatic postural response to the felt force, the path that sets p_ff (s).
     Nashner (1977) and Horak & Nashner (1986): automatic postural responses start 90-100 ms after a

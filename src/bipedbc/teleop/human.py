@@ -104,12 +104,12 @@ class SyntheticHumans:
         self._n = np.maximum(1, np.round(self.delay / self.dt).astype(int))
         self._n_reflex = np.minimum(self._n, max(1, int(round(p.reflex_delay / self.dt))))
         self._L = int(self._n.max()) + 1
-        self._hist = np.zeros((n, self._L, 3))  # (x, vx, felt force) of tick t at t mod L
+        self._hist = np.zeros((n, self._L, 4))  # (x, vx, felt force, felt moment) of tick t at t mod L
         self._k = 0
         self._rows = np.arange(n)
         z = np.zeros(n)
         self.x, self.vx, self.z, self.vz, self.th, self.om = z, z, z + self.h, z, z, z
-        self._sway = self._force_lp = self._force_lp2 = self._force_fast = z
+        self._sway = self._force_lp = self._force_lp2 = self._force_fast = self._moment_lp = z
         self.x_ref = self.cop = z
         self.fx, self.fz, self.my = z, z + self.m * GRAVITY, z
         self._noise = None
@@ -121,7 +121,7 @@ class SyntheticHumans:
         self.seeds = [self.seeds[i] for i in idx]
         self.rngs = rows_of(self.rngs, idx)
         names = ("delay", "lean_gain", "_n", "_n_reflex", "_hist", "x", "vx", "z", "vz", "th", "om", "_sway",
-                 "_force_lp", "_force_lp2", "_force_fast", "x_ref", "cop", "fx", "fz", "my", "_noise")
+                 "_force_lp", "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_noise")
         for name in names:
             v = getattr(self, name)
             if v is not None:
@@ -167,11 +167,16 @@ class SyntheticHumans:
         k, L, rows = self._k, self._L, self._rows
         old = self._hist[rows, (k - self._n) % L]
         x_d, vx_d, f_d = old[:, 0], old[:, 1], old[:, 2]
-        f_reflex = self._hist[rows, (k - self._n_reflex) % L, 2]
-        self._hist[:, k % L] = np.stack((self.x, self.vx, force_x), axis=1)
+        reflex = self._hist[rows, (k - self._n_reflex) % L]
+        f_reflex = reflex[:, 2]
+        self._hist[:, k % L] = np.stack((self.x, self.vx, force_x, moment_y), axis=1)
         self._k = k + 1
         # pre-programmed lean into a sustained perceived force (low-passed: impacts barely count)
         self._force_lp, self._force_lp2 = force_lp, force_lp2 = self._lean_filter(f_d, f_reflex)
+        if p.moment_lean != 0.0:  # the sustained felt moment, smoothed and let go of as the lean is
+            m_reflex, lp = reflex[:, 3], self._moment_lp
+            released = np.abs(m_reflex) < np.abs(lp)
+            self._moment_lp = lp + np.where(released, self._release_gain_lp, self._lean_gain_lp) * (m_reflex - lp)
         self._force_fast = force_fast = self._force_fast + self._fast_gain_lp * (f_reflex - self._force_fast)
         self._sway = sway = self._sway + self._sway_gain * ((0.0 + self._sway_input * noise[:, 0]) - self._sway)
         rate = (force_lp - force_lp2) / p.lean_time_constant  # smooth d/dt of the felt force
@@ -179,7 +184,8 @@ class SyntheticHumans:
         self.x_ref = xr = np.minimum(np.maximum(lean + sway, -self.lean_max), self.lean_max)
         # CoP: delayed neural DCM law + instant intrinsic resistance to change + felt-force balance + noise
         xi_d = x_d + self.T * vx_d
-        cop = (xi_d + p.dcm_gain * (xi_d - xr) + force_fast * h / (m * g)
+        balance = force_fast * h if p.moment_lean == 0.0 else force_fast * h + p.moment_lean * self._moment_lp
+        cop = (xi_d + p.dcm_gain * (xi_d - xr) + balance / (m * g)
                + p.intrinsic_stiffness * (self.x - x_d) + p.intrinsic_damping * (self.vx - vx_d)
                + (0.0 + p.cop_noise * noise[:, 1]))
         cop = np.minimum(np.maximum(cop, -self.half), self.half)
