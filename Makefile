@@ -13,8 +13,9 @@ $(STAMP): pyproject.toml
 
 .venv: $(STAMP)
 
-# the main job: the multi-seed study at its default size (three training seeds, 18.3 min measured on 2 cores); the
-# goals table with verdicts and intervals is its last output
+# the main job: the multi-seed study at its default size (three training seeds, 18.3-18.8 min measured on 2 cores,
+# 26.6 min on a day the same machine ran its physics 37 % slower); the goals table with verdicts and intervals is its
+# last output
 reproduce: .venv
 	$(VENV)/bin/bipedbc reproduce --seeds 0-2 --out runs/reproduce
 
