@@ -38,15 +38,6 @@ from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.rollout.pool import run_jobs
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
-POINT_SELECTION_PUSHES = (
-    "ramp:peak=1,rise=1.5,hold=1.5,start=0.5,point=0:0.09",
-    "ramp:peak=1,rise=1.5,hold=1.5,start=0.5,point=0:-0.07",
-)
-"""Ramp-and-hold forces away from the CoM that the model selection adds to FRC's tuning pushes: a rise (1.5 s) and
-points (9 cm above, 7 cm below the CoM) that the evaluation's points part (1 and 2 s rises at 0:0.1, 0:0.05, the
-CoM, 0:-0.08, +-0.11:0) never uses. DAgger rounds that hold the same force at the CoM differ by
-up to 10 N off it, which the CoM-only tuning pushes cannot see (docs/bc.md, "The operator against moments")."""
-
 
 @dataclass(frozen=True)
 class StudySize:
@@ -68,9 +59,8 @@ class StudySize:
     that copy restores it, and makes the motion rougher. The selection rule sees resistance only, so it
     would always take a filter; the default offers none (the measured trade is in docs/bc.md). Tried
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
-    selection_pushes: tuple[str, ...] = TUNING_PUSHES + POINT_SELECTION_PUSHES
-    """The pushes the model selection scores every candidate on: FRC's tuning pushes and two held forces away from
-    the CoM, none of them a push of the evaluation."""
+    selection_pushes: tuple[str, ...] = TUNING_PUSHES
+    """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
 
 
 SIZES = {
@@ -250,7 +240,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
             raise KeyboardInterrupt
         _train_rounds(data, [(models / f"round{r}", inputs)], size, seed, log, workers, progress)
         step(f"dagger_round{r}", t)
-    log("[4/5] model selection on FRC's tuning pushes and two held forces off the CoM (none of them the evaluation's)")
+    log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
