@@ -140,9 +140,8 @@ def test_the_felt_wrench_inputs_are_the_observers_answers_to_the_produced_wrench
 
 
 def test_nets_that_do_not_fit_the_controller_are_refused_in_one_line(tmp_path):
-    """Two nets on different inputs; nets on another window; a fused graph older than the weights (retrained since)
-    while one exported at the same instant is current; no graph at all."""
-    import os
+    """Two nets on different inputs; nets on another window; no graph at all (a graph exported from other weights:
+    the next test)."""
     import shutil
 
     from bipedbc.control.bc.model_dir import ModelDir, ModelMismatchError
@@ -167,14 +166,7 @@ def test_nets_that_do_not_fit_the_controller_are_refused_in_one_line(tmp_path):
         (copy / net / "model.json").write_text(json.dumps({**meta, **change}))
         with pytest.raises(ModelMismatchError, match=refusal):
             BCNets(ModelDir(copy))
-    weights = os.stat(plain / "w" / "weights.pt").st_mtime_ns
-    os.utime(plain / "bc.onnx", ns=(weights, weights))
-    assert BCNets(ModelDir(plain)).kind == "onnx_fused"  # exported at the same instant: current
-    os.utime(plain / "bc.onnx", ns=(weights - 1, weights - 1))
-    with pytest.raises(ModelMismatchError) as e:
-        BCNets(ModelDir(plain))
-    assert str(e.value) == (f"{plain / 'bc.onnx'} is older than the weights (retrained?): rerun bipedbc export "
-                            f"{plain}")
+    assert BCNets(ModelDir(plain)).kind == "onnx_fused"
     (plain / "bc.onnx").unlink()
     assert BCNets(ModelDir(plain)).kind == "onnx"
     (plain / "w" / "model.onnx").unlink()
@@ -231,3 +223,43 @@ def test_onnx_sessions_run_on_one_thread():
     opts = s.get_session_options()
     assert (opts.intra_op_num_threads, opts.inter_op_num_threads) == (1, 1)
     assert s.get_providers() == ["CPUExecutionProvider"]
+
+
+def test_a_fused_graph_knows_the_weights_it_was_exported_from(tmp_path):
+    """A copy that does not keep file times (the fused graph now older than the weights) still loads, since the graph
+    records the digest of the weights it came from; a net retrained after the export is refused with a one-line
+    error; a graph without the digest (an older export) falls back to the file times."""
+    import os
+    import shutil
+
+    import onnx
+
+    from bipedbc.control.bc.model_dir import ModelDir, ModelMismatchError
+    from bipedbc.control.bc.nets import BCNets
+
+    model = ModelDir(shutil.copytree(_model(tmp_path / "model"), tmp_path / "copy"))
+    current = model.weights("w").stat().st_mtime_ns
+    os.utime(model.fused_onnx, ns=(current, current))  # exported at the same instant as the weights: current
+    assert BCNets(model).kind == "onnx_fused"
+    later = model.weights("w").stat().st_mtime_ns
+    os.utime(model.fused_onnx, ns=(later - 10**9, later - 10**9))
+    assert BCNets(model).kind == "onnx_fused"
+
+    graph = onnx.load(str(model.fused_onnx))
+    del graph.metadata_props[:]
+    onnx.save(graph, str(model.fused_onnx))
+    os.utime(model.fused_onnx, ns=(later - 10**9, later - 10**9))
+    with pytest.raises(ModelMismatchError) as e:
+        BCNets(model)
+    assert str(e.value) == (f"{model.fused_onnx} is older than the weights (retrained?): rerun bipedbc export "
+                            f"{model.path}")
+
+    retrained = _model(tmp_path / "retrained")
+    export_fused_onnx(retrained)
+    arch = ArchConfig("mlp", [8], "tanh", "linear", inputs="robot")
+    norm = Normalizer(np.zeros(9, np.float32), np.full(9, 0.05, np.float32), np.float32(TARGETS["w"][0]),
+                      np.float32(TARGETS["w"][1]))
+    shutil.rmtree(retrained / "w")
+    saved_net(retrained / "w", "w", arch, norm, seed=7)  # a new w net; bc.onnx still holds the old one
+    with pytest.raises(ModelMismatchError, match="exported from other weights"):
+        BCNets(ModelDir(retrained))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import onnx
 import torch
 
 from bipedbc import __version__
@@ -29,6 +30,7 @@ from bipedbc.control.bc.model_dir import (
     META_FILE,
     NET_ONNX_FILE,
     NETS,
+    WEIGHTS_DIGEST_KEY,
     WEIGHTS_FILE,
     ModelDir,
     ModelMismatchError,
@@ -166,6 +168,11 @@ def export_fused_onnx(model_dir: str | Path) -> Path:
         torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
                           dynamic_axes={"window": {0: "batch"}, "xi_ref": {0: "batch"}, "W_ref": {0: "batch"}},
                           opset_version=17, dynamo=False)
+    digest = ModelDir(model_dir).weights_digest()
+    if digest is not None:
+        graph = onnx.load(str(out))
+        onnx.helper.set_model_props(graph, {WEIGHTS_DIGEST_KEY: digest})
+        onnx.save(graph, str(out))
     return out
 
 

@@ -119,7 +119,8 @@ def model_bundles(jobs: list) -> dict[str, tuple]:
 def materialise(bundles: dict[str, tuple]) -> dict[str, str]:
     """Write each packed model into this node's model cache (once per digest; a half-written copy is never
     used: it is written aside and renamed into place) and return name -> local directory. The files keep their
-    modification times (the controller refuses a fused graph older than the weights)."""
+    modification times (a fused graph exported before graphs recorded their weights' digest is refused when older
+    than the weights)."""
     root = Path(os.environ.get(MODEL_CACHE_ENV) or tempfile.gettempdir()) / "bipedbc-models"
     try:
         root.mkdir(parents=True, exist_ok=True)

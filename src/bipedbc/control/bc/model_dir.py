@@ -12,6 +12,7 @@ A model directory (``bipedbc train --net both`` writes it, ``bipedbc export`` co
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -24,6 +25,8 @@ META_FILE = "model.json"
 WEIGHTS_FILE = "weights.pt"
 NET_ONNX_FILE = "model.onnx"
 FUSED_ONNX_FILE = "bc.onnx"
+WEIGHTS_DIGEST_KEY = "bipedbc_weights_sha256"
+"""The fused graph's metadata entry holding :meth:`ModelDir.weights_digest` of the weights it was exported from."""
 CONTROLLER_FILE = "controller.json"
 """Per-model settings of the controller around the networks (output low-pass cut-offs; absent = none)."""
 PRETRAINED = Path(__file__).resolve().parents[2] / "pretrained"
@@ -67,6 +70,17 @@ class ModelDir:
 
     def weights(self, name: str) -> Path:
         return self.path / name / WEIGHTS_FILE
+
+    def weights_digest(self) -> str | None:
+        """SHA-256 over both nets' weights files, or None where a net has none (a shipped model carries only its
+        graphs). The fused graph records the digest of the weights it was exported from, so a copy that does not
+        keep file times (``cp -r``, an archive, a checkout) is still recognised, and a retrained net is not."""
+        if not all(self.weights(n).exists() for n in NETS):
+            return None
+        h = hashlib.sha256()
+        for n in NETS:
+            h.update(self.weights(n).read_bytes())
+        return h.hexdigest()
 
     def net_onnx(self, name: str) -> Path:
         return self.path / name / NET_ONNX_FILE

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import onnxruntime as ort
 
-from bipedbc.control.bc.model_dir import NETS, ModelDir, ModelMismatchError, read_meta
+from bipedbc.control.bc.model_dir import NETS, WEIGHTS_DIGEST_KEY, ModelDir, ModelMismatchError, read_meta
 from bipedbc.control.bc.onnx_runtime import onnx_session
 from bipedbc.core.errors import ModelError
 from bipedbc.core.features import INPUT_SETS, WINDOW
@@ -20,6 +20,23 @@ _LOADED: dict[str, BCNets] = {}
 fresh controller for every episode, but loads each model once."""
 
 
+def _check_exported_from(model: ModelDir, session: ort.InferenceSession) -> None:
+    """Refuse a fused graph exported from other weights than the nets' (a net retrained after the export). The
+    graph's recorded weights digest decides; a graph without one (exported before it was recorded) is refused
+    when it is older than the weights, the rule it was exported under."""
+    recorded = session.get_modelmeta().custom_metadata_map.get(WEIGHTS_DIGEST_KEY)
+    if recorded is not None:
+        current = model.weights_digest()
+        if current is not None and current != recorded:
+            raise ModelMismatchError(f"{model.fused_onnx} was exported from other weights (retrained?): "
+                                     f"rerun bipedbc export {model.path}")
+        return
+    newest = max((model.weights(n).stat().st_mtime_ns for n in NETS if model.weights(n).exists()), default=0)
+    if model.fused_onnx.stat().st_mtime_ns < newest:
+        raise ModelMismatchError(f"{model.fused_onnx} is older than the weights (retrained?): "
+                                 f"rerun bipedbc export {model.path}")
+
+
 class BCNets:
     def __init__(self, model: ModelDir):
         self.meta = {n: read_meta(model.net(n), None, WINDOW, SIM.control_period) for n in NETS}
@@ -28,12 +45,9 @@ class BCNets:
             raise ModelMismatchError(f"{model.path}: dcm and w nets take different inputs ({names[0]}, {names[1]})")
         self.feature_names = names[0]
         self.felt = self.feature_names == INPUT_SETS["robot+felt"]
-        newest = max((model.weights(n).stat().st_mtime_ns for n in NETS if model.weights(n).exists()), default=0)
         if model.fused_onnx.exists():
-            if model.fused_onnx.stat().st_mtime_ns < newest:
-                raise ModelMismatchError(f"{model.fused_onnx} is older than the weights (retrained?): "
-                                         f"rerun bipedbc export {model.path}")
             self.session = onnx_session(model.fused_onnx)
+            _check_exported_from(model, self.session)
             self.kind = "onnx_fused"
         elif all(model.net_onnx(n).exists() for n in NETS):
             self.sessions = [onnx_session(model.net_onnx(n)) for n in NETS]
