@@ -263,3 +263,28 @@ def test_a_fused_graph_knows_the_weights_it_was_exported_from(tmp_path):
     saved_net(retrained / "w", "w", arch, norm, seed=7)  # a new w net; bc.onnx still holds the old one
     with pytest.raises(ModelMismatchError, match="exported from other weights"):
         BCNets(ModelDir(retrained))
+
+
+def test_the_ensemble_script_answers_the_mean_of_its_members(tmp_path):
+    """experiments/ensemble_models.py on two saved models: the ensemble's fused graph gives, window by window, the
+    mean of the members' xi_ref and W_ref, and the controller loads it as any model."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from bipedbc.control.bc.model_dir import ModelDir
+    from bipedbc.control.bc.nets import BCNets
+
+    a, b = _model(tmp_path / "a"), _model(tmp_path / "b", scale=3.0)
+    script = Path(__file__).resolve().parents[1] / "experiments" / "ensemble_models.py"
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "ens"), str(a), str(b)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    windows = np.random.default_rng(0).normal(0.0, 0.05, (16, 100, len(INPUT_SETS["robot"]))).astype(np.float32)
+    (xa, wa), (xb, wb) = BCNets(ModelDir(a)).batch(windows), BCNets(ModelDir(b)).batch(windows)
+    assert np.max(np.abs(wa - wb)) > 0.1  # the members differ
+    ens = BCNets(ModelDir(tmp_path / "ens"))
+    assert ens.kind == "onnx_fused"
+    xe, we = ens.batch(windows)
+    np.testing.assert_allclose(xe, (xa + xb) / 2, atol=1e-5)
+    np.testing.assert_allclose(we, (wa + wb) / 2, atol=1e-4)
