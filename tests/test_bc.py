@@ -324,3 +324,31 @@ def test_bc_controllers_batch_together_only_with_the_same_model(model_dir, tmp_p
     from bipedbc.control.frc import make_frc
 
     assert a.batch_of([a, make_frc("frc")]) is None
+
+
+def test_a_round_of_several_initialisations_answers_the_mean_of_its_members(tmp_path, demos_seed1):
+    """``reproduce --ensemble 2``'s training step at the tiny size: a round trains two members (the round's own seed
+    and one 1000 apart), its fused graph answers the mean of the two, window by window, and member 0 is the very
+    round an ensemble of one trains (the same weights)."""
+    import json
+    from dataclasses import replace
+
+    from bipedbc.control.bc.model_dir import ModelDir
+    from bipedbc.control.bc.nets import BCNets
+    from bipedbc.studies.reproduce import SIZES, _train_rounds
+
+    size = replace(SIZES["tiny"], ensemble=2)
+    _train_rounds(demos_seed1, [(tmp_path / "ens", "robot+felt", 2), (tmp_path / "one", "robot+felt", 1)], size, 3,
+                  lambda msg: None, workers=1, progress=False)
+    members = [tmp_path / "ens" / "members" / m for m in ("m0", "m1")]
+    assert json.loads((tmp_path / "ens" / "done.json").read_text())["members"] == 2
+    for n in ("dcm", "w"):
+        assert (members[0] / n / "weights.pt").read_bytes() == (tmp_path / "one" / n / "weights.pt").read_bytes()
+        assert (members[0] / n / "weights.pt").read_bytes() != (members[1] / n / "weights.pt").read_bytes()
+    nets = BCNets(ModelDir(tmp_path / "ens"))
+    assert nets.kind == "onnx_fused" and nets.felt
+    windows = np.random.default_rng(0).normal(0.0, 0.05, (8, 100, len(nets.feature_names))).astype(np.float32)
+    (xa, wa), (xb, wb) = (BCNets(ModelDir(m)).batch(windows) for m in members)
+    xe, we = nets.batch(windows)
+    np.testing.assert_allclose(xe, (xa + xb) / 2, atol=1e-5)
+    np.testing.assert_allclose(we, (wa + wb) / 2, atol=1e-4)

@@ -409,11 +409,11 @@ def cmd_reproduce(args) -> int:
             command = _invoked_as()
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
-                                command=command)
+                                command=command, ensemble=args.ensemble)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
-                          randomise=args.randomise)
+                          randomise=args.randomise, ensemble=args.ensemble)
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     if args.seeds is None:

@@ -93,6 +93,17 @@ def width_list(text: str) -> tuple[int, ...]:
     return widths
 
 
+def _ensemble_count(text: str) -> int:
+    """``--ensemble``: models per round, 1 to 16."""
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if not 1 <= k <= 16:
+        raise argparse.ArgumentTypeError(f"expected a number of models per round from 1 to 16, got {text!r}")
+    return k
+
+
 def seed_list(text: str) -> tuple[int, ...]:
     """``0-4`` (a range, both ends included), ``0,3,7`` (a list), or one seed: distinct non-negative integers."""
     seeds: list[int] = []
@@ -352,6 +363,10 @@ def _add_reproduce(sub) -> None:
                         "xi_ref (0 = none; e.g. 15,8,4,0), written to the model's controller.json. More resistance "
                         "on pulses, at the cost of smoothness (docs/bc.md). Default: the size's (none, except "
                         "--tiny's 8,0)")
+    p.add_argument("--ensemble", type=_ensemble_count, default=1, metavar="K",
+                   help="train every round K times from initialisation seeds 1000 apart and use the mean of the K "
+                        "models, in one ONNX graph (K times the training and the tick's cost; docs/bc.md, \"Where "
+                        "the spread comes from\"). Default: 1")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained; with --robot hardware into "

@@ -176,6 +176,43 @@ def export_fused_onnx(model_dir: str | Path) -> Path:
     return out
 
 
+class _MeanOfMembers(torch.nn.Module):
+    """Several fused models behind one call: the mean of their xi_ref and of their W_ref."""
+
+    def __init__(self, members: list[_Fused]):
+        super().__init__()
+        self.members = torch.nn.ModuleList(members)
+
+    def forward(self, x):
+        outs = [m(x) for m in self.members]
+        return sum(o[0] for o in outs) / len(outs), sum(o[1] for o in outs) / len(outs)
+
+
+def export_ensemble_onnx(out_dir: str | Path, members: list[str | Path]) -> Path:
+    """Write OUT/bc.onnx answering the mean of the member models' outputs (each a model directory with both nets'
+    weights), with the first member's ``model.json`` of both nets beside it: a model directory the controller loads
+    as any other. An ensemble over initialisation seeds on one dataset averages out the seed's own error, which moves
+    a held force by several newtons (docs/bc.md, "Where the spread comes from")."""
+    out_dir, members = Path(out_dir), [Path(m) for m in members]
+    nets = [tuple(load_net(ModelDir(m).net(n)) for n in NETS) for m in members]
+    shapes = {(dcm.window, dcm.arch.inputs, w.window, w.arch.inputs) for dcm, w in nets}
+    if not nets or len(shapes) != 1:
+        raise ModelMismatchError(f"{out_dir}: ensemble members differ in window or inputs: {sorted(shapes)}")
+    for n in NETS:
+        (out_dir / n).mkdir(parents=True, exist_ok=True)
+        (out_dir / n / META_FILE).write_bytes((ModelDir(members[0]).meta(n)).read_bytes())
+    model = _MeanOfMembers([_Fused(dcm, w).eval() for dcm, w in nets]).eval()
+    dcm0 = nets[0][0]
+    dummy = torch.zeros(1, dcm0.window, dcm0.arch.n_features)
+    out = ModelDir(out_dir).fused_onnx
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
+                          dynamic_axes={"window": {0: "batch"}, "xi_ref": {0: "batch"}, "W_ref": {0: "batch"}},
+                          opset_version=17, dynamo=False)
+    return out
+
+
 def export_onnx(path: str | Path, precision: str = "float32") -> Path:
     """Write DIR/model.onnx: raw feature window (B, window, 9) in, physical targets (B, 3) out (the
     normaliser is folded into the graph, so the ONNX file alone is the network). ``float32`` (default)

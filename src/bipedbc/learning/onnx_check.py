@@ -16,7 +16,7 @@ import numpy as np
 from bipedbc.control.bc.model_dir import NETS, ModelDir
 from bipedbc.control.bc.onnx_runtime import onnx_session
 from bipedbc.core.errors import ModelError
-from bipedbc.learning.artifact import export_fused_onnx, export_onnx, load_net
+from bipedbc.learning.artifact import export_ensemble_onnx, export_fused_onnx, export_onnx, load_net
 
 PARITY_TOL = 1e-5
 
@@ -64,3 +64,22 @@ def export_fused_and_check(model_dir: str | Path, seed: int = 0) -> dict:
     if not diff < PARITY_TOL:
         raise ModelError(f"{path}: ONNX differs from PyTorch by {diff:.2e} (> {PARITY_TOL})")
     return {"onnx": str(path), "max_abs_diff": diff, "windows": len(windows)}
+
+
+def export_ensemble_and_check(out_dir: str | Path, members: list[str | Path], seed: int = 0) -> dict:
+    """Export OUT/bc.onnx, the mean of ``members`` (:func:`export_ensemble_onnx`), and compare it with the mean of
+    the members' PyTorch nets."""
+    path = export_ensemble_onnx(out_dir, members)
+    nets = [[load_net(ModelDir(m).net(n)) for n in NETS] for m in members]
+    rng = np.random.default_rng(seed)
+    n0 = nets[0][0].norm
+    windows = (rng.normal(size=(256, nets[0][0].window, nets[0][0].arch.n_features)) * n0.x_std + n0.x_mean).astype(
+        np.float32)
+    got = onnx_session(path).run(None, {"window": windows})
+    diff = 0.0
+    for k in range(len(NETS)):
+        want = sum(m[k].predict(windows) for m in nets) / len(nets)
+        diff = max(diff, float(np.max(np.abs((got[k] - want) / nets[0][k].norm.y_half_range))))
+    if not diff < PARITY_TOL:
+        raise ModelError(f"{path}: ONNX differs from the members' PyTorch mean by {diff:.2e} (> {PARITY_TOL})")
+    return {"onnx": str(path), "max_abs_diff": diff, "windows": len(windows), "members": [str(m) for m in members]}

@@ -61,6 +61,11 @@ class StudySize:
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
     selection_pushes: tuple[str, ...] = TUNING_PUSHES
     """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
+    ensemble: int = 1
+    """Initialisation seeds per round (``--ensemble``): the round's model is the mean of that many nets trained on
+    its data, in one graph. On one dataset the initialisation alone moves a held force by up to 7 N; the mean of three
+    kept every cell of the points part above 1.2x frc_i (docs/bc.md, "Where the spread comes from"). Costs K times
+    the training and the tick's multiply-adds."""
 
 
 SIZES = {
@@ -106,28 +111,45 @@ def _train_net(job: tuple) -> dict:
     return {"out": out, "net": net, "best_epoch": r["best_epoch"], "epochs": r["epochs"], "val_loss": r["val_loss"]}
 
 
-def _train_rounds(data: Path, rounds: list[tuple[Path, str]], size: StudySize, seed: int, log, workers: int = 2,
+ENSEMBLE_SEED_STRIDE = 1000
+"""Member j of a round's ensemble trains with seed ``seed + j * ENSEMBLE_SEED_STRIDE`` (member 0: the round's own
+seed, so an ensemble of one is today's round)."""
+
+
+def _train_rounds(data: Path, rounds: list[tuple[Path, str, int]], size: StudySize, seed: int, log, workers: int = 2,
                   progress: bool = True) -> None:
-    """Train the rounds ``rounds`` ((model directory, inputs) each) on ``data``: every net of them a job, spread
-    over ``workers`` processes (the first job shows its progress), then each round's fused graph."""
-    from bipedbc.learning.onnx_check import export_fused_and_check
+    """Train the rounds ``rounds`` ((model directory, inputs, members) each) on ``data``: every net of them a job,
+    spread over ``workers`` processes (the first job shows its progress), then each round's fused graph. A round of
+    K > 1 members trains K models (``ROUND/members/mJ``, initialisation seeds apart) and its graph is their mean."""
+    from bipedbc.learning.onnx_check import export_ensemble_and_check, export_fused_and_check
 
     todo = []
-    for out, inputs in rounds:
+    for out, inputs, k in rounds:
         if (out / "done.json").exists():
             log(f"  {out}: trained (skipped)")
         else:
-            todo.append((out, inputs))
-    nets = [(out, inputs, net) for out, inputs in todo for net in NETS]
-    jobs = [(str(data), str(out), net, inputs, size.epochs, size.train_windows, seed, progress and i == 0)
-            for i, (out, inputs, net) in enumerate(nets)]
+            todo.append((out, inputs, k))
+
+    def members(out: Path, k: int) -> list[tuple[Path, int]]:
+        if k == 1:
+            return [(out, seed)]
+        return [(out / "members" / f"m{j}", seed + j * ENSEMBLE_SEED_STRIDE) for j in range(k)]
+
+    nets = [(m, inputs, net, s) for out, inputs, k in todo for m, s in members(out, k) for net in NETS]
+    jobs = [(str(data), str(m), net, inputs, size.epochs, size.train_windows, s, progress and i == 0)
+            for i, (m, inputs, net, s) in enumerate(nets)]
     for r in run_jobs(_train_net, jobs, workers, ordered=True):
-        name = "" if len(todo) == 1 else f"{Path(r['out']).name} "
+        out = Path(r["out"])
+        name = "" if len(nets) == len(NETS) else (
+            f"{out.parents[1].name}/{out.name} " if out.parent.name == "members" else f"{out.name} ")
         log(f"  {name}{r['net']}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}")
-    for out, _ in todo:
-        export_fused_and_check(out)
-        (out / "done.json").write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
-                                       + "\n")
+    for out, _, k in todo:
+        if k == 1:
+            export_fused_and_check(out)
+        else:
+            export_ensemble_and_check(out, [m for m, _ in members(out, k)])
+        (out / "done.json").write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                                                   "members": k}) + "\n")
 
 
 def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
@@ -184,7 +206,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
               store: Path | None = None, mismatch: str = "", randomise: bool = False,
-              comparisons: bool = True) -> dict:
+              comparisons: bool = True, ensemble: int = 1) -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
@@ -193,12 +215,16 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     for its own robot. ``randomise``: demonstrations and DAgger rounds on robots drawn from the mismatch grid
     (``collect --randomise``), the selection and the evaluation on the nominal robot. ``comparisons``: also train
     the paper's design (nine robot features) and evaluate it and the plain-cloning round 0 on pulses and ramps,
-    for the report's step-by-step table; a multi-seed study does that for its first training seed only."""
+    for the report's step-by-step table; a multi-seed study does that for its first training seed only.
+    ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model)."""
     if mismatch and randomise:
         raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
+    if not isinstance(ensemble, int) or ensemble < 1:
+        raise ConfigError(f"--ensemble: a number of models per round (1 or more), not {ensemble!r}")
+    size = replace(size, ensemble=ensemble)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -225,8 +251,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     paper = comparisons and inputs != "robot"  # the paper's design differs from round 0 only with other inputs
     if paper:
         log("      and the paper's design for comparison: the nine robot features, plain cloning")
-    _train_rounds(data, [(models / "round0", inputs)] + ([(models / "paper", "robot")] if paper else []), size, seed,
-                  log, workers, progress)
+    first = [(models / "round0", inputs, size.ensemble)] + ([(models / "paper", "robot", 1)] if paper else [])
+    _train_rounds(data, first, size, seed, log, workers, progress)
     step("train_round0", t)
     total = size.demos
     for r, (episodes, beta) in enumerate(size.dagger_rounds, start=1):
@@ -238,7 +264,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                     randomise=randomise)
         if s["interrupted"]:
             raise KeyboardInterrupt
-        _train_rounds(data, [(models / f"round{r}", inputs)], size, seed, log, workers, progress)
+        _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble)], size, seed, log, workers, progress)
         step(f"dagger_round{r}", t)
     log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
     t = time.perf_counter()
@@ -261,7 +287,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
-               + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else ""))
+               + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else "")
+               + (f" --ensemble {ensemble}" if ensemble != 1 else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"} if comparisons else {}
     if paper:
@@ -334,7 +361,7 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
 def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default", workers: int = 2,
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
-                    mismatch: str = "", command: str | None = None) -> dict:
+                    mismatch: str = "", command: str | None = None, ensemble: int = 1) -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
@@ -349,7 +376,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
-                                cluster, store, mismatch, comparisons=k == seeds[0])
+                                cluster, store, mismatch, comparisons=k == seeds[0], ensemble=ensemble)
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)
