@@ -150,6 +150,17 @@ class _Fused(torch.nn.Module):
         return self.dcm(x), self.w(x)
 
 
+def _export_bc_graph(model: torch.nn.Module, net: LoadedNet, out: Path) -> None:
+    """Write ``model`` (window in; xi_ref and W_ref out) as the ONNX graph the BC controller runs, its input shaped
+    as ``net``'s windows, the batch dimension free."""
+    dummy = torch.zeros(1, net.window, net.arch.n_features)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
+                          dynamic_axes={"window": {0: "batch"}, "xi_ref": {0: "batch"}, "W_ref": {0: "batch"}},
+                          opset_version=17, dynamo=False)
+
+
 def export_fused_onnx(model_dir: str | Path) -> Path:
     """Write MODEL/bc.onnx: window (B, window, 9) in; xi_ref (B, 3) and W_ref (B, 3) out, both networks
     and their normalisers in one float32 graph. The BC controller uses it when present."""
@@ -162,12 +173,7 @@ def export_fused_onnx(model_dir: str | Path) -> Path:
     if dcm.arch.inputs != w.arch.inputs:
         raise ModelMismatchError(f"{model_dir}: dcm and w nets take different inputs ({dcm.arch.inputs}, "
                                  f"{w.arch.inputs})")
-    dummy = torch.zeros(1, dcm.window, dcm.arch.n_features)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
-                          dynamic_axes={"window": {0: "batch"}, "xi_ref": {0: "batch"}, "W_ref": {0: "batch"}},
-                          opset_version=17, dynamo=False)
+    _export_bc_graph(model, dcm, out)
     digest = ModelDir(model_dir).weights_digest()
     if digest is not None:
         graph = onnx.load(str(out))
@@ -201,15 +207,8 @@ def export_ensemble_onnx(out_dir: str | Path, members: list[str | Path]) -> Path
     for n in NETS:
         (out_dir / n).mkdir(parents=True, exist_ok=True)
         (out_dir / n / META_FILE).write_bytes((ModelDir(members[0]).meta(n)).read_bytes())
-    model = _MeanOfMembers([_Fused(dcm, w).eval() for dcm, w in nets]).eval()
-    dcm0 = nets[0][0]
-    dummy = torch.zeros(1, dcm0.window, dcm0.arch.n_features)
     out = ModelDir(out_dir).fused_onnx
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(model, (dummy,), str(out), input_names=["window"], output_names=["xi_ref", "W_ref"],
-                          dynamic_axes={"window": {0: "batch"}, "xi_ref": {0: "batch"}, "W_ref": {0: "batch"}},
-                          opset_version=17, dynamo=False)
+    _export_bc_graph(_MeanOfMembers([_Fused(dcm, w).eval() for dcm, w in nets]).eval(), nets[0][0], out)
     return out
 
 

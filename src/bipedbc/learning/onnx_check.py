@@ -19,6 +19,8 @@ from bipedbc.core.errors import ModelError
 from bipedbc.learning.artifact import export_ensemble_onnx, export_fused_onnx, export_onnx, load_net
 
 PARITY_TOL = 1e-5
+PARITY_WINDOWS = 256
+"""Random windows a fused or ensemble graph is compared with PyTorch on."""
 
 
 def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, seed: int = 0,
@@ -49,37 +51,35 @@ def export_and_check(model_dir: str | Path, windows: np.ndarray | None = None, s
             "max_abs_diff_physical": physical, "windows": len(windows)}
 
 
+def _check_bc_graph(path: Path, members: list[list], seed: int) -> float:
+    """Largest difference (in half ranges of the targets) between the BC graph at ``path`` and the mean of the
+    members' PyTorch nets ((dcm, w) each; one member: the fused graph of those nets), on PARITY_WINDOWS windows drawn
+    from the first member's input distribution. Raises beyond the tolerance."""
+    rng = np.random.default_rng(seed)
+    n0 = members[0][0]
+    shape = (PARITY_WINDOWS, n0.window, n0.arch.n_features)
+    windows = (rng.normal(size=shape) * n0.norm.x_std + n0.norm.x_mean).astype(np.float32)
+    got = onnx_session(path).run(None, {"window": windows})
+    diff = 0.0
+    for k in range(len(NETS)):
+        want = sum(m[k].predict(windows) for m in members) / len(members)
+        diff = max(diff, float(np.max(np.abs((got[k] - want) / members[0][k].norm.y_half_range))))
+    if not diff < PARITY_TOL:
+        raise ModelError(f"{path}: ONNX differs from PyTorch by {diff:.2e} (> {PARITY_TOL})")
+    return diff
+
+
 def export_fused_and_check(model_dir: str | Path, seed: int = 0) -> dict:
     """Export MODEL/bc.onnx (both nets in one graph) and compare it with both PyTorch nets."""
     model_dir = Path(model_dir)
     path = export_fused_onnx(model_dir)
-    nets = [load_net(ModelDir(model_dir).net(n)) for n in NETS]
-    rng = np.random.default_rng(seed)
-    n0 = nets[0].norm
-    windows = (rng.normal(size=(256, nets[0].window, nets[0].arch.n_features)) * n0.x_std + n0.x_mean).astype(
-        np.float32)
-    got = onnx_session(path).run(None, {"window": windows})
-    diff = max(float(np.max(np.abs((g - n.predict(windows)) / n.norm.y_half_range))) for g, n in zip(got, nets,
-                                                                                                     strict=True))
-    if not diff < PARITY_TOL:
-        raise ModelError(f"{path}: ONNX differs from PyTorch by {diff:.2e} (> {PARITY_TOL})")
-    return {"onnx": str(path), "max_abs_diff": diff, "windows": len(windows)}
+    diff = _check_bc_graph(path, [[load_net(ModelDir(model_dir).net(n)) for n in NETS]], seed)
+    return {"onnx": str(path), "max_abs_diff": diff, "windows": PARITY_WINDOWS}
 
 
 def export_ensemble_and_check(out_dir: str | Path, members: list[str | Path], seed: int = 0) -> dict:
     """Export OUT/bc.onnx, the mean of ``members`` (:func:`export_ensemble_onnx`), and compare it with the mean of
     the members' PyTorch nets."""
     path = export_ensemble_onnx(out_dir, members)
-    nets = [[load_net(ModelDir(m).net(n)) for n in NETS] for m in members]
-    rng = np.random.default_rng(seed)
-    n0 = nets[0][0].norm
-    windows = (rng.normal(size=(256, nets[0][0].window, nets[0][0].arch.n_features)) * n0.x_std + n0.x_mean).astype(
-        np.float32)
-    got = onnx_session(path).run(None, {"window": windows})
-    diff = 0.0
-    for k in range(len(NETS)):
-        want = sum(m[k].predict(windows) for m in nets) / len(nets)
-        diff = max(diff, float(np.max(np.abs((got[k] - want) / nets[0][k].norm.y_half_range))))
-    if not diff < PARITY_TOL:
-        raise ModelError(f"{path}: ONNX differs from the members' PyTorch mean by {diff:.2e} (> {PARITY_TOL})")
-    return {"onnx": str(path), "max_abs_diff": diff, "windows": len(windows), "members": [str(m) for m in members]}
+    diff = _check_bc_graph(path, [[load_net(ModelDir(m).net(n)) for n in NETS] for m in members], seed)
+    return {"onnx": str(path), "max_abs_diff": diff, "windows": PARITY_WINDOWS, "members": [str(m) for m in members]}

@@ -184,7 +184,7 @@ class SyntheticHumans:
         self.x_ref = xr = np.minimum(np.maximum(lean + sway, -self.lean_max), self.lean_max)
         # CoP: delayed neural DCM law + instant intrinsic resistance to change + felt-force balance + noise
         xi_d = x_d + self.T * vx_d
-        balance = force_fast * h if p.moment_lean == 0.0 else force_fast * h + p.moment_lean * self._moment_lp
+        balance = force_fast * h + p.moment_lean * self._moment_lp  # _moment_lp stays 0 when moment_lean is 0
         cop = (xi_d + p.dcm_gain * (xi_d - xr) + balance / (m * g)
                + p.intrinsic_stiffness * (self.x - x_d) + p.intrinsic_damping * (self.vx - vx_d)
                + (0.0 + p.cop_noise * noise[:, 1]))
