@@ -215,6 +215,46 @@ def test_the_output_filter_acts_only_on_the_axes_it_names(tmp_path):
     assert differs > 70  # x lags its input
 
 
+def test_a_model_runs_the_equation_4_coupling_its_demonstrations_ran(tmp_path):
+    """A model records the coupling of its training data (``model.json`` ``coupling``) and the controller closes
+    equation 4 with it: a trunk DCM error of 0.01 rad commands K_y gamma_y 0.01 of moment with the recorded K_y, and
+    with the loop before the record (K_y 300) for a model that has none, as the shipped ones. Nets that disagree,
+    or a record that is not one, are refused in one line."""
+    import shutil
+
+    from bipedbc.control.bc.model_dir import ModelMismatchError
+    from bipedbc.control.coupling import coupling_record
+    from bipedbc.core.errors import ModelError
+    from bipedbc.core.params import TELEOP_OF_UNRECORDED_MODELS
+
+    def trunk_moment(model) -> float:
+        c = BCController(model).coupling
+        return float(c(np.zeros(3), np.array([0.0, 0.4, 0.0]), np.array([0.0, 0.4, -0.01]))[2])
+
+    unrecorded = _model(tmp_path / "unrecorded")
+    gamma_y = BCController(unrecorded).coupling.gamma[2]
+    assert trunk_moment(unrecorded) == pytest.approx(300.0 * gamma_y * 0.01, rel=1e-12)
+    assert BCController(unrecorded).coupling.K.tolist() == list(TELEOP_OF_UNRECORDED_MODELS.K)
+    recorded = tmp_path / "recorded"
+    shutil.copytree(unrecorded, recorded)
+    for net, record in (("dcm", coupling_record(TELEOP)), ("w", coupling_record(TELEOP))):
+        meta = json.loads((recorded / net / "model.json").read_text())
+        (recorded / net / "model.json").write_text(json.dumps({**meta, "coupling": record}))
+    assert TELEOP.K[2] != 300.0
+    assert trunk_moment(recorded) == pytest.approx(TELEOP.K[2] * gamma_y * 0.01, rel=1e-12)
+    meta = json.loads((recorded / "w" / "model.json").read_text())
+    (recorded / "w" / "model.json").write_text(json.dumps({**meta, "coupling": {**meta["coupling"], "K": [1, 2, 3]}}))
+    with pytest.raises(ModelMismatchError, match=r"dcm and w nets were trained under different equation-4 couplings"):
+        BCController(recorded)
+    for bad in ({**meta["coupling"], "K": [1, 2]}, {"K": "stiff"}, {**meta["coupling"], "dcm_filter_hz": -1}):
+        for net in ("dcm", "w"):
+            m = json.loads((recorded / net / "model.json").read_text())
+            (recorded / net / "model.json").write_text(json.dumps({**m, "coupling": bad}))
+        with pytest.raises(ModelError, match=r"model.json: not a coupling record") as e:
+            BCController(recorded)
+        assert "\n" not in str(e.value)
+
+
 def test_onnx_sessions_run_on_one_thread():
     from bipedbc.control.bc import onnx_runtime
     from bipedbc.control.bc.model_dir import ModelDir

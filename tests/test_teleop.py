@@ -261,17 +261,23 @@ def test_the_momentum_observer_finds_a_constant_external_force_and_moment_at_4_h
     np.testing.assert_allclose(serial[0].update(v[0], w[0], produced[0]), -L * dt * produced[0, [0, 2]], atol=1e-12)
 
 
-def test_equation_4_for_one_robot_in_floats_equals_the_batch_formula_bit_for_bit():
+@pytest.mark.parametrize("axes", ["xz", "xzy"])
+def test_equation_4_for_one_robot_in_floats_equals_the_batch_formula_bit_for_bit(axes):
     """W_D = W_ref + K (xi_ref - gamma LowPass(xi_R)): one robot's float path and a batch's arrays give equal
-    numbers (float32 network answers included) tick after tick, the 40 Hz filter starting from its first sample;
-    the filter's state equals the batch row's, and a reset starts it over."""
+    numbers (float32 network answers included) tick after tick, the 40 Hz filter starting from its first sample on
+    the filtered axes (today's loop: x and z; the loop of models that record none: all three); the filter's state
+    equals the batch row's, and a reset starts it over."""
+    import dataclasses
+
     from bipedbc.control.coupling import DCMCoupling
     from bipedbc.core.filters import lowpass_gain
+    from bipedbc.core.params import TELEOP
 
+    params = dataclasses.replace(TELEOP, dcm_filter_axes=axes)
     rng = np.random.default_rng(4)
-    ones = [DCMCoupling() for _ in range(3)]
-    batch = DCMCoupling()
-    g = lowpass_gain(40.0, 0.0018)
+    ones = [DCMCoupling(params) for _ in range(3)]
+    batch = DCMCoupling(params)
+    g = np.array([lowpass_gain(40.0, 0.0018) if a in axes else 1.0 for a in "xzy"])
     y = None
     for _ in range(50):
         w_ref = rng.normal([0, 60, 0], [5, 5, 0.5], (3, 3)).astype(np.float32)
@@ -332,3 +338,26 @@ def test_the_operator_that_leans_against_the_moment_holds_a_force_below_the_com_
         ctl = TeleopController(make_operator(None, 0, replace(HUMAN, moment_lean=gain)))
         lost[gain] = run_episode(ctl, push, duration=6.5, seed=0, record=False).summary["balance_lost"]
     assert lost == {0.0: True, 1.0: False}
+
+
+def test_the_operators_trunk_loop_stays_calm_under_three_ticks_of_actuation_latency():
+    """Equation 4's trunk term is a stiffness and a damping (K_y gamma_y and K_y gamma_y T) on the robot's smallest
+    inertia. With 5.4 ms of actuation latency (``latency_ticks=3``, the robustness grid's high value) today's loop
+    stands with a calm trunk moment and holds a 28 N, 100 ms pulse; the loop before it (K_y 300, xi_R filtered on
+    every axis, twice FRC's trunk damping) rings while standing (several N·m rms against tenths) and loses that
+    pulse."""
+    from bipedbc.core.params import TELEOP, TELEOP_OF_UNRECORDED_MODELS
+
+    def ring_and_pulse(params):
+        stand = run_episode(TeleopController(SyntheticHuman(HUMAN, seed=0), params), [], duration=2.5, seed=0,
+                            mismatch="latency_ticks=3")
+        moment = stand.log["wrench_my"][stand.log["t"] > 1.5]
+        pulse = run_episode(TeleopController(SyntheticHuman(HUMAN, seed=0), params),
+                            [parse_push("square:amp=28,width=0.1,start=1.0")], duration=2.5, seed=0, record=False,
+                            mismatch="latency_ticks=3")
+        return float(moment.std()), pulse.summary["balance_lost"]
+
+    rms, lost = ring_and_pulse(TELEOP)
+    assert rms < 0.5 and not lost
+    rms_before, lost_before = ring_and_pulse(TELEOP_OF_UNRECORDED_MODELS)
+    assert rms_before > 5.0 and lost_before

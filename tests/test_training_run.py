@@ -17,6 +17,7 @@ import pytest
 import torch
 
 from bipedbc.core.errors import ConfigError, ModelError
+from bipedbc.core.params import TELEOP
 from bipedbc.learning.config import ArchConfig, TrainConfig
 from bipedbc.learning.train import TrainingRun, optimizer_for, train
 
@@ -112,6 +113,8 @@ def test_without_improvement_the_run_keeps_the_first_epoch_and_stops_after_patie
     assert meta["best_epoch"] == 1 and meta["val_loss"] == pytest.approx(expected, rel=1e-5)
     assert len(meta["history"]) == 1  # written when epoch 1 was the best, not since
     assert meta["dataset_path"] == str(dataset) and meta["residual_gamma"] is None
+    assert meta["coupling"] == {"K": list(TELEOP.K), "dcm_filter_hz": TELEOP.dcm_filter_hz,
+                                "dcm_filter_axes": TELEOP.dcm_filter_axes}  # the loop the demonstrations ran
     ck = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
     assert (ck["epoch"], ck["best_epoch"], ck["bad"]) == (3, 1, 2)
 

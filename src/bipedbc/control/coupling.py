@@ -4,14 +4,45 @@ felt-wrench inputs) and the DCM term of equation 4."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from bipedbc.control.scaling import robot_inertia, scale_factors
-from bipedbc.core.filters import LowPass
+from bipedbc.core.errors import ModelError
+from bipedbc.core.filters import LowPass, lowpass_gain
 from bipedbc.core.ops import take
-from bipedbc.core.params import HUMAN, ROBOT, SIM, TELEOP, TeleopParams
+from bipedbc.core.params import HUMAN, ROBOT, SIM, TELEOP, TELEOP_OF_UNRECORDED_MODELS, TeleopParams
+
+COUPLING_KEYS = ("K", "dcm_filter_hz", "dcm_filter_axes")
+"""The TeleopParams fields that shape equation 4's robot-side term, which a cloned controller must run as its
+demonstrations ran it: a dataset's header and a model's ``model.json`` (``coupling``) record them."""
+
+
+def coupling_record(params: TeleopParams) -> dict:
+    """The ``coupling`` entry of a model's ``model.json``."""
+    return {"K": list(params.K), "dcm_filter_hz": params.dcm_filter_hz, "dcm_filter_axes": params.dcm_filter_axes}
+
+
+def coupling_of(record: dict | None, where: str = "model") -> TeleopParams:
+    """The TeleopParams of a recorded coupling (a ``coupling`` entry, or a dataset header's ``teleop``); None:
+    :data:`TELEOP_OF_UNRECORDED_MODELS`. A header written before ``dcm_filter_axes`` existed filtered every
+    axis. Refuses a record that is not one (ModelError, one line)."""
+    if record is None:
+        return TELEOP_OF_UNRECORDED_MODELS
+    try:
+        params = dataclasses.replace(
+            TELEOP, K=tuple(float(k) for k in record["K"]), dcm_filter_hz=float(record["dcm_filter_hz"]),
+            dcm_filter_axes=str(record.get("dcm_filter_axes", "xzy")))
+    except (KeyError, TypeError, ValueError) as e:
+        raise ModelError(f"{where}: not a coupling record ({e!r}): expected {{K: [3 numbers], dcm_filter_hz, "
+                         f"dcm_filter_axes}}") from None
+    if len(params.K) != 3 or not all(math.isfinite(k) and k >= 0 for k in params.K) \
+            or not (math.isfinite(params.dcm_filter_hz) and params.dcm_filter_hz >= 0) \
+            or not set(params.dcm_filter_axes) <= set("xzy"):
+        raise ModelError(f"{where}: not a coupling record: {record}")
+    return params
 
 
 class ExternalWrenchEstimator:
@@ -57,12 +88,14 @@ class ExternalWrenchEstimator:
 
 class DCMCoupling:
     """The robot-side term of equation 4, W_D = W_ref + K (.) (xi_ref - gamma (.) xi_R), with xi_R
-    low-passed at ``dcm_filter_hz``. Shared by the teleoperated and the behaviour-cloned controller, so
-    the robot tracks the cloned operator exactly as it tracked the operator."""
+    low-passed at ``dcm_filter_hz`` on ``dcm_filter_axes``. Shared by the teleoperated and the behaviour-cloned
+    controller, so the robot tracks the cloned operator exactly as it tracked the operator."""
     def __init__(self, params: TeleopParams = TELEOP):
         self.K = np.asarray(params.K, dtype=float)
         self.gamma = scale_factors(HUMAN, ROBOT).gamma
-        self.filter = LowPass.at(params.dcm_filter_hz, SIM.control_period)
+        g = lowpass_gain(params.dcm_filter_hz, SIM.control_period)
+        self._gains = [g if a in params.dcm_filter_axes else 1.0 for a in "xzy"]
+        self.filter = LowPass(np.array(self._gains))  # an unfiltered axis: y + 1 (x - y), in both paths alike
         self._K, self._gamma = self.K.tolist(), self.gamma.tolist()
         self.reset()
 
@@ -86,10 +119,10 @@ class DCMCoupling:
         three-element arrays, which was a tenth of the cloned controller's tick."""
         f = self.filter
         r0, r1, r2 = xi_r
-        if f.y is not None and f.gain < 1.0:
-            g = f.gain
+        if f.y is not None:
+            g0, g1, g2 = self._gains
             y0, y1, y2 = f.y.tolist()
-            r0, r1, r2 = y0 + g * (r0 - y0), y1 + g * (r1 - y1), y2 + g * (r2 - y2)
+            r0, r1, r2 = y0 + g0 * (r0 - y0), y1 + g1 * (r1 - y1), y2 + g2 * (r2 - y2)
         f.y = np.array((r0, r1, r2))
         (w0, w1, w2), (k0, k1, k2), (x0, x1, x2), (c0, c1, c2) = w_ref, self._K, xi_ref, self._gamma
         return [w0 + k0 * (x0 - c0 * r0), w1 + k1 * (x1 - c1 * r1), w2 + k2 * (x2 - c2 * r2)]

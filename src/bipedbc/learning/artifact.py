@@ -204,6 +204,10 @@ def export_ensemble_onnx(out_dir: str | Path, members: list[str | Path]) -> Path
     shapes = {(dcm.window, dcm.arch.inputs, w.window, w.arch.inputs) for dcm, w in nets}
     if not nets or len(shapes) != 1:
         raise ModelMismatchError(f"{out_dir}: ensemble members differ in window or inputs: {sorted(shapes)}")
+    couplings = {json.dumps(net.meta.get("coupling")) for member in nets for net in member}
+    if len(couplings) != 1:
+        raise ModelMismatchError(f"{out_dir}: ensemble members were trained under different equation-4 couplings: "
+                                 f"{sorted(couplings)}")
     for n in NETS:
         (out_dir / n).mkdir(parents=True, exist_ok=True)
         (out_dir / n / META_FILE).write_bytes((ModelDir(members[0]).meta(n)).read_bytes())

@@ -23,6 +23,7 @@ import numpy as np
 
 from bipedbc.control.bc.model_dir import ModelDir
 from bipedbc.control.bc.nets import BCNets
+from bipedbc.control.coupling import coupling_record
 from bipedbc.data.dataset import DatasetError, open_dataset
 from bipedbc.learning.config import WINDOW
 
@@ -103,6 +104,8 @@ def relabel(data: str | Path, teacher: str | Path, out: str | Path, progress: bo
             g["xi_ref"][...], g["W_ref"][...] = teacher_labels(nets, x)
             samples += len(x)
         header["labels"] = f"teacher {teacher_id(model)}"
+        # a student runs the equation-4 loop its teacher ran, whatever loop the copied episodes were collected with
+        header["teleop"] = {**header.get("teleop", {}), **coupling_record(nets.coupling)}
         f.attrs["header"] = json.dumps(header)
     tmp.replace(out)  # a half-written copy never carries the final name
     return {"episodes": len(names), "samples": samples, "teacher": teacher_id(model), "out": str(out)}

@@ -222,7 +222,7 @@ class TrainingRun:
                 self.best, self.best_epoch, self.bad_epochs = val_loss, self.epoch, 0
                 torch.save(self.model.state_dict(), self.out / WEIGHTS_FILE)
                 write_meta(self.out, self.net, self.arch, cfg, self.norm, self.schema, self.fingerprint, WINDOW,
-                           {"residual_gamma": self.residual_gamma,
+                           {"residual_gamma": self.residual_gamma, "coupling": self.schema["coupling"],
                             "best_epoch": self.best_epoch, "val_loss": self.best, "val_rmse": rmse.tolist(),
                             "history": self.history, "dataset_path": str(self.data)})
             else:

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bipedbc.control.coupling import coupling_of, coupling_record
+from bipedbc.core.errors import ModelError
 from bipedbc.data.dataset import DatasetError, open_dataset, trains
 from bipedbc.learning.config import WINDOW
 
@@ -47,11 +49,18 @@ def dataset_fingerprint(path: str | Path) -> str:
 
 
 def dataset_schema(path: str | Path) -> dict:
+    """What a net trained on ``path`` records of it: the features, their units and period, and the equation-4
+    coupling the demonstrations ran (a header without one: the loop before it was recorded)."""
     with open_dataset(path) as f:
         header = json.loads(f.attrs["header"])
         units = json.loads(f.attrs["units"])
+    try:
+        coupling = coupling_record(coupling_of(header.get("teleop"), str(path)))
+    except ModelError as e:
+        raise DatasetError(str(e)) from None
     return {"feature_names": header["feature_names"], "feature_units": units["robot_features"],
-            "sample_period_s": header["sample_period_s"]}
+            "sample_period_s": header["sample_period_s"],
+            "coupling": coupling}
 
 
 DCM_FEATURES = slice(6, 9)

@@ -37,7 +37,7 @@ from bipedbc.control.registry import register
 from bipedbc.core.errors import ModelError
 from bipedbc.core.features import WINDOW
 from bipedbc.core.filters import LowPass, lowpass_gain
-from bipedbc.core.params import SIM, TELEOP
+from bipedbc.core.params import SIM
 
 FILTER_KEYS = ("xi_ref_filter_hz", "w_ref_filter_hz")
 
@@ -74,7 +74,7 @@ class BCController(BalanceController):
         self.model_dir = model_dir
         model = ModelDir(model_dir).require()
         self.nets = BCNets.load(model)
-        self.coupling = DCMCoupling(TELEOP)
+        self.coupling = DCMCoupling(self.nets.coupling)  # the loop the demonstrations ran
         self.settings = controller_settings(model)
         gains = [np.array([lowpass_gain(self.settings[k], SIM.control_period)
                            if a in self.settings["filter_axes"] else 1.0 for a in "xzy"]) for k in FILTER_KEYS]
@@ -84,7 +84,7 @@ class BCController(BalanceController):
         rows = () if batch is None else (batch,)
         self.ring = np.zeros(rows + (2 * WINDOW, len(self.nets.feature_names)), dtype=np.float32)
         # the robot's own external-wrench observer, as the BFI loop runs it
-        self.felt = ExternalWrenchEstimator(TELEOP) if self.nets.felt else None
+        self.felt = ExternalWrenchEstimator(self.nets.coupling) if self.nets.felt else None
         self._x = np.zeros(rows + (len(self.nets.feature_names),), dtype=np.float32)
         self._bound = None  # one robot: the IO bindings of bind_ring, made at its first tick (a controller built
         # to join a batch never needs them)

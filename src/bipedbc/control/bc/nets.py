@@ -11,6 +11,7 @@ import onnxruntime as ort
 
 from bipedbc.control.bc.model_dir import NETS, WEIGHTS_DIGEST_KEY, ModelDir, ModelMismatchError, read_meta
 from bipedbc.control.bc.onnx_runtime import onnx_session
+from bipedbc.control.coupling import coupling_of
 from bipedbc.core.errors import ModelError
 from bipedbc.core.features import INPUT_SETS, WINDOW
 from bipedbc.core.params import SIM
@@ -45,6 +46,12 @@ class BCNets:
             raise ModelMismatchError(f"{model.path}: dcm and w nets take different inputs ({names[0]}, {names[1]})")
         self.feature_names = names[0]
         self.felt = self.feature_names == INPUT_SETS["robot+felt"]
+        couplings = [m.get("coupling") for m in self.meta.values()]
+        if couplings[0] != couplings[1]:
+            raise ModelMismatchError(f"{model.path}: dcm and w nets were trained under different equation-4 "
+                                     f"couplings ({couplings[0]}, {couplings[1]})")
+        self.coupling = coupling_of(couplings[0], str(model.meta("dcm")))
+        """The TeleopParams of the loop the nets' demonstrations ran (their ``model.json`` ``coupling``)."""
         if model.fused_onnx.exists():
             self.session = onnx_session(model.fused_onnx)
             _check_exported_from(model, self.session)
