@@ -225,7 +225,7 @@ def test_a_model_runs_the_equation_4_coupling_its_demonstrations_ran(tmp_path):
     from bipedbc.control.bc.model_dir import ModelMismatchError
     from bipedbc.control.coupling import coupling_record
     from bipedbc.core.errors import ModelError
-    from bipedbc.core.params import TELEOP_OF_UNRECORDED_MODELS
+    from bipedbc.core.params import TELEOP_LATENCY_ROBUST, TELEOP_OF_UNRECORDED_MODELS
 
     def trunk_moment(model) -> float:
         c = BCController(model).coupling
@@ -237,11 +237,12 @@ def test_a_model_runs_the_equation_4_coupling_its_demonstrations_ran(tmp_path):
     assert BCController(unrecorded).coupling.K.tolist() == list(TELEOP_OF_UNRECORDED_MODELS.K)
     recorded = tmp_path / "recorded"
     shutil.copytree(unrecorded, recorded)
-    for net, record in (("dcm", coupling_record(TELEOP)), ("w", coupling_record(TELEOP))):
+    for net in ("dcm", "w"):
         meta = json.loads((recorded / net / "model.json").read_text())
-        (recorded / net / "model.json").write_text(json.dumps({**meta, "coupling": record}))
-    assert TELEOP.K[2] != 300.0
-    assert trunk_moment(recorded) == pytest.approx(TELEOP.K[2] * gamma_y * 0.01, rel=1e-12)
+        (recorded / net / "model.json").write_text(json.dumps({**meta, "coupling": coupling_record(
+            TELEOP_LATENCY_ROBUST)}))
+    assert TELEOP_LATENCY_ROBUST.K[2] == 225.0
+    assert trunk_moment(recorded) == pytest.approx(225.0 * gamma_y * 0.01, rel=1e-12)
     meta = json.loads((recorded / "w" / "model.json").read_text())
     (recorded / "w" / "model.json").write_text(json.dumps({**meta, "coupling": {**meta["coupling"], "K": [1, 2, 3]}}))
     with pytest.raises(ModelMismatchError, match=r"dcm and w nets were trained under different equation-4 couplings"):

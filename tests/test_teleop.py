@@ -340,13 +340,13 @@ def test_the_operator_that_leans_against_the_moment_holds_a_force_below_the_com_
     assert lost == {0.0: True, 1.0: False}
 
 
-def test_the_operators_trunk_loop_stays_calm_under_three_ticks_of_actuation_latency():
+def test_the_latency_robust_coupling_keeps_the_operators_trunk_calm_under_three_ticks_of_actuation_latency():
     """Equation 4's trunk term is a stiffness and a damping (K_y gamma_y and K_y gamma_y T) on the robot's smallest
-    inertia. With 5.4 ms of actuation latency (``latency_ticks=3``, the robustness grid's high value) today's loop
-    stands with a calm trunk moment and holds a 28 N, 100 ms pulse; the loop before it (K_y 300, xi_R filtered on
-    every axis, twice FRC's trunk damping) rings while standing (several N·m rms against tenths) and loses that
-    pulse."""
-    from bipedbc.core.params import TELEOP, TELEOP_OF_UNRECORDED_MODELS
+    inertia. With 5.4 ms of actuation latency (``latency_ticks=3``, the robustness grid's high value) the
+    latency-robust coupling (K_y 225, xi_R's trunk axis unfiltered) stands with a calm trunk moment and holds a 28 N,
+    100 ms pulse; today's (K_y 300, twice FRC's trunk damping, filtered on every axis) rings while standing (several
+    N·m rms against tenths) and loses that pulse."""
+    from bipedbc.core.params import TELEOP, TELEOP_LATENCY_ROBUST
 
     def ring_and_pulse(params):
         stand = run_episode(TeleopController(SyntheticHuman(HUMAN, seed=0), params), [], duration=2.5, seed=0,
@@ -357,7 +357,7 @@ def test_the_operators_trunk_loop_stays_calm_under_three_ticks_of_actuation_late
                             mismatch="latency_ticks=3")
         return float(moment.std()), pulse.summary["balance_lost"]
 
-    rms, lost = ring_and_pulse(TELEOP)
+    rms, lost = ring_and_pulse(TELEOP_LATENCY_ROBUST)
     assert rms < 0.5 and not lost
-    rms_before, lost_before = ring_and_pulse(TELEOP_OF_UNRECORDED_MODELS)
-    assert rms_before > 5.0 and lost_before
+    rms_today, lost_today = ring_and_pulse(TELEOP)
+    assert rms_today > 5.0 and lost_today

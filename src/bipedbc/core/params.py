@@ -354,32 +354,33 @@ class HumanParams:
 class TeleopParams:
     """The Balance Feedback Interface loop (figure 4, equation 4)."""
 
-    K: tuple[float, float, float] = (200.0, 700.0, 225.0)
+    K: tuple[float, float, float] = (200.0, 700.0, 300.0)
     """DCM coupling gains [K_x, K_z, K_y] of equation 4 (N, N, N·m). The paper starts from
     [40, 80, 30], tuned by trial and error for its robot and operator. Here they are raised so that the
-    robot's own DCM feedback, K * gamma, is about as stiff as the tuned FRC's on the CoM (K_x gamma_x =
-    1111 N/m, K_z gamma_z = 1750 N/m): a human's 150 ms reaction cannot catch a 100 ms pulse, so the
-    robot-side term must. With the paper's K the robot lost a 20 N, 100 ms pulse (the trunk toppled past
-    20 deg) that FRC survives.
+    robot's own DCM feedback, K * gamma, is about as stiff as the tuned FRC's (K_x gamma_x = 1111 N/m,
+    K_z gamma_z = 1750 N/m, K_y gamma_y = 62 N·m/rad): a human's 150 ms reaction cannot catch a 100 ms
+    pulse, so the robot-side term must. With the paper's K the robot lost a 20 N, 100 ms pulse (the
+    trunk toppled past 20 deg) that FRC survives.
 
-    K_y is held below FRC's trunk stiffness for the sake of the delay margin. The DCM's rotational part is
-    theta + T omega (T = DCM_TIME_CONSTANT, 0.2 s), so K_y gamma_y is a stiffness and K_y gamma_y T a damping
-    on the trunk; at K_y = 300 (62 N·m/rad, FRC's stiffness) that damping is 12.5 N·m·s/rad, twice FRC's
-    6.0, on the smallest inertia of the robot (0.089 kg·m^2). Two ticks of actuation latency then made the
-    trunk moment ring (standing: 6 N·m rms against 0.05), three cost the operator 10 N of the 100 ms pulse
-    and 10 N of the 1 s ramp-and-hold, while FRC rings only from six ticks on. At 225 (46 N·m/rad, 9.3
-    N·m·s/rad, with xi_R's y axis unfiltered: ``dcm_filter_axes``) the loop is calm up to three ticks and
-    the operator's thresholds change by at most 1 N (docs/robustness.md, "Latency and the trunk loop")."""
+    The price is the trunk loop's delay margin. The DCM's rotational part is theta + T omega (T =
+    DCM_TIME_CONSTANT, 0.2 s), so K_y gamma_y T is a damping on the trunk: 12.5 N·m·s/rad, twice FRC's 6.0,
+    on the smallest inertia of the robot (0.089 kg·m^2). Two ticks of actuation latency make the trunk moment
+    ring (6 N·m rms standing), three take the operator's 100 ms pulse from 32 to 18 N and its 1 s ramp-and-hold
+    from 18 to 4 N, while FRC rings only from six ticks on. K_y = 225 with xi_R's y axis unfiltered
+    (TELEOP_LATENCY_ROBUST) keeps the operator calm up to three ticks at 1 N of its own thresholds, but the
+    nets cloned from it lose more than that on the nominal robot (pulses 1-2 N below frc, twice the angular
+    jerk): the robot-side stiffness is what corrects the cloned references' errors, so it stays (docs/
+    robustness.md, "Latency and the trunk loop")."""
     dcm_filter_hz: float = 40.0
     """Cut-off of a first-order low-pass on the robot DCM xi_R used in equation 4's K term (Hz; 0 =
     off), on the axes of ``dcm_filter_axes``. With the stiff K above, the unfiltered DCM's sensor noise made
     the standing joint-torque jitter 0.49 N·m, twice the calmness bound the FRC baselines are tuned under
     (0.25 N·m); at 40 Hz it is 0.235 N·m and the 100 ms-pulse and 1 s-ramp thresholds are unchanged (20 Hz
     cost 1 N)."""
-    dcm_filter_axes: str = "xz"
-    """The axes of xi_R (of 'xzy') the low-pass acts on. Not the trunk's (y): its noise is the gyro's through
-    T (0.05 N·m of moment), and the filter's 4 ms of lag is half the trunk loop's delay margin; without it
-    the standing jitter is 0.219 N·m, within the bound."""
+    dcm_filter_axes: str = "xzy"
+    """The axes of xi_R (of 'xzy') the low-pass acts on. The trunk's (y) needs it least (its noise is the gyro's
+    through T, 0.05 N·m of moment) and loses most by it (its 4 ms of lag is half the trunk loop's delay margin):
+    "xz" is part of the latency-robust coupling above."""
     external_force_filter_hz: float = 4.0
     """Bandwidth of the momentum observer that estimates the robot's external force and moment (Hz).
     Estimate (rejects sensor noise; time constant 40 ms)."""
@@ -403,6 +404,9 @@ THRESHOLDS = BalanceThresholds()
 LIMIT = LimitParams()
 HUMAN = HumanParams()
 TELEOP = TeleopParams()
+TELEOP_LATENCY_ROBUST = TeleopParams(K=(200.0, 700.0, 225.0), dcm_filter_axes="xz")
+"""The coupling whose operator keeps its trunk calm under three ticks of actuation latency (TeleopParams.K), at
+the cost measured in docs/robustness.md."""
 TELEOP_OF_UNRECORDED_MODELS = TeleopParams(K=(200.0, 700.0, 300.0), dcm_filter_axes="xzy")
 """The equation-4 coupling of a model whose ``model.json`` does not record one (``coupling``): every model trained
 before models recorded it, the shipped ones among them, was trained under this loop (a cloned controller runs the
