@@ -329,3 +329,30 @@ def test_the_ensemble_script_answers_the_mean_of_its_members(tmp_path):
     xe, we = ens.batch(windows)
     np.testing.assert_allclose(xe, (xa + xb) / 2, atol=1e-5)
     np.testing.assert_allclose(we, (wa + wb) / 2, atol=1e-4)
+
+
+def test_the_teleop_baseline_and_the_dagger_operator_run_the_coupling_they_are_given(tmp_path):
+    """An evaluation's teleop spec carries a non-default coupling into the controller it builds (and into its cache
+    key); a cloned controller's spec ignores it (it runs its model's); a DAgger episode's operator closes equation 4
+    with the coupling of the model in the loop; an unknown name is refused in one line."""
+    from bipedbc.control.coupling import coupling_record
+    from bipedbc.core.errors import ConfigError
+    from bipedbc.core.params import TELEOP_LATENCY_ROBUST
+    from bipedbc.data.dagger import DAggerController
+    from bipedbc.evaluation.protocol import build_controller, controller_spec
+
+    spec = controller_spec("teleop", coupling="latency-robust")
+    assert spec["options"] == {"coupling": "latency-robust"}
+    assert build_controller(spec, 0).params == TELEOP_LATENCY_ROBUST
+    assert build_controller(controller_spec("teleop"), 0).params == TELEOP
+    model = _model(tmp_path / "model")
+    assert "options" not in controller_spec("bc", str(model), coupling="latency-robust")
+    for net in ("dcm", "w"):
+        meta = json.loads((model / net / "model.json").read_text())
+        (model / net / "model.json").write_text(json.dumps({**meta, "coupling": coupling_record(
+            TELEOP_LATENCY_ROBUST)}))
+    dagger = DAggerController(model, 0.5, seed=0)
+    assert dagger.expert.params == TELEOP_LATENCY_ROBUST
+    assert dagger.bc.coupling.K.tolist() == list(TELEOP_LATENCY_ROBUST.K)
+    with pytest.raises(ConfigError, match=r"^--coupling: expected one of default, latency-robust, got 'stiff'$"):
+        controller_spec("teleop", coupling="stiff")

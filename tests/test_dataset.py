@@ -77,6 +77,31 @@ def test_deterministic_operator_is_recorded_and_not_mixed_on_resume(tmp_path):
         collect(quiet, 2, seed=3, workers=1, progress=False, resume=True)
 
 
+def test_the_coupling_of_a_collection_is_recorded_and_not_mixed_on_resume(tmp_path):
+    """``coupling="latency-robust"``: the header records its K and filter, which a net trained on the file copies
+    (``dataset_schema``); the same episode's trunk moment differs from the default coupling's (K_y 225 against 300
+    on the same operator); resuming with another coupling is refused."""
+    from bipedbc.control.coupling import coupling_record
+    from bipedbc.core.params import TELEOP, TELEOP_LATENCY_ROBUST
+    from bipedbc.learning.windows import dataset_schema
+
+    robust, default = tmp_path / "robust.h5", tmp_path / "default.h5"
+    collect(robust, 1, seed=3, workers=1, progress=False, coupling="latency-robust")
+    collect(default, 1, seed=3, workers=1, progress=False)
+    with h5py.File(robust) as f:
+        header = json.loads(f.attrs["header"])
+        my_robust = f["data"]["ep_000000"]["W_D"][()][:, 2]
+    assert header["coupling"] == "latency-robust" and header["K"] == [200.0, 700.0, 225.0]
+    assert dataset_schema(robust)["coupling"] == coupling_record(TELEOP_LATENCY_ROBUST)
+    assert dataset_schema(default)["coupling"] == coupling_record(TELEOP)
+    with h5py.File(default) as f:
+        my_default = f["data"]["ep_000000"]["W_D"][()][:, 2]
+    n = min(len(my_robust), len(my_default))
+    assert np.max(np.abs(my_robust[:n] - my_default[:n])) > 1e-3
+    with pytest.raises(DatasetError, match="coupling"):
+        collect(robust, 2, seed=3, workers=1, progress=False, resume=True)
+
+
 @pytest.mark.slow
 def test_interrupted_collection_keeps_finished_episodes_and_resumes(tmp_path):
     out = tmp_path / "demo.h5"

@@ -228,7 +228,9 @@ def test_robustness_and_randomise_options_refuse_bad_combinations_in_one_line(tm
                           (["evaluate", "--robustness", "--measures", "pulse_1ms", "--out", str(tmp_path / "a")],
                            "--measures: unknown pulse_1ms"),
                           (["collect", "--episodes", "1", "--randomise", "--robot", "hardware", "--out",
-                            str(tmp_path / "d.h5")], "--mismatch or --randomise, not both")):
+                            str(tmp_path / "d.h5")], "--mismatch or --randomise, not both"),
+                          (["reproduce", "--coupling", "stiff", "--out", str(tmp_path / "r")],
+                           "--coupling: invalid choice: 'stiff'")):
         if args[0] == "evaluate":
             args = [*args, "--controllers", "frc"]
         r = subprocess.run([sys.executable, "-m", "bipedbc.cli", *args], capture_output=True, text=True, timeout=120)

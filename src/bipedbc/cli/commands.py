@@ -168,7 +168,7 @@ def cmd_collect(args) -> int:
     stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
                     dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise,
                     cluster=cluster_from(args.cluster), mismatch=_robot(args), randomise=args.randomise,
-                    batch=args.batch)
+                    batch=args.batch, coupling=args.coupling)
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)
@@ -344,7 +344,8 @@ def cmd_evaluate(args) -> int:
     if args.robustness and (robot or args.fault):
         raise ConfigError("--robustness runs its own grid of robots: not with --robot hardware, --mismatch or --fault")
     kw = {"controllers": controllers, "model": resolve_model(args.model), "sensing": args.sensing,
-          "seed": args.seed, "parts": parts, "evaluation_seeds": seeds, "mismatch": robot, "faults": args.fault}
+          "seed": args.seed, "parts": parts, "evaluation_seeds": seeds, "mismatch": robot, "faults": args.fault,
+          "coupling": args.coupling}
     cfg = SuiteConfig.quick(**kw) if args.quick else SuiteConfig(**kw)
     if args.widths is not None:
         cfg = replace(cfg, widths_ms=args.widths, series_widths_ms=tuple(w for w in cfg.series_widths_ms
@@ -409,11 +410,11 @@ def cmd_reproduce(args) -> int:
             command = _invoked_as()
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
-                                command=command, ensemble=args.ensemble)
+                                command=command, ensemble=args.ensemble, coupling=args.coupling)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
-                          randomise=args.randomise, ensemble=args.ensemble)
+                          randomise=args.randomise, ensemble=args.ensemble, coupling=args.coupling)
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     if args.seeds is None:

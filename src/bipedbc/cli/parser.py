@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from bipedbc import __version__
+from bipedbc.control.coupling import COUPLINGS
 from bipedbc.core.params import OPERATOR_NOISE
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
@@ -54,6 +55,14 @@ def _robot_options(p: argparse.ArgumentParser, faults: bool = True) -> None:
     if faults:
         p.add_argument("--fault", type=fault_arg, default="", metavar="KIND[:ARG]@TIME,...",
                        help=FAULT_HELP + " (times from the episode's start)")
+
+
+def _coupling_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--coupling", choices=tuple(COUPLINGS), default="default",
+                   help=f"equation 4's robot-side coupling of {what}: default (K_y 300, xi_R filtered on every "
+                        "axis) or latency-robust (K_y 225, the trunk axis unfiltered: calm under three ticks of "
+                        "actuation latency, at a cost to its clones on the nominal robot; docs/robustness.md). "
+                        "A cloned controller always runs the coupling its model records. Default: default")
 
 
 def fault_arg(spec: str) -> str:
@@ -255,6 +264,8 @@ def _add_collect(sub) -> None:
                    help="episodes advanced together in one job (the batched engine); the file and the progress bar "
                         "advance a job at a time. Default: the collection's own batch (data/collect.py BATCH)")
     _robot_options(p, faults=False)
+    _coupling_option(p, "the teleoperated loop (a DAgger episode's operator runs its model's), recorded in the "
+                        "dataset's header")
     p.add_argument("--randomise", action="store_true",
                    help="every episode on a robot of its own, each mismatch key drawn uniformly from its grid range "
                         "(docs/robustness.md) with the episode's seed; the draw is stored in the episode's "
@@ -298,6 +309,7 @@ def _add_evaluate(sub) -> None:
                    help="pulse widths of the pulses part (ms): single pulses of these "
                         "widths, series of those among them the suite also runs as series. Default: the suite's")
     _robot_options(p)
+    _coupling_option(p, "the teleop baseline")
     p.add_argument("--robustness", action="store_true",
                    help="instead of the suite: every single mismatch of the grid at its low and high value, and the "
                         "hardware variant, for every controller: the 100 ms and 500 ms pulse thresholds, the 1 s "
@@ -374,6 +386,7 @@ def _add_reproduce(sub) -> None:
                         "the study's final models are scored alike by the selection rule (tuning pushes, "
                         "evaluation seeds 0-2) and the best is installed (OUT/shipped.json)")
     _robot_options(p, faults=False)
+    _coupling_option(p, "the demonstrations, the DAgger rounds and the teleop baseline")
     p.add_argument("--randomise", action="store_true",
                    help="demonstrations and DAgger rounds on robots drawn from the mismatch grid (collect "
                         "--randomise); model selection and evaluation on the nominal robot")

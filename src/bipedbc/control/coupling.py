@@ -10,14 +10,36 @@ import math
 import numpy as np
 
 from bipedbc.control.scaling import robot_inertia, scale_factors
-from bipedbc.core.errors import ModelError
+from bipedbc.core.errors import ConfigError, ModelError
 from bipedbc.core.filters import LowPass, lowpass_gain
 from bipedbc.core.ops import take
-from bipedbc.core.params import HUMAN, ROBOT, SIM, TELEOP, TELEOP_OF_UNRECORDED_MODELS, TeleopParams
+from bipedbc.core.params import (
+    HUMAN,
+    ROBOT,
+    SIM,
+    TELEOP,
+    TELEOP_LATENCY_ROBUST,
+    TELEOP_OF_UNRECORDED_MODELS,
+    TeleopParams,
+)
 
 COUPLING_KEYS = ("K", "dcm_filter_hz", "dcm_filter_axes")
 """The TeleopParams fields that shape equation 4's robot-side term, which a cloned controller must run as its
 demonstrations ran it: a dataset's header and a model's ``model.json`` (``coupling``) record them."""
+
+
+COUPLINGS = {"default": TELEOP, "latency-robust": TELEOP_LATENCY_ROBUST}
+"""The couplings a demonstration can be collected with, by the name ``--coupling`` takes (docs/robustness.md,
+"Latency and the trunk loop"): today's, and the one whose trunk loop stays calm under three ticks of latency."""
+
+
+def named_coupling(name: str | None) -> TeleopParams:
+    """The TeleopParams of a ``--coupling`` name (None: the default)."""
+    if name is None:
+        return TELEOP
+    if name not in COUPLINGS:
+        raise ConfigError(f"--coupling: expected one of {', '.join(COUPLINGS)}, got {name!r}")
+    return COUPLINGS[name]
 
 
 def coupling_record(params: TeleopParams) -> dict:

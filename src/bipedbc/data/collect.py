@@ -17,10 +17,11 @@ import numpy as np
 from tqdm import tqdm
 
 from bipedbc.control.bc.guard import labels_are_physical
+from bipedbc.control.coupling import named_coupling
 from bipedbc.control.scaling import scale_factors
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.features import FEATURE_NAMES
-from bipedbc.core.params import ROBOT, SIM, TELEOP, human_params
+from bipedbc.core.params import ROBOT, SIM, human_params
 from bipedbc.data.dagger import DAggerController
 from bipedbc.data.dataset import DatasetWriter
 from bipedbc.data.schedule import episode_schedule
@@ -44,9 +45,9 @@ LOG = ("t", "push_fx", *(f"est_{f}" for f in FEATURE_NAMES), "wrench_fx", "wrenc
 """The per-tick columns a demonstration keeps (run_batch's ``log``)."""
 
 
-def _episode_controller(s: int, dagger_model, beta: float, human):
+def _episode_controller(s: int, dagger_model, beta: float, human, coupling: str):
     if dagger_model is None:
-        return make_controller("teleop", seed=s, human=human)
+        return make_controller("teleop", seed=s, human=human, coupling=coupling)
     return DAggerController(dagger_model, beta, seed=s, human=human)
 
 
@@ -54,17 +55,20 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     """Run demonstration episodes in lockstep (the batched engine); return (index, arrays, attrs) for each.
 
     ``job`` = (indices, seed, pushes_kind, sensing, dagger_model or None, beta, operator_noise, mismatch,
-    randomise). A teleoperated episode keeps the samples before the push that led to a loss; a DAgger episode (BC
-    in the loop, the operator as shadow labeller, :mod:`bipedbc.data.dagger`) keeps every sample up to the loss,
-    since the states on the way to a loss are the ones the networks must learn to answer. Every episode runs on
-    the robot ``mismatch`` describes or, with ``randomise``, on a robot of its own drawn from the mismatch grid's
-    ranges (:func:`~bipedbc.sim.mismatch.draw_mismatch` of the episode's seed), all in one batch.
-    The robot is recorded in each episode's ``mismatch`` attribute."""
-    indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise, mismatch, randomise = job
+    randomise[, coupling]). A teleoperated episode keeps the samples before the push that led to a loss; a DAgger
+    episode (BC in the loop, the operator as shadow labeller, :mod:`bipedbc.data.dagger`) keeps every sample up to
+    the loss, since the states on the way to a loss are the ones the networks must learn to answer. Every episode
+    runs on the robot ``mismatch`` describes or, with ``randomise``, on a robot of its own drawn from the mismatch
+    grid's ranges (:func:`~bipedbc.sim.mismatch.draw_mismatch` of the episode's seed), all in one batch.
+    The robot is recorded in each episode's ``mismatch`` attribute. ``coupling`` (a name of
+    :data:`~bipedbc.control.coupling.COUPLINGS`, default "default") is the teleoperated loop's; a DAgger episode's
+    operator runs its model's."""
+    indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise, mismatch, randomise, *rest = job
+    coupling = rest[0] if rest else "default"
     human = human_params(operator_noise)
     seeds = [episode_seed(seed, i) for i in indices]
     schedules = [episode_schedule(s, pushes_kind) for s in seeds]
-    ctls = [_episode_controller(s, dagger_model, beta, human) for s in seeds]
+    ctls = [_episode_controller(s, dagger_model, beta, human, coupling) for s in seeds]
     robots = [draw_mismatch(s).spec() if randomise else mismatch for s in seeds]
     summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
                           batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=robots)
@@ -127,16 +131,19 @@ def demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta:
 
 
 def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature", mismatch: str = "",
-                   randomise: bool = False) -> dict:
+                   randomise: bool = False, coupling: str = "default") -> dict:
     sf = scale_factors()
     human = human_params(operator_noise)
+    teleop = named_coupling(coupling)
     header = {
         "seed": seed, "pushes": pushes_kind, "sensing": sensing, "operator": "synthetic human",
         "sample_period_s": SIM.control_period, "feature_names": list(FEATURE_NAMES),
-        "robot": dataclasses.asdict(ROBOT), "human": dataclasses.asdict(human), "teleop": dataclasses.asdict(TELEOP),
-        "alpha": sf.alpha.tolist(), "beta": sf.beta.tolist(), "gamma": sf.gamma.tolist(), "K": list(TELEOP.K),
+        "robot": dataclasses.asdict(ROBOT), "human": dataclasses.asdict(human), "teleop": dataclasses.asdict(teleop),
+        "alpha": sf.alpha.tolist(), "beta": sf.beta.tolist(), "gamma": sf.gamma.tolist(), "K": list(teleop.K),
         "operator_noise": operator_noise,
     }
+    if coupling != "default":
+        header["coupling"] = coupling
     if mismatch:  # only where not nominal: files of the nominal robot keep the header they always had
         header["mismatch"] = mismatch
     if randomise:
@@ -147,14 +154,15 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
             workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
             beta: float = 0.5, operator_noise: str = "literature", cluster: str | None = None, mismatch: str = "",
-            randomise: bool = False, batch: int | None = None) -> dict:
+            randomise: bool = False, batch: int | None = None, coupling: str = "default") -> dict:
     """Collect ``episodes`` demonstrations into ``out`` (see :func:`collect_episodes`); ``mismatch`` (a canonical
     spec) or ``randomise`` set the robot the demonstrations are collected on; ``batch``: episodes advanced together
-    in one job (progress and the file advance a job at a time; None: BATCH)."""
+    in one job (progress and the file advance a job at a time; None: BATCH); ``coupling``: the teleoperated loop's
+    equation-4 coupling (a name of :data:`~bipedbc.control.coupling.COUPLINGS`), recorded in the header."""
     if mismatch and randomise:
         raise ConfigError("collect: give --mismatch or --randomise, not both")
-    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise, mismatch, randomise),
-                           resume=resume)
+    writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise, mismatch, randomise,
+                                               coupling), resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
     # batches of up to BATCH episodes, as many per worker (written in index order as they arrive): with 100 episodes on
@@ -163,7 +171,7 @@ def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed",
     n_jobs = max(1, math.ceil(math.ceil(len(todo) / (batch or BATCH)) / per) * per)
     size = max(1, math.ceil(len(todo) / n_jobs))
     jobs = [(todo[i:i + size], seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta,
-             operator_noise, mismatch, randomise) for i in range(0, len(todo), size)]
+             operator_noise, mismatch, randomise, coupling) for i in range(0, len(todo), size)]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
     bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
     interrupted = False

@@ -40,7 +40,8 @@ class DAggerController(BalanceController):
             raise ConfigError(f"beta must lie in [0, 1], not {beta}")
         self.beta, self.model_dir, self.human = beta, model_dir, human
         if parts is None:
-            parts = (BCController(model_dir), TeleopController(make_operator(None, seed, human)))
+            bc = BCController(model_dir)  # the operator closes equation 4 as the model's demonstrations did
+            parts = (bc, TeleopController(make_operator(None, seed, human), bc.nets.coupling))
         self.bc, self.expert = parts
         self.reset()
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from bipedbc.control.bc.guard import WRENCH_BOUNDS, XI_REF_BOUNDS
 from bipedbc.control.bc.model_dir import ModelDir
+from bipedbc.control.coupling import named_coupling
 from bipedbc.core.params import ROBOT
 from bipedbc.evaluation.threshold import RECOVERY_TIME
 from bipedbc.rollout.cache import digest
@@ -84,6 +85,9 @@ class SuiteConfig:
     """The simulated robot's mismatch (a canonical spec, :mod:`bipedbc.sim.mismatch`; '' nominal) in every case."""
     faults: str = ""
     """Faults injected into every episode (a canonical spec, :mod:`bipedbc.sim.faults`; '' none)."""
+    coupling: str = "default"
+    """teleop's equation-4 coupling (a name of :data:`~bipedbc.control.coupling.COUPLINGS`); a cloned controller runs
+    the one its model records."""
     evaluation_seeds: tuple[int, ...] = ()
     """Every case is measured once per evaluation seed (sensor noise and bias, the operator's randomness);
     empty: the one seed ``seed``. ``seed`` also draws the irregular push set (impulse cases), a separate
@@ -111,10 +115,15 @@ class SuiteConfig:
 
 
 
-def controller_spec(name: str, model: str | None = None, mismatch: str = "", faults: str = "") -> dict:
+def controller_spec(name: str, model: str | None = None, mismatch: str = "", faults: str = "",
+                    coupling: str = "default") -> dict:
     """A controller as the suite's cases carry it (picklable, part of every cache key), with the robot it runs on
-    (``mismatch``) and the faults of its episodes when they are not the nominal ones."""
+    (``mismatch``) and the faults of its episodes when they are not the nominal ones, and teleop's coupling when it
+    is not the default."""
     spec = {"name": name, "label": name}
+    if name == "teleop" and coupling != "default":
+        named_coupling(coupling)
+        spec["options"] = {"coupling": coupling}
     if mismatch:
         spec["mismatch"] = mismatch
     if faults:
@@ -196,7 +205,7 @@ def build_cases(cfg: SuiteConfig) -> list[Case]:
 
 
 def _cases_of_one_seed(cfg: SuiteConfig) -> list[Case]:
-    specs = [controller_spec(c, cfg.model, cfg.mismatch, cfg.faults) for c in cfg.controllers]
+    specs = [controller_spec(c, cfg.model, cfg.mismatch, cfg.faults, cfg.coupling) for c in cfg.controllers]
     cases: list[Case] = []
     if "pulses" in cfg.parts:
         for series, widths in ((False, cfg.widths_ms), (True, cfg.series_widths_ms)):

@@ -79,7 +79,7 @@ def build_robustness_cases(cfg: SuiteConfig, grid: list[tuple[str, str]], measur
     cases = []
     for label, spec in grid:
         for name in cfg.controllers:
-            cs = controller_spec(name, cfg.model, mismatch=spec)
+            cs = controller_spec(name, cfg.model, mismatch=spec, coupling=cfg.coupling)
             for measure in measures:
                 push = MEASURES[measure]
                 for seed in cfg.seeds:
@@ -113,7 +113,7 @@ def run_robustness(cfg: SuiteConfig, out: Path, keys: tuple[str, ...] | None = N
     jobs, cells = [], []
     for label, spec in grid if JITTER in measures else ():
         for name in cfg.controllers:
-            cs = controller_spec(name, cfg.model, mismatch=spec)
+            cs = controller_spec(name, cfg.model, mismatch=spec, coupling=cfg.coupling)
             for seed in cfg.seeds:
                 key = digest("jitter", cs, seed, cfg.sensing)
                 jobs.append((key, cs, seed, cfg.sensing, str(out / "jitter" / f"{key}.json")))

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from bipedbc.control.bc.model_dir import NETS, PRETRAINED, ModelDir
+from bipedbc.control.coupling import named_coupling
 from bipedbc.core.errors import BipedbcError, ConfigError
 from bipedbc.data.collect import collect
 from bipedbc.evaluation.goals import goals_over_models
@@ -206,7 +207,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
               store: Path | None = None, mismatch: str = "", randomise: bool = False,
-              comparisons: bool = True, ensemble: int = 1) -> dict:
+              comparisons: bool = True, ensemble: int = 1, coupling: str = "default") -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
@@ -216,7 +217,10 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     (``collect --randomise``), the selection and the evaluation on the nominal robot. ``comparisons``: also train
     the paper's design (nine robot features) and evaluate it and the plain-cloning round 0 on pulses and ramps,
     for the report's step-by-step table; a multi-seed study does that for its first training seed only.
-    ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model)."""
+    ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model).
+    ``coupling``: the teleoperated loop's equation-4 coupling (a name of COUPLINGS), for the demonstrations, the
+    DAgger rounds (whose operator runs the model's) and the teleop baseline of the evaluation."""
+    named_coupling(coupling)
     if mismatch and randomise:
         raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
     size = SIZES[size_name]
@@ -241,7 +245,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log(f"[1/5] demonstrations: {size.demos} teleoperated episodes -> {data}")
     t = time.perf_counter()
     s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress,
-                cluster=cluster, mismatch=mismatch, randomise=randomise)
+                cluster=cluster, mismatch=mismatch, randomise=randomise, coupling=coupling)
     if s["interrupted"]:
         raise KeyboardInterrupt
     step("collect", t)
@@ -261,7 +265,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         total += episodes
         s = collect(data, total, seed=seed, sensing=sensing, workers=workers, resume=True, progress=progress,
                     dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster, mismatch=mismatch,
-                    randomise=randomise)
+                    randomise=randomise, coupling=coupling)
         if s["interrupted"]:
             raise KeyboardInterrupt
         _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble)], size, seed, log, workers, progress)
@@ -281,14 +285,15 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         + ("; plain-cloning models on pulses and ramps" if comparisons else ""))
     t = time.perf_counter()
     kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": 0,
-          "evaluation_seeds": tuple(range(size.evaluation_seeds)), "mismatch": mismatch}
+          "evaluation_seeds": tuple(range(size.evaluation_seeds)), "mismatch": mismatch, "coupling": coupling}
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
     cfg = make(**kw)
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
                + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else "")
-               + (f" --ensemble {ensemble}" if ensemble != 1 else ""))
+               + (f" --ensemble {ensemble}" if ensemble != 1 else "")
+               + (f" --coupling {coupling}" if coupling != "default" else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"} if comparisons else {}
     if paper:
@@ -302,7 +307,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
-               "mismatch": mismatch, "randomise": randomise,
+               "mismatch": mismatch, "randomise": randomise, "coupling": coupling,
                "evaluation_seeds": res["evaluation_seeds"], "final_model": str(final), "selection": selection,
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -361,7 +366,8 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
 def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default", workers: int = 2,
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
-                    mismatch: str = "", command: str | None = None, ensemble: int = 1) -> dict:
+                    mismatch: str = "", command: str | None = None, ensemble: int = 1,
+                    coupling: str = "default") -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
@@ -376,7 +382,8 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
-                                cluster, store, mismatch, comparisons=k == seeds[0], ensemble=ensemble)
+                                cluster, store, mismatch, comparisons=k == seeds[0], ensemble=ensemble,
+                                coupling=coupling)
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from bipedbc.control.base import BalanceController
-from bipedbc.control.coupling import DCMCoupling, ExternalWrenchEstimator
+from bipedbc.control.coupling import DCMCoupling, ExternalWrenchEstimator, named_coupling
 from bipedbc.control.estimator import StateEstimate
 from bipedbc.control.registry import register
 from bipedbc.control.scaling import scale_factors
@@ -46,8 +46,10 @@ def make_operator(spec: str | None, seed: int = 0, human=None) -> Operator:
 
 
 @register("teleop", randomised=True)
-def make_teleop(seed: int = 0, operator: str | None = None, human=None, **_) -> TeleopController:
-    return TeleopController(make_operator(operator, seed, human))
+def make_teleop(seed: int = 0, operator: str | None = None, human=None, coupling: str | None = None,
+                **_) -> TeleopController:
+    """``coupling``: a name of :data:`~bipedbc.control.coupling.COUPLINGS` (None: today's)."""
+    return TeleopController(make_operator(operator, seed, human), named_coupling(coupling))
 
 
 class TeleopController(BalanceController):
