@@ -230,7 +230,9 @@ def test_robustness_and_randomise_options_refuse_bad_combinations_in_one_line(tm
                           (["collect", "--episodes", "1", "--randomise", "--robot", "hardware", "--out",
                             str(tmp_path / "d.h5")], "--mismatch or --randomise, not both"),
                           (["reproduce", "--coupling", "stiff", "--out", str(tmp_path / "r")],
-                           "--coupling: invalid choice: 'stiff'")):
+                           "--coupling: invalid choice: 'stiff'"),
+                          (["reproduce", "--seeds", "0,1", "--randomise", "--robot", "hardware", "--out",
+                            str(tmp_path / "r")], "--mismatch or --randomise, not both")):
         if args[0] == "evaluate":
             args = [*args, "--controllers", "frc"]
         r = subprocess.run([sys.executable, "-m", "bipedbc.cli", *args], capture_output=True, text=True, timeout=120)

@@ -405,12 +405,11 @@ def cmd_reproduce(args) -> int:
             raise ConfigError(f"--xi-ref-filters: cut-offs must be >= 0 Hz, not {args.xi_ref_filters!r}")
     try:
         if args.seeds is not None:
-            if args.randomise:
-                raise ConfigError("--randomise runs one pipeline: use --seed, not --seeds")
             command = _invoked_as()
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
-                                command=command, ensemble=args.ensemble, coupling=args.coupling)
+                                command=command, ensemble=args.ensemble, coupling=args.coupling,
+                                randomise=args.randomise)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),

@@ -367,12 +367,16 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
                     mismatch: str = "", command: str | None = None, ensemble: int = 1,
-                    coupling: str = "default") -> dict:
+                    coupling: str = "default", randomise: bool = False) -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
     and OUT/report.md. A seed whose pipeline fails is reported as failed, never left out silently; a rerun
-    resumes seed by seed (each pipeline resumes step by step)."""
+    resumes seed by seed (each pipeline resumes step by step). ``randomise`` and ``coupling``: as for
+    :func:`reproduce`, in every pipeline."""
+    if mismatch and randomise:  # refused here, before any pipeline, not as every seed failing
+        raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
+    named_coupling(coupling)
     out.mkdir(parents=True, exist_ok=True)
     store = out / "evaluation_store"
     done: dict[int, dict] = {}
@@ -382,16 +386,16 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
-                                cluster, store, mismatch, comparisons=k == seeds[0], ensemble=ensemble,
-                                coupling=coupling)
+                                cluster, store, mismatch, randomise, comparisons=k == seeds[0],
+                                ensemble=ensemble, coupling=coupling)
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)
     results = {k: json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text()) for k in done}
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
-             "mismatch": mismatch, "command": command or f"bipedbc reproduce --seeds {','.join(map(str, seeds))} "
-                                                          f"--out {out}",
+             "mismatch": mismatch, "randomise": randomise, "coupling": coupling,
+             "command": command or f"bipedbc reproduce --seeds {','.join(map(str, seeds))} --out {out}",
              "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
              "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
              "goals": goals, "thresholds": thresholds_over_models(results) if results else [],
