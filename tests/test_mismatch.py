@@ -232,7 +232,9 @@ def test_robustness_and_randomise_options_refuse_bad_combinations_in_one_line(tm
                           (["reproduce", "--coupling", "stiff", "--out", str(tmp_path / "r")],
                            "--coupling: invalid choice: 'stiff'"),
                           (["reproduce", "--seeds", "0,1", "--randomise", "--robot", "hardware", "--out",
-                            str(tmp_path / "r")], "--mismatch or --randomise, not both")):
+                            str(tmp_path / "r")], "--mismatch or --randomise, not both"),
+                          (["threshold", "--controller", "frc", "--coupling", "latency-robust", "--push",
+                            "square:amp=1,width=0.1"], "--coupling is an option of --controller teleop")):
         if args[0] == "evaluate":
             args = [*args, "--controllers", "frc"]
         r = subprocess.run([sys.executable, "-m", "bipedbc.cli", *args], capture_output=True, text=True, timeout=120)

@@ -29,7 +29,7 @@ from bipedbc.evaluation.suite import DEFAULT_BATCH, SuiteConfig, evaluate
 from bipedbc.evaluation.threshold import contact_and_slip_thresholds, search_bounds
 from bipedbc.robot.mjcf import MODEL_DIR, expected_model_files, write_model_files
 from bipedbc.rollout.cluster import cluster_from
-from bipedbc.rollout.controllers import controller_names, entry
+from bipedbc.rollout.controllers import controller_names, entry, make_controller
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.limit import reference_limit
 from bipedbc.sim.mismatch import parse_mismatch, robot_mismatch
@@ -74,11 +74,26 @@ def _robot(args) -> str:
     return robot_mismatch(args.robot, args.mismatch).spec()
 
 
+def _teleop_coupling(args):
+    """``--controller`` as run_episode and the threshold search take it: the name, or for teleop with a
+    non-default ``--coupling`` a factory of that loop."""
+    if args.coupling == "default":
+        return args.controller
+    if args.controller != "teleop":
+        raise ConfigError("--coupling is an option of --controller teleop (a cloned controller runs its model's)")
+    operator = getattr(args, "operator", None)  # threshold has no --operator: the synthetic human
+    return lambda: make_controller("teleop", seed=args.seed, operator=operator, coupling=args.coupling)
+
+
 def cmd_simulate(args) -> int:
     _require_model(args)
-    ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
+    controller = _teleop_coupling(args)
+    controller = controller if isinstance(controller, str) else controller()
+    ep = run_episode(controller, args.push, args.duration, args.seed, args.sensing, record=True,
                      stop_after_loss=None if args.full else 0.5, model_dir=args.model, operator=args.operator,
                      mismatch=_robot(args), faults=args.fault)
+    if args.coupling != "default":
+        ep.summary["coupling"] = args.coupling
     ep.write(args.out, figure=not args.no_figure)
     s = ep.summary
     verdict = (f"balance LOST: {s['loss_reason']} at {s['loss_time_s']:.3f} s" if s["balance_lost"]
@@ -137,8 +152,8 @@ def cmd_threshold(args) -> int:
     for push in args.push:
         limit = reference_limit(push)["reference_limit_N"]
         start, cap = search_bounds(limit)
-        r = contact_and_slip_thresholds(args.controller, push, args.sensing, args.seed, start=start, max_amp=cap,
-                                        model_dir=args.model, mismatch=_robot(args), faults=args.fault)
+        r = contact_and_slip_thresholds(_teleop_coupling(args), push, args.sensing, args.seed, start=start,
+                                        max_amp=cap, model_dir=args.model, mismatch=_robot(args), faults=args.fault)
         frac = {k.replace("_N", "_fraction_of_limit"): (v / limit if v is not None else None)
                 for k, v in r.items() if k.endswith("_N")}
         results.append({"controller": args.controller, "push_shape": format_push(push.scaled(1.0)),

@@ -184,6 +184,7 @@ def _add_simulate(sub) -> None:
                        description="Run one episode at the 1.8 ms control period and write DIR/summary.json, "
                                    "DIR/timeseries.csv (columns in docs/timeseries.md) and DIR/episode.png.")
     _episode_options(p)
+    _coupling_option(p, "--controller teleop")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")
     p.add_argument("--no-figure", action="store_true", help="skip the PNG figure")
     p.add_argument("--full", action="store_true",
@@ -212,6 +213,7 @@ def _add_threshold(sub) -> None:
                                    "report that amplitude, the first with foot slip, and both as fractions of the "
                                    "push's reference limit. The spec's own amplitude is ignored.")
     p.add_argument("--controller", default="frc", choices=CONTROLLERS, help="Default: frc")
+    _coupling_option(p, "--controller teleop")
     p.add_argument("--push", action="append", type=push_arg, required=True, metavar="SPEC", help=PUSH_HELP)
     _sensing(p)
     p.add_argument("--seed", type=int, default=0, help="sensor seed. Default: 0")
