@@ -22,6 +22,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
+from teacher_lean import seed_table  # this directory: a script's own directory is on sys.path
 
 from bipedbc.control.coupling import coupling_record
 from bipedbc.core.params import TELEOP, TELEOP_LATENCY_ROBUST, TeleopParams
@@ -82,13 +83,8 @@ def markdown_table(doc: dict) -> str:
     for label, r in stand.items():
         cells = ["lost" if r[str(t)] is None else f"{r[str(t)]:.2f}" for t in ticks]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    lines += ["", "| push, latency | " + " | ".join(doc["thresholds_N"]) + " |",
-              "|---" * (len(doc["thresholds_N"]) + 1) + "|"]
-    keys = list(dict.fromkeys(k for r in doc["thresholds_N"].values() for k in r))
-    for key in keys:
-        cells = [", ".join(str(v) for v in r[key].values()) for r in doc["thresholds_N"].values()]
-        lines.append(f"| {key} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    found = doc["thresholds_N"]
+    return "\n".join(lines + [""] + seed_table("push, latency", list(found), list(found.values())))
 
 
 def main() -> None:

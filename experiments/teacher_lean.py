@@ -121,6 +121,17 @@ def rows_of(specs: list[str]) -> list[dict]:
     return out
 
 
+def seed_table(corner: str, labels: list[str], cols: list[dict]) -> list[str]:
+    """A markdown table with a row per key of the columns (in first-seen order) and a column per label, each cell
+    the per-seed values of ``cols[i][key]`` ({seed: value}); also coupling_latency.py's thresholds table."""
+    keys = list(dict.fromkeys(k for c in cols for k in c))
+    lines = [f"| {corner} | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    for key in keys:
+        cells = [", ".join(str(v) for v in c.get(key, {}).values()) for c in cols]
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown_table(doc: dict) -> str:
     """A results file of this script as a markdown table: one row per push, one column per operator, each cell the
     first failing amplitudes of the seeds."""
@@ -132,12 +143,7 @@ def markdown_table(doc: dict) -> str:
     base = doc.get("baselines", {})
     cols = [r["first_failing_peak_N"] for r in rows] + list(base.values())
     labels += list(base)
-    pushes = list(dict.fromkeys(p for c in cols for p in c))
-    lines = ["| push | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
-    for push in pushes:
-        cells = [", ".join(str(v) for v in c.get(push, {}).values()) for c in cols]
-        lines.append(f"| {push} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return "\n".join(seed_table("push", labels, cols))
 
 
 def main() -> None:
