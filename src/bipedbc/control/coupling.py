@@ -23,11 +23,6 @@ from bipedbc.core.params import (
     TeleopParams,
 )
 
-COUPLING_KEYS = ("K", "dcm_filter_hz", "dcm_filter_axes")
-"""The TeleopParams fields that shape equation 4's robot-side term, which a cloned controller must run as its
-demonstrations ran it: a dataset's header and a model's ``model.json`` (``coupling``) record them."""
-
-
 COUPLINGS = {"default": TELEOP, "latency-robust": TELEOP_LATENCY_ROBUST}
 """The couplings a demonstration can be collected with, by the name ``--coupling`` takes (docs/robustness.md,
 "Latency and the trunk loop"): today's, and the one whose trunk loop stays calm under three ticks of latency."""
@@ -43,7 +38,8 @@ def named_coupling(name: str | None) -> TeleopParams:
 
 
 def coupling_record(params: TeleopParams) -> dict:
-    """The ``coupling`` entry of a model's ``model.json``."""
+    """The ``coupling`` entry of a model's ``model.json``: the TeleopParams fields that shape equation 4's robot-side
+    term, which a cloned controller must run as its demonstrations ran it."""
     return {"K": list(params.K), "dcm_filter_hz": params.dcm_filter_hz, "dcm_filter_axes": params.dcm_filter_axes}
 
 

@@ -203,6 +203,13 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
             "chosen": best["model"]}
 
 
+def _check_recipe(mismatch: str, randomise: bool, coupling: str) -> None:
+    """Refuse a robot recipe that is not one (ConfigError): one robot or randomised robots, a known coupling."""
+    if mismatch and randomise:
+        raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
+    named_coupling(coupling)
+
+
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
@@ -220,9 +227,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model).
     ``coupling``: the teleoperated loop's equation-4 coupling (a name of COUPLINGS), for the demonstrations, the
     DAgger rounds (whose operator runs the model's) and the teleop baseline of the evaluation."""
-    named_coupling(coupling)
-    if mismatch and randomise:
-        raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
+    _check_recipe(mismatch, randomise, coupling)
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
@@ -374,9 +379,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     and OUT/report.md. A seed whose pipeline fails is reported as failed, never left out silently; a rerun
     resumes seed by seed (each pipeline resumes step by step). ``randomise`` and ``coupling``: as for
     :func:`reproduce`, in every pipeline."""
-    if mismatch and randomise:  # refused here, before any pipeline, not as every seed failing
-        raise ConfigError("reproduce: give --robot/--mismatch or --randomise, not both")
-    named_coupling(coupling)
+    _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
     out.mkdir(parents=True, exist_ok=True)
     store = out / "evaluation_store"
     done: dict[int, dict] = {}
