@@ -431,3 +431,22 @@ def test_the_viewer_reads_a_console_recording_and_a_collected_episode(demos_seed
     assert "robot" not in collected["frames"][0] and "com_x" in collected["frames"][0]
     with pytest.raises(DataError, match="no episode 9"):
         load_recording(demos_seed1, episode=9)
+
+
+def test_a_console_session_runs_and_records_the_coupling_it_is_given(tmp_path):
+    """``--coupling latency-robust``: the header records it (a model cloned from the session runs that loop), the
+    person's same device stream gives another trunk moment than under the default coupling (K_y 225 against 300),
+    and resuming the session with another coupling is refused in one line."""
+    stream = tmp_path / "lean.jsonl"
+    stream.write_text('{"tick": 0, "cop": 0}\n{"tick": 150, "cop": -0.7}\n{"tick": 450, "cop": 0.2, "tilt": 0.3}\n')
+    assert _console(tmp_path / "a", str(stream)).returncode == 0
+    r = _console(tmp_path / "b", str(stream), "--coupling", "latency-robust")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "a" / "demonstrations.h5") as a, h5py.File(tmp_path / "b" / "demonstrations.h5") as b:
+        ha, hb = json.loads(a.attrs["header"]), json.loads(b.attrs["header"])
+        assert "coupling" not in ha and hb["coupling"] == "latency-robust"
+        assert hb["teleop"]["K"][2] == 225 and ha["teleop"]["K"][2] == 300
+        my_a, my_b = a["data/ep_000000/W_D"][()][:, 2], b["data/ep_000000/W_D"][()][:, 2]
+        assert np.max(np.abs(my_a - my_b)) > 0.01
+    r = _console(tmp_path / "b", str(stream))
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1 and "different coupling" in r.stderr, r.stderr

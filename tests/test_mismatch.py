@@ -234,7 +234,9 @@ def test_robustness_and_randomise_options_refuse_bad_combinations_in_one_line(tm
                           (["reproduce", "--seeds", "0,1", "--randomise", "--robot", "hardware", "--out",
                             str(tmp_path / "r")], "--mismatch or --randomise, not both"),
                           (["threshold", "--controller", "frc", "--coupling", "latency-robust", "--push",
-                            "square:amp=1,width=0.1"], "--coupling is an option of --controller teleop")):
+                            "square:amp=1,width=0.1"], "--coupling is an option of --controller teleop"),
+                          (["view", "--controller", "frc_i", "--coupling", "latency-robust", "--duration", "0.1"],
+                           "--coupling is an option of --controller teleop")):
         if args[0] == "evaluate":
             args = [*args, "--controllers", "frc"]
         r = subprocess.run([sys.executable, "-m", "bipedbc.cli", *args], capture_output=True, text=True, timeout=120)

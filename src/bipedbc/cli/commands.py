@@ -115,7 +115,9 @@ def cmd_simulate(args) -> int:
 
 def cmd_view(args) -> int:
     _require_model(args)
-    ep = run_episode(args.controller, args.push, args.duration, args.seed, args.sensing, record=True,
+    controller = _teleop_coupling(args)
+    controller = controller if isinstance(controller, str) else controller()
+    ep = run_episode(controller, args.push, args.duration, args.seed, args.sensing, record=True,
                      stop_after_loss=0.5, model_dir=args.model, operator=args.operator, mismatch=_robot(args),
                      faults=args.fault)
     if args.video:
@@ -510,7 +512,7 @@ def cmd_console(args) -> int:
         raise ConfigError("console: --out DIR is required (or --view a recording)")
     cfg = ConsoleConfig(out=args.out, device=args.device, pushes=tuple(args.pushes), operator_name=args.operator_name,
                         seed=args.seed, sensing=args.sensing, time_scale=args.time_scale, board=args.board,
-                        settle=args.settle)
+                        settle=args.settle, coupling=args.coupling)
     status = run_console(cfg, args.host, args.port, not args.no_browser)
     late = status["lateness_ms"]
     print(f"bipedbc console: {len(status['episodes'])} episodes in {status['dataset']}; last episode's lateness "

@@ -195,6 +195,7 @@ def _add_view(sub) -> None:
     p = sub.add_parser("view", help="open MuJoCo's interactive viewer on an episode (needs a display)",
                        description="Simulate an episode, then replay it in MuJoCo's passive viewer in real time.")
     _episode_options(p)
+    _coupling_option(p, "--controller teleop")
 
 
 def _add_limit(sub) -> None:
@@ -446,6 +447,8 @@ def _add_console(sub) -> None:
     p.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
     p.add_argument("--seed", type=int, default=0, help="episode seeds (pushes, sensor noise). Default: 0")
     p.add_argument("--sensing", choices=("ideal", "realistic"), default="realistic", help="Default: realistic")
+    _coupling_option(p, "the person's teleoperated loop, recorded in the dataset header (a session resumed with "
+                        "another is refused)")
     p.add_argument("--time-scale", type=float, default=None,
                    help="run simulated time this many times slower than real time (1-8). Default: 1, raised "
                         "(and recorded) if the machine cannot keep up")

@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from bipedbc.control.coupling import named_coupling
 from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.params import HUMAN
 from bipedbc.data.collect import LOG, demonstration
@@ -39,10 +40,10 @@ class LiveEpisode:
     from it (:func:`~bipedbc.teleop.device.com_from_cop`)."""
 
     def __init__(self, index: int, seed: int, pushes: list[Push], operator, sensing: str = "realistic",
-                 plate: bool = False, settle: float = SETTLE):
+                 plate: bool = False, settle: float = SETTLE, coupling: str = "default"):
         self.index, self.seed = index, seed
         self.operator = operator
-        self.ctl = TeleopController(operator)
+        self.ctl = TeleopController(operator, named_coupling(coupling))
         self.settle = settle
         duration = (max(p.end for p in pushes) if pushes else 0.0) + settle
         self.run = EpisodeRun(self.ctl, pushes, duration, seed, sensing, STOP_AFTER_LOSS, STOP_ON)

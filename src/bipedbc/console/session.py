@@ -59,6 +59,9 @@ class ConsoleConfig:
     """The board's ``/dev/input/eventN`` (default: found by name)."""
     settle: float = SETTLE
     """Seconds the episode goes on after its last push (the recovery it records)."""
+    coupling: str = "default"
+    """Equation 4's robot-side coupling of the person's loop (a name of :data:`~bipedbc.control.coupling.COUPLINGS`),
+    recorded in the dataset header: a model cloned from these episodes runs the loop they were recorded with."""
 
     def push_set(self) -> str | list[Push]:
         if len(self.pushes) == 1 and self.pushes[0] in PUSH_SETS:
@@ -139,7 +142,7 @@ class ConsoleSession:
         self.calibration = BoardCalibration() if self.board else None
         self.operator = DeviceOperator()
         pushes_key = self.push_set if isinstance(self.push_set, str) else list(config.pushes)
-        header = dataset_header(config.seed, pushes_key, config.sensing)
+        header = dataset_header(config.seed, pushes_key, config.sensing, coupling=config.coupling)
         header["operator"] = "human (bipedbc console)"
         self.path = self.out / DATASET
         self.writer = DatasetWriter(self.path, header, resume=True)
@@ -301,7 +304,7 @@ class ConsoleSession:
         self._episode_refused = 0
         self.recorded_at = time.strftime("%Y-%m-%dT%H:%M:%S")
         self.live = LiveEpisode(index, seed, pushes, self.operator, self.cfg.sensing, plate=self.board,
-                                settle=self.cfg.settle)
+                                settle=self.cfg.settle, coupling=self.cfg.coupling)
         self.pacing.changes = []
         self.pacing.start(0)
         self._publish(self.live)
