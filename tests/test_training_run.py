@@ -309,6 +309,11 @@ def test_nets_that_do_not_fit_together_or_a_float64_graph_onnx_runtime_cannot_ru
     with pytest.raises(ModelMismatchError) as e:
         export_fused_onnx(tmp_path / "b")
     assert str(e.value) == f"{tmp_path / 'b'}: dcm and w nets use different windows (100, 50)"
+    from bipedbc.learning.artifact import export_ensemble_onnx
+
+    with pytest.raises(ModelMismatchError) as e:  # a member that is no model is refused as the fused export does
+        export_ensemble_onnx(tmp_path / "ens", [tmp_path / "b", tmp_path / "b"])
+    assert str(e.value) == f"{tmp_path / 'b'}: dcm and w nets use different windows (100, 50)"
     lstm = _saved_net(tmp_path / "lstm", "w", ArchConfig("lstm_mlp", [8], "tanh", "linear", lstm_layers=1,
                                                          lstm_units=4))
     with pytest.raises(ConfigError) as e:

@@ -161,19 +161,25 @@ def _export_bc_graph(model: torch.nn.Module, net: LoadedNet, out: Path) -> None:
                           opset_version=17, dynamo=False)
 
 
+def _net_pair(model_dir: Path) -> tuple:
+    """A model directory's DCM Net and W Net, refused in one line unless one graph can take both: the same window
+    and the same inputs."""
+    dcm, w = (load_net(ModelDir(model_dir).net(n)) for n in NETS)
+    if dcm.window != w.window:
+        raise ModelMismatchError(f"{model_dir}: dcm and w nets use different windows ({dcm.window}, {w.window})")
+    if dcm.arch.inputs != w.arch.inputs:
+        raise ModelMismatchError(f"{model_dir}: dcm and w nets take different inputs ({dcm.arch.inputs}, "
+                                 f"{w.arch.inputs})")
+    return dcm, w
+
+
 def export_fused_onnx(model_dir: str | Path) -> Path:
     """Write MODEL/bc.onnx: window (B, window, 9) in; xi_ref (B, 3) and W_ref (B, 3) out, both networks
     and their normalisers in one float32 graph. The BC controller uses it when present."""
     model_dir = Path(model_dir)
-    dcm, w = (load_net(ModelDir(model_dir).net(n)) for n in NETS)
-    if dcm.window != w.window:
-        raise ModelMismatchError(f"{model_dir}: dcm and w nets use different windows ({dcm.window}, {w.window})")
-    model = _Fused(dcm, w).eval()
+    dcm, w = _net_pair(model_dir)
     out = ModelDir(model_dir).fused_onnx
-    if dcm.arch.inputs != w.arch.inputs:
-        raise ModelMismatchError(f"{model_dir}: dcm and w nets take different inputs ({dcm.arch.inputs}, "
-                                 f"{w.arch.inputs})")
-    _export_bc_graph(model, dcm, out)
+    _export_bc_graph(_Fused(dcm, w).eval(), dcm, out)
     digest = ModelDir(model_dir).weights_digest()
     if digest is not None:
         graph = onnx.load(str(out))
@@ -200,7 +206,7 @@ def export_ensemble_onnx(out_dir: str | Path, members: list[str | Path]) -> Path
     as any other. An ensemble over initialisation seeds on one dataset averages out the seed's own error, which moves
     a held force by several newtons (docs/bc.md, "Where the spread comes from")."""
     out_dir, members = Path(out_dir), [Path(m) for m in members]
-    nets = [tuple(load_net(ModelDir(m).net(n)) for n in NETS) for m in members]
+    nets = [_net_pair(m) for m in members]
     shapes = {(dcm.window, dcm.arch.inputs, w.window, w.arch.inputs) for dcm, w in nets}
     if not nets or len(shapes) != 1:
         raise ModelMismatchError(f"{out_dir}: ensemble members differ in window or inputs: {sorted(shapes)}")
