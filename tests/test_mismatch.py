@@ -285,3 +285,48 @@ def test_one_weak_motor_delivers_its_own_fraction_and_the_others_the_common_scal
     assert not any(k in label for label, _ in variants() for k in MOTOR_KEYS)
     assert [label for label, _ in variants(("motor_scale_right_hip_abad",))][1:3] == \
         ["motor_scale_right_hip_abad=0.8", "motor_scale_right_hip_abad=1.1"]
+
+
+def test_the_robustness_goals_over_several_models_pair_each_models_seeds_and_bootstrap_the_training_seeds(tmp_path):
+    """``robustness-report A B C``: per variant, bc minus frc on each (model, evaluation seed), their mean and a
+    nested interval. Every model 2 N below frc under one mismatch: missed, whatever the others do elsewhere; one model
+    2 N below and one 1 N above: the interval straddles the bar, not shown; files of other grids are refused."""
+    import json
+    import subprocess
+    import sys
+
+    from bipedbc.core.errors import ConfigError
+    from bipedbc.evaluation.protocol import SuiteConfig
+    from bipedbc.evaluation.robustness import _goals, _rows, goals_over_models
+
+    cfg = SuiteConfig(controllers=("frc", "bc"), evaluation_seeds=(0, 1, 2))
+    grid = [("nominal", ""), ("trunk_mass=1.2", "trunk_mass=1.2")]
+
+    def doc(bc_heavy: list[float], variants=grid) -> dict:
+        values = {("nominal", "frc", "pulse_100ms_N"): {0: 31, 1: 31, 2: 32},
+                  ("nominal", "bc", "pulse_100ms_N"): {0: 31, 1: 31, 2: 32},
+                  ("trunk_mass=1.2", "frc", "pulse_100ms_N"): {0: 36, 1: 36, 2: 37},
+                  ("trunk_mass=1.2", "bc", "pulse_100ms_N"): dict(enumerate(bc_heavy))}
+        rows = _rows(values, variants, cfg, ("pulse_100ms_N",))
+        return {"schema": "bipedbc.robustness/1", "command": "x", "controllers": list(cfg.controllers), "model": "m",
+                "sensing": "realistic", "evaluation_seeds": [0, 1, 2], "measures": ["pulse_100ms_N"],
+                "variants": [{"label": lb} for lb, _ in variants], "rows": rows, "goals": _goals(rows, cfg)}
+
+    low = [34, 34, 35]  # 2 N below frc on every seed
+    (g,) = goals_over_models([doc(low), doc(low), doc(low)])
+    assert g["verdict"] == "missed" and g["worst_variant"] == "trunk_mass=1.2" and g["estimate"] == -2.0
+    (g,) = goals_over_models([doc(low), doc([37, 37, 38])])
+    assert g["verdict"] == "not shown" and g["estimate"] == -0.5 and g["ci"][0] < -1 < g["ci"][1]
+    (g,) = goals_over_models([doc([37, 36, 37]), doc([36, 36, 37])])
+    assert g["verdict"] == "met" and g["ci"][0] >= -1
+    with pytest.raises(ConfigError, match="differ in their variants"):
+        goals_over_models([doc(low), doc(low[:1] * 3, grid[:1])])
+    files = []
+    for i, d in enumerate((doc(low), doc([37, 37, 38]))):
+        files.append(tmp_path / f"r{i}.json")
+        files[-1].write_text(json.dumps(d))
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "robustness-report", *map(str, files), "--out",
+                        str(tmp_path / "over.md")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "over.md").read_text()
+    assert "| trunk_mass=1.2 | -0.5 [" in text and "not shown" in text

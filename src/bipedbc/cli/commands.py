@@ -23,6 +23,7 @@ from bipedbc.evaluation.robustness import (
     check_measures,
     load_robustness,
     run_robustness,
+    write_models_report,
     write_robustness_report,
 )
 from bipedbc.evaluation.suite import DEFAULT_BATCH, SuiteConfig, evaluate
@@ -522,7 +523,12 @@ def cmd_console(args) -> int:
 
 
 def cmd_robustness_report(args) -> int:
-    write_robustness_report(load_robustness(args.results), args.out)
+    docs = [load_robustness(p) for p in args.results]
+    if len(docs) > 1:
+        write_models_report(docs, [str(p) for p in args.results], args.out)
+        print(f"wrote {args.out}")
+        return 0
+    write_robustness_report(docs[0], args.out)
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
     return 0
 

@@ -592,7 +592,9 @@ def _add_robustness_report(sub) -> None:
                        description="Writes the tables and the heat map of a robustness.json (bipedbc evaluate "
                                    "--robustness) as Markdown and PNG, with the run's command and seeds. Never edit "
                                    "those tables by hand.")
-    p.add_argument("results", type=Path, help="robustness.json of bipedbc evaluate --robustness")
+    p.add_argument("results", type=Path, nargs="+",
+                   help="robustness.json of bipedbc evaluate --robustness; several (one per training seed's model, "
+                        "the same grid and evaluation seeds): the goals judged over all of them")
     p.add_argument("--out", type=Path, default=Path("docs/robustness_results.md"),
                    help="Default: docs/robustness_results.md (and its .png)")
 

@@ -23,7 +23,7 @@ from bipedbc.evaluation.calmness import standing_torque_jitter
 from bipedbc.evaluation.protocol import PUSH_START, Case, SuiteConfig, build_controller, controller_spec, square
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.results_table import load_document
-from bipedbc.evaluation.seeds import combine_verdicts, interval, verdict
+from bipedbc.evaluation.seeds import combine_verdicts, interval, nested_interval, verdict
 from bipedbc.evaluation.suite import DEFAULT_BATCH, run_cases
 from bipedbc.rollout.cache import code_key, digest, read_json, write_json
 from bipedbc.rollout.pool import run_jobs
@@ -137,6 +137,19 @@ def run_robustness(cfg: SuiteConfig, out: Path, keys: tuple[str, ...] | None = N
     return res
 
 
+def goals_over_models(docs: list[dict]) -> list[dict]:
+    """Issue 17's goals over several robustness documents, one per training seed's model, run on the same grid,
+    controllers, measures and evaluation seeds (a one-line ConfigError otherwise)."""
+    first = docs[0]
+    for key in ("controllers", "measures", "evaluation_seeds", "sensing"):
+        if any(d[key] != first[key] for d in docs[1:]):
+            raise ConfigError(f"robustness files differ in {key}: {[d[key] for d in docs]}")
+    labels = [[v["label"] for v in d["variants"]] for d in docs]
+    if any(x != labels[0] for x in labels[1:]):
+        raise ConfigError("robustness files differ in their variants: run them with the same --variants")
+    return _judge([d["rows"] for d in docs], set(first["controllers"]))
+
+
 def load_robustness(path: Path) -> dict:
     """A robustness.json, checked to be one (a one-line DataError otherwise)."""
     return load_document(path, "robustness", lambda d: d.get("schema") == "bipedbc.robustness/1",
@@ -177,26 +190,47 @@ def _cell(rows: list[dict], variant: str, controller: str, measure: str) -> dict
     return None
 
 
+GOALS = (("bc no more than 1 N below frc on the 100 ms pulse, under every mismatch", "bc", "frc", "pulse_100ms_N",
+          lambda x, y: x - y, -PULSE_MARGIN_N),
+         ("bc at least 1.3x frc_i on the 1 s ramp-and-hold, under every mismatch", "bc", "frc_i", "ramp_1s_N",
+          lambda x, y: x / y, RAMP_RATIO))
+"""Issue 17's goals: (text, controller, baseline, measure, paired quantity, bar)."""
+
+
 def _goals(rows: list[dict], cfg: SuiteConfig) -> list[dict]:
     """The issue's two goals over every variant: per variant the paired per-seed difference (pulse) or ratio
-    (ramp) with its interval, combined over the variants (missed if any is missed, met if all are met)."""
+    (ramp), its median and the interval of the median, combined over the variants (missed if any is missed, met if
+    all are met). Several models: :func:`goals_over_models`."""
+    return _judge([rows], set(cfg.controllers))
+
+
+def _pairs(rows: list[dict], label: str, a: str, b: str, measure: str, fn) -> list[float]:
+    ra, rb = _cell(rows, label, a, measure), _cell(rows, label, b, measure)
+    pairs = [fn(_num(ra["per_seed"][s]), _num(rb["per_seed"][s])) for s in ra["per_seed"]]
+    return [p for p in pairs if math.isfinite(p)]
+
+
+def _judge(models: list[list[dict]], ctls: set[str]) -> list[dict]:
+    """The goals from the rows of one model or several (the same grid and evaluation seeds): one model, the median
+    of its per-seed pairs and a bootstrap interval of the median; several, the mean over every (training seed,
+    evaluation seed) pair and a nested bootstrap interval (training seeds, then their evaluation seeds), as the
+    multi-seed study judges the suite's goals."""
     goals = []
-    ctls = set(cfg.controllers)
-    labels = list(dict.fromkeys(r["variant"] for r in rows))
-    for goal, a, b, measure, fn, bar in (
-            ("bc no more than 1 N below frc on the 100 ms pulse, under every mismatch", "bc", "frc",
-             "pulse_100ms_N", lambda x, y: x - y, -PULSE_MARGIN_N),
-            ("bc at least 1.3x frc_i on the 1 s ramp-and-hold, under every mismatch", "bc", "frc_i",
-             "ramp_1s_N", lambda x, y: x / y, RAMP_RATIO)):
-        if not {a, b} <= ctls or not any(r["measure"] == measure for r in rows):
+    labels = list(dict.fromkeys(r["variant"] for r in models[0]))
+    for goal, a, b, measure, fn, bar in GOALS:
+        if not {a, b} <= ctls or not any(r["measure"] == measure for r in models[0]):
             continue
         per_variant, verdicts, worst = [], [], None
         for label in labels:
-            ra, rb = _cell(rows, label, a, measure), _cell(rows, label, b, measure)
-            pairs = [fn(_num(ra["per_seed"][s]), _num(rb["per_seed"][s])) for s in ra["per_seed"]]
-            pairs = [p for p in pairs if math.isfinite(p)]
-            est = float(np.median(pairs)) if pairs else None
-            ci = interval(pairs, np.median)
+            groups = [_pairs(rows, label, a, b, measure, fn) for rows in models]
+            if len(models) == 1:
+                pairs = groups[0]
+                est = float(np.median(pairs)) if pairs else None
+                ci = interval(pairs, np.median)
+            else:
+                flat = [x for g in groups for x in g]
+                est = float(np.mean(flat)) if flat else None
+                ci = nested_interval(groups)
             v = verdict(ci, bar)  # one seed, no interval: not shown
             verdicts.append(v)
             per_variant.append({"variant": label, "estimate": est, "ci": None if ci is None else list(ci),
@@ -244,6 +278,37 @@ def write_robustness_report(res: dict, md: Path) -> None:
                 cells.append(f"{r['median']:.3g}{frac}{ci}{')' if frac else ''}")
             L.append(f"| {label} | " + " | ".join(cells) + " |")
     md.write_text("\n".join(L) + "\n")
+
+
+def write_models_report(docs: list[dict], names: list[str], md: Path) -> dict:
+    """The report ``md`` of several models' robustness files (one per training seed): issue 17's goals judged over
+    all of them (:func:`goals_over_models`), each goal's per-variant estimate and interval, and each model's own
+    verdicts; written from the files alone. Returns the goals."""
+    goals = goals_over_models(docs)
+    first = docs[0]
+    L = ["# bipedbc robustness over training seeds", "",
+         f"{len(docs)} models ({', '.join(f'`{n}`' for n in names)}), each `bipedbc evaluate --robustness` on the "
+         f"same grid; controllers {', '.join(first['controllers'])}; sensing **{first['sensing']}**; evaluation seeds "
+         f"{first['evaluation_seeds']}. Commands: " + "; ".join(f"`{d['command']}`" for d in docs), "",
+         "Per variant the paired quantity (bc minus frc on the 100 ms pulse, N; bc over frc_i on the 1 s "
+         "ramp-and-hold) over every training seed x evaluation seed, its mean and a 95 % interval from a nested "
+         "bootstrap (training seeds, then their evaluation seeds). **met**: every variant's interval clears the "
+         "bar; **missed**: one falls short; *not shown*: otherwise.", "",
+         "| goal | verdict | worst variant | estimate [95 % interval] | per model |", "|---|---|---|---|---|"]
+    for g in goals:
+        ci = "" if g["ci"] is None else f" [{g['ci'][0]:.3g}, {g['ci'][1]:.3g}]"
+        est = "n/a" if g["estimate"] is None else f"{g['estimate']:.3g}{ci}"
+        own = ", ".join(next((x["verdict"] for x in d["goals"] if x["goal"] == g["goal"]), "n/a") for d in docs)
+        L.append(f"| {g['goal']} | {g['verdict']} | {g['worst_variant']} | {est} | {own} |")
+    for g in goals:
+        L += ["", f"## {g['goal']}", "", "| variant | estimate [95 % interval] | verdict |", "|---|---|---|"]
+        for v in g["per_variant"]:
+            ci = "" if v["ci"] is None else f" [{v['ci'][0]:.3g}, {v['ci'][1]:.3g}]"
+            est = "n/a" if v["estimate"] is None else f"{v['estimate']:.3g}{ci}"
+            L.append(f"| {v['variant']} | {est} | {v['verdict']} |")
+    md.parent.mkdir(parents=True, exist_ok=True)
+    md.write_text("\n".join(L) + "\n")
+    return goals
 
 
 def heatmap(res: dict, path: Path) -> None:
