@@ -263,6 +263,46 @@ def test_randomised_demonstrations_store_each_episodes_robot_and_a_resume_keeps_
     assert robot == draw_mismatch(episode_seed(4, 0)).spec() and len(parse_mismatch(robot).values) >= 10
     with pytest.raises(DataError, match="different randomise"):
         collect(out, 2, seed=4, workers=1, progress=False, resume=True)  # the nominal robot: another recipe
+    with h5py.File(out) as f:  # the episode's pushes are fractions of its own robot's limits
+        assert json.loads(f.attrs["header"])["push_limits"] == "robot"
+        stored = json.loads(f["data"]["ep_000000"].attrs["pushes"])
+    from bipedbc.data.schedule import episode_schedule
+    from bipedbc.sim.limit import pendulum_of
+    from bipedbc.sim.pushes import format_push
+
+    s = episode_seed(4, 0)
+    assert stored == [format_push(p) for p in episode_schedule(s, "mixed", robot=pendulum_of(parse_mismatch(robot)))[0]]
+
+
+def test_a_heavier_robot_resists_a_proportionally_larger_force_and_is_pushed_that_much_harder():
+    """The reference model of a mismatched robot (:func:`pendulum_of`): a 20 % heavier trunk raises the whole robot's
+    mass by the compiled models' ratio, and the linear pendulum's limit of every push scales with the mass (all its
+    forces are a mass times an acceleration), so a randomised collection draws that robot's pushes this much harder:
+    drawn against the nominal limits, its demonstrations stopped short of its own threshold. Longer legs raise the
+    CoM and lower the limit; what acts only at run time (motors, latency) changes nothing."""
+    from bipedbc.data.schedule import episode_schedule
+    from bipedbc.robot.model import load_model
+    from bipedbc.sim.limit import PendulumModel, pendulum_of, reference_limit
+    from bipedbc.sim.mismatch import robot_for
+    from bipedbc.sim.pushes import parse_push
+
+    assert pendulum_of(parse_mismatch("")) == PendulumModel()
+    assert pendulum_of(parse_mismatch("torque_scale=0.85,latency_ticks=3")) == PendulumModel()
+    heavy = pendulum_of(parse_mismatch("trunk_mass=1.2"))
+    nominal, heavier = load_model("planar").model, robot_for(parse_mismatch("trunk_mass=1.2")).model
+    ratio = heavier.body_mass.sum() / nominal.body_mass.sum()
+    assert 1.1 < ratio < 1.2 and heavy.mass == pytest.approx(PendulumModel().mass * ratio, rel=1e-12)
+    pulse = parse_push("square:amp=1,width=0.1")
+    same_height = PendulumModel(mass=heavy.mass)
+    assert reference_limit(pulse, same_height)["reference_limit_N"] == \
+        pytest.approx(ratio * reference_limit(pulse)["reference_limit_N"], rel=1e-3)
+    assert reference_limit(pulse, heavy)["reference_limit_N"] > 1.1 * reference_limit(pulse)["reference_limit_N"]
+    assert pendulum_of(parse_mismatch("thigh_length=1.05,shank_length=1.05")).height > PendulumModel().height
+    light_pushes, _ = episode_schedule(7, "mixed")
+    heavy_pushes, _ = episode_schedule(7, "mixed", robot=heavy)
+    for a, b in zip(light_pushes, heavy_pushes, strict=True):  # the same draw, scaled (amplitudes to 0.1 N)
+        assert (a.kind, a.width, a.point) == (b.kind, b.width, b.point)
+        assert abs(b.amplitude) > abs(a.amplitude) * 1.1
 
 
 def test_one_weak_motor_delivers_its_own_fraction_and_the_others_the_common_scale():

@@ -28,7 +28,8 @@ from bipedbc.data.schedule import episode_schedule
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.pool import CtrlC, run_jobs
-from bipedbc.sim.mismatch import draw_mismatch
+from bipedbc.sim.limit import pendulum_of
+from bipedbc.sim.mismatch import draw_mismatch, parse_mismatch
 from bipedbc.sim.pushes import format_push
 
 BATCH = 32
@@ -67,9 +68,10 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     coupling = rest[0] if rest else "default"
     human = human_params(operator_noise)
     seeds = [episode_seed(seed, i) for i in indices]
-    schedules = [episode_schedule(s, pushes_kind) for s in seeds]
+    robots = [draw_mismatch(s) if randomise else parse_mismatch(mismatch) for s in seeds]
+    schedules = [episode_schedule(s, pushes_kind, robot=pendulum_of(r)) for s, r in zip(seeds, robots, strict=True)]
     ctls = [_episode_controller(s, dagger_model, beta, human, coupling) for s in seeds]
-    robots = [draw_mismatch(s).spec() if randomise else mismatch for s in seeds]
+    robots = [r.spec() for r in robots]
     summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
                           batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=robots)
     return [demonstration(i, s, pushes, summary, dagger_model, beta, r)
@@ -130,6 +132,12 @@ def demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta:
     return index, arrays, attrs
 
 
+PUSH_LIMITS = "robot"
+"""The header's ``push_limits`` of a collection on other robots than the nominal one: each episode's push amplitudes
+are fractions of its own robot's reference limits (:func:`~bipedbc.sim.limit.pendulum_of`). Files without it drew
+them against the nominal robot's; a resume does not mix the two."""
+
+
 def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature", mismatch: str = "",
                    randomise: bool = False, coupling: str = "default") -> dict:
     sf = scale_factors()
@@ -148,6 +156,8 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
         header["mismatch"] = mismatch
     if randomise:
         header["randomise"] = True
+    if mismatch or randomise:  # push amplitudes as fractions of each episode's robot's own reference limits
+        header["push_limits"] = PUSH_LIMITS
     return header
 
 

@@ -66,7 +66,7 @@ SPLITS = ("train", "valid", "test")
 SPLIT_FRACTIONS = (0.8, 0.1, 0.1)
 
 
-RESUME_KEYS = ("seed", "pushes", "sensing", "operator_noise", "mismatch", "randomise", "coupling")
+RESUME_KEYS = ("seed", "pushes", "sensing", "operator_noise", "mismatch", "randomise", "coupling", "push_limits")
 """Header keys a resumed file must share with the request: episodes of one file come from one recipe."""
 
 

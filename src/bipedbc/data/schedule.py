@@ -50,13 +50,14 @@ _LIMITS: dict[tuple, float] = {}
 _PENDULUM = PendulumModel()
 
 
-def _limit(p: Push) -> float:
-    """The reference limit of ``p``'s shape at its point: the shape's limit at the CoM over the point's moment-arm
-    factor (the reference model's own rule, so a limit is computed once per shape, not once per drawn point)."""
-    key = (p.kind, p.width, p.count, p.interval, p.hold, p.lobes)
+def _limit(p: Push, model: PendulumModel = _PENDULUM) -> float:
+    """The reference limit of ``p``'s shape at its point for the robot ``model`` describes: the shape's limit at the
+    CoM over the point's moment-arm factor (the reference model's own rule, so a limit is computed once per shape
+    and robot, not once per drawn point)."""
+    key = (p.kind, p.width, p.count, p.interval, p.hold, p.lobes, model)
     if key not in _LIMITS:
-        _LIMITS[key] = reference_limit(replace(p.scaled(1.0), point=None))["reference_limit_N"]
-    return _LIMITS[key] / _PENDULUM.arm_factor(p.point)
+        _LIMITS[key] = reference_limit(replace(p.scaled(1.0), point=None), model)["reference_limit_N"]
+    return _LIMITS[key] / model.arm_factor(p.point)
 
 
 def _trunk_point(rng: np.random.Generator) -> tuple[float, float]:
@@ -89,12 +90,16 @@ def _shape(rng: np.random.Generator, kind_set: str) -> tuple[str, Push]:
     return kind, push
 
 
-def episode_schedule(seed: int, kind_set: str = "mixed",
-                     n_pushes: int = PUSHES_PER_EPISODE) -> tuple[list[Push], float]:
-    """The pushes of one episode and its duration (s), from ``seed``.
+def episode_schedule(seed: int, kind_set: str = "mixed", n_pushes: int = PUSHES_PER_EPISODE,
+                     robot: PendulumModel = _PENDULUM) -> tuple[list[Push], float]:
+    """The pushes of one episode and its duration (s), from ``seed``, for the robot whose reference model is
+    ``robot`` (default: the nominal one; :func:`~bipedbc.sim.limit.pendulum_of` gives another's).
 
     The pushes come in order of rising difficulty (amplitude as a fraction of its kind's range), so
-    that a loss, which ends the episode, costs only the hardest push and not the easier ones after it."""
+    that a loss, which ends the episode, costs only the hardest push and not the easier ones after it. The fractions
+    are of the robot's own limits: a 20 % heavier trunk resists 16 % more force, and drawn against the nominal
+    limits its demonstrations would stop short of the pushes it can just survive (the heavier trunk's 100 ms pulse
+    threshold lies above every 100 ms pulse of a randomised collection drawn that way; docs/robustness.md)."""
     if kind_set not in PUSH_SETS:
         raise ConfigError(f"pushes must be one of {PUSH_SETS}, not {kind_set!r}")
     rng = np.random.default_rng(seed)
@@ -104,7 +109,7 @@ def episode_schedule(seed: int, kind_set: str = "mixed",
         lo, hi = AMPLITUDE_RANGES[str(kind)]
         frac = float(rng.uniform(lo, hi))
         sign = 1.0 if rng.random() < 0.5 else -1.0
-        drawn.append(((frac - lo) / (hi - lo), shape.scaled(round(sign * frac * _limit(shape), 1))))
+        drawn.append(((frac - lo) / (hi - lo), shape.scaled(round(sign * frac * _limit(shape, robot), 1))))
     pushes = []
     t = FIRST_PUSH
     for _, push in sorted(drawn, key=lambda d: d[0]):

@@ -77,6 +77,33 @@ class PendulumModel:
         return self.mass * GRAVITY * (self.half_support + self.lean) / self.height
 
 
+def _mass_and_com_height(robot) -> tuple[float, float]:
+    """Total mass (kg) and whole-body CoM height (m) of a compiled robot on its stance."""
+    import mujoco
+
+    d = mujoco.MjData(robot.model)
+    robot.reset(d)
+    mujoco.mj_forward(robot.model, d)
+    return float(np.sum(robot.model.body_mass)), float(d.subtree_com[0][2])
+
+
+def pendulum_of(mismatch) -> PendulumModel:
+    """The reference model of a robot that differs from the nominal one by ``mismatch`` (a
+    :class:`~bipedbc.sim.mismatch.Mismatch`): the nominal pendulum with its mass and CoM height scaled by the
+    compiled robots' ratios (a heavier trunk resists a proportionally larger force: every force of the pendulum's
+    dynamics is a mass times an acceleration; longer legs raise the CoM). What acts only at run time (motors,
+    latency, sensors) and the contact leave the idealised limit as it is."""
+    from bipedbc.robot.model import load_model
+    from bipedbc.sim.mismatch import robot_for
+
+    if mismatch.nominal:
+        return PendulumModel()
+    m0, h0 = _mass_and_com_height(load_model("planar"))
+    m1, h1 = _mass_and_com_height(robot_for(mismatch))
+    base = PendulumModel()
+    return PendulumModel(mass=base.mass * m1 / m0, height=base.height * h1 / h0)
+
+
 def survives_stepwise(model: PendulumModel, force: np.ndarray, gain: float = 30.0) -> bool:
     """Integrate the DCM under the force samples (one per ``model.dt``) with the reference policy, one step at a
     time: the definition :func:`_survives` computes faster."""
