@@ -98,8 +98,8 @@ def episode_schedule(seed: int, kind_set: str = "mixed", n_pushes: int = PUSHES_
     The pushes come in order of rising difficulty (amplitude as a fraction of its kind's range), so
     that a loss, which ends the episode, costs only the hardest push and not the easier ones after it. The fractions
     are of the robot's own limits: a 20 % heavier trunk resists 16 % more force, and drawn against the nominal
-    limits its demonstrations would stop short of the pushes it can just survive (the heavier trunk's 100 ms pulse
-    threshold lies above every 100 ms pulse of a randomised collection drawn that way; docs/robustness.md)."""
+    limits its demonstrations stop short of the pushes it can just survive (docs/robustness.md, ``collect
+    --randomise``)."""
     if kind_set not in PUSH_SETS:
         raise ConfigError(f"pushes must be one of {PUSH_SETS}, not {kind_set!r}")
     rng = np.random.default_rng(seed)
