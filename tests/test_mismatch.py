@@ -263,15 +263,25 @@ def test_randomised_demonstrations_store_each_episodes_robot_and_a_resume_keeps_
     assert robot == draw_mismatch(episode_seed(4, 0)).spec() and len(parse_mismatch(robot).values) >= 10
     with pytest.raises(DataError, match="different randomise"):
         collect(out, 2, seed=4, workers=1, progress=False, resume=True)  # the nominal robot: another recipe
-    with h5py.File(out) as f:  # the episode's pushes are fractions of its own robot's limits
-        assert json.loads(f.attrs["header"])["push_limits"] == "robot"
-        stored = json.loads(f["data"]["ep_000000"].attrs["pushes"])
     from bipedbc.data.schedule import episode_schedule
     from bipedbc.sim.limit import pendulum_of
     from bipedbc.sim.pushes import format_push
 
     s = episode_seed(4, 0)
-    assert stored == [format_push(p) for p in episode_schedule(s, "mixed", robot=pendulum_of(parse_mismatch(robot)))[0]]
+    own = tmp_path / "own.h5"  # --push-limits robot: the episode's pushes are fractions of its own robot's limits
+    collect(own, 1, seed=4, workers=1, progress=False, randomise=True, push_limits="robot")
+    heavy = pendulum_of(parse_mismatch(robot))
+    for path, limits, pushes in ((out, None, episode_schedule(s, "mixed")[0]),
+                                 (own, "robot", episode_schedule(s, "mixed", robot=heavy)[0])):
+        with h5py.File(path) as f:
+            assert json.loads(f.attrs["header"]).get("push_limits") == limits
+            assert json.loads(f["data"]["ep_000000"].attrs["pushes"]) == [format_push(p) for p in pushes]
+    with pytest.raises(DataError, match="different push_limits"):
+        collect(own, 2, seed=4, workers=1, progress=False, resume=True, randomise=True)
+    from bipedbc.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^--push-limits: expected one of nominal, robot, got 'own'$"):
+        collect(tmp_path / "x.h5", 1, seed=4, workers=1, progress=False, randomise=True, push_limits="own")
 
 
 def test_a_heavier_robot_resists_a_proportionally_larger_force_and_is_pushed_that_much_harder():

@@ -186,7 +186,7 @@ def cmd_collect(args) -> int:
     stats = collect(args.out, args.episodes, args.seed, args.pushes, args.sensing, args.workers, args.resume,
                     dagger_model=args.dagger_model, beta=args.beta, operator_noise=args.operator_noise,
                     cluster=cluster_from(args.cluster), mismatch=_robot(args), randomise=args.randomise,
-                    batch=args.batch, coupling=args.coupling)
+                    batch=args.batch, coupling=args.coupling, push_limits=args.push_limits)
     if stats["interrupted"]:
         print(f"interrupted: {args.out} holds {stats['episodes']} finished episodes; "
               "rerun the same command with --resume to continue", file=sys.stderr)
@@ -427,11 +427,12 @@ def cmd_reproduce(args) -> int:
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
                                 command=command, ensemble=args.ensemble, coupling=args.coupling,
-                                randomise=args.randomise)
+                                randomise=args.randomise, push_limits=args.push_limits)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
-                          randomise=args.randomise, ensemble=args.ensemble, coupling=args.coupling)
+                          randomise=args.randomise, ensemble=args.ensemble, coupling=args.coupling,
+                          push_limits=args.push_limits)
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     if args.seeds is None:

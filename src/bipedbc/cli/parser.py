@@ -57,6 +57,13 @@ def _robot_options(p: argparse.ArgumentParser, faults: bool = True) -> None:
                        help=FAULT_HELP + " (times from the episode's start)")
 
 
+def _push_limits_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--push-limits", choices=("nominal", "robot"), default="nominal",
+                   help="what each demonstration push's amplitude is a fraction of: the nominal robot's reference "
+                        "limits, or (robot) those of the robot the episode runs on (--randomise, --mismatch), "
+                        "recorded in the dataset header (docs/robustness.md). Default: nominal")
+
+
 def _coupling_option(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--coupling", choices=tuple(COUPLINGS), default="default",
                    help=f"equation 4's robot-side coupling of {what}: default (K_y 300, xi_R filtered on every "
@@ -267,6 +274,7 @@ def _add_collect(sub) -> None:
                    help="episodes advanced together in one job (the batched engine); the file and the progress bar "
                         "advance a job at a time. Default: the collection's own batch (data/collect.py BATCH)")
     _robot_options(p, faults=False)
+    _push_limits_option(p)
     _coupling_option(p, "the teleoperated loop (a DAgger episode's operator runs its model's), recorded in the "
                         "dataset's header")
     p.add_argument("--randomise", action="store_true",
@@ -389,6 +397,7 @@ def _add_reproduce(sub) -> None:
                         "the study's final models are scored alike by the selection rule (tuning pushes, "
                         "evaluation seeds 0-2) and the best is installed (OUT/shipped.json)")
     _robot_options(p, faults=False)
+    _push_limits_option(p)
     _coupling_option(p, "the demonstrations, the DAgger rounds and the teleop baseline")
     p.add_argument("--randomise", action="store_true",
                    help="demonstrations and DAgger rounds on robots drawn from the mismatch grid (collect "

@@ -28,7 +28,7 @@ from bipedbc.data.schedule import episode_schedule
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.pool import CtrlC, run_jobs
-from bipedbc.sim.limit import pendulum_of
+from bipedbc.sim.limit import PendulumModel, pendulum_of
 from bipedbc.sim.mismatch import draw_mismatch, parse_mismatch
 from bipedbc.sim.pushes import format_push
 
@@ -66,10 +66,12 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     operator runs its model's."""
     indices, seed, pushes_kind, sensing, dagger_model, beta, operator_noise, mismatch, randomise, *rest = job
     coupling = rest[0] if rest else "default"
+    push_limits = rest[1] if len(rest) > 1 else "nominal"
     human = human_params(operator_noise)
     seeds = [episode_seed(seed, i) for i in indices]
     robots = [draw_mismatch(s) if randomise else parse_mismatch(mismatch) for s in seeds]
-    schedules = [episode_schedule(s, pushes_kind, robot=pendulum_of(r)) for s, r in zip(seeds, robots, strict=True)]
+    schedules = [episode_schedule(s, pushes_kind, robot=pendulum_of(r) if push_limits == "robot" else PendulumModel())
+                 for s, r in zip(seeds, robots, strict=True)]
     ctls = [_episode_controller(s, dagger_model, beta, human, coupling) for s in seeds]
     robots = [r.spec() for r in robots]
     summaries = run_batch(ctls, [p for p, _ in schedules], [d for _, d in schedules], seeds, sensing=sensing,
@@ -132,14 +134,21 @@ def demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta:
     return index, arrays, attrs
 
 
-PUSH_LIMITS = "robot"
-"""The header's ``push_limits`` of a collection on other robots than the nominal one: each episode's push amplitudes
-are fractions of its own robot's reference limits (:func:`~bipedbc.sim.limit.pendulum_of`). Files without it drew
-them against the nominal robot's; a resume does not mix the two."""
+PUSH_LIMITS = ("nominal", "robot")
+"""``--push-limits``: what each push's amplitude is a fraction of. ``nominal`` (the default): the nominal robot's
+reference limits, whatever robot the episode runs on. ``robot``: its own robot's
+(:func:`~bipedbc.sim.limit.pendulum_of`), recorded in the header as ``push_limits``; a resume does not mix the two.
+Measured over two training seeds on randomised robots (docs/robustness.md, "Three training seeds"), ``robot`` wins
+the pulse goal on heavy trunks and weak motors and loses the ramp goal there: not the default."""
+
+
+def check_push_limits(push_limits: str) -> None:
+    if push_limits not in PUSH_LIMITS:
+        raise ConfigError(f"--push-limits: expected one of {', '.join(PUSH_LIMITS)}, got {push_limits!r}")
 
 
 def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature", mismatch: str = "",
-                   randomise: bool = False, coupling: str = "default") -> dict:
+                   randomise: bool = False, coupling: str = "default", push_limits: str = "nominal") -> dict:
     sf = scale_factors()
     human = human_params(operator_noise)
     teleop = named_coupling(coupling)
@@ -156,23 +165,26 @@ def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: st
         header["mismatch"] = mismatch
     if randomise:
         header["randomise"] = True
-    if mismatch or randomise:  # push amplitudes as fractions of each episode's robot's own reference limits
-        header["push_limits"] = PUSH_LIMITS
+    if push_limits != "nominal":  # push amplitudes as fractions of each episode's robot's own reference limits
+        header["push_limits"] = push_limits
     return header
 
 
 def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed", sensing: str = "realistic",
             workers: int = 2, resume: bool = False, progress: bool = True, dagger_model: str | None = None,
             beta: float = 0.5, operator_noise: str = "literature", cluster: str | None = None, mismatch: str = "",
-            randomise: bool = False, batch: int | None = None, coupling: str = "default") -> dict:
+            randomise: bool = False, batch: int | None = None, coupling: str = "default",
+            push_limits: str = "nominal") -> dict:
     """Collect ``episodes`` demonstrations into ``out`` (see :func:`collect_episodes`); ``mismatch`` (a canonical
     spec) or ``randomise`` set the robot the demonstrations are collected on; ``batch``: episodes advanced together
     in one job (progress and the file advance a job at a time; None: BATCH); ``coupling``: the teleoperated loop's
-    equation-4 coupling (a name of :data:`~bipedbc.control.coupling.COUPLINGS`), recorded in the header."""
+    equation-4 coupling (a name of :data:`~bipedbc.control.coupling.COUPLINGS`), recorded in the header;
+    ``push_limits``: one of :data:`PUSH_LIMITS`."""
+    check_push_limits(push_limits)
     if mismatch and randomise:
         raise ConfigError("collect: give --mismatch or --randomise, not both")
     writer = DatasetWriter(out, dataset_header(seed, pushes_kind, sensing, operator_noise, mismatch, randomise,
-                                               coupling), resume=resume)
+                                               coupling, push_limits), resume=resume)
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
     # batches of up to BATCH episodes, as many per worker (written in index order as they arrive): with 100 episodes on
@@ -181,7 +193,7 @@ def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed",
     n_jobs = max(1, math.ceil(math.ceil(len(todo) / (batch or BATCH)) / per) * per)
     size = max(1, math.ceil(len(todo) / n_jobs))
     jobs = [(todo[i:i + size], seed, pushes_kind, sensing, None if dagger_model is None else str(dagger_model), beta,
-             operator_noise, mismatch, randomise, coupling) for i in range(0, len(todo), size)]
+             operator_noise, mismatch, randomise, coupling, push_limits) for i in range(0, len(todo), size)]
     stats = {"episodes": len(done), "samples": 0, "losses": 0}
     bar = tqdm(total=episodes, initial=len(done), unit="ep", disable=not progress, desc="collect")
     interrupted = False

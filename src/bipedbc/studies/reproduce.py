@@ -28,7 +28,7 @@ from pathlib import Path
 from bipedbc.control.bc.model_dir import NETS, PRETRAINED, ModelDir
 from bipedbc.control.coupling import named_coupling
 from bipedbc.core.errors import BipedbcError, ConfigError
-from bipedbc.data.collect import collect
+from bipedbc.data.collect import check_push_limits, collect
 from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
 from bipedbc.evaluation.provenance import provenance
@@ -214,7 +214,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
               store: Path | None = None, mismatch: str = "", randomise: bool = False,
-              comparisons: bool = True, ensemble: int = 1, coupling: str = "default") -> dict:
+              comparisons: bool = True, ensemble: int = 1, coupling: str = "default",
+              push_limits: str = "nominal") -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
@@ -226,8 +227,10 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     for the report's step-by-step table; a multi-seed study does that for its first training seed only.
     ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model).
     ``coupling``: the teleoperated loop's equation-4 coupling (a name of COUPLINGS), for the demonstrations, the
-    DAgger rounds (whose operator runs the model's) and the teleop baseline of the evaluation."""
+    DAgger rounds (whose operator runs the model's) and the teleop baseline of the evaluation. ``push_limits``: what
+    the demonstrations' and DAgger rounds' push amplitudes are fractions of (``data.collect.PUSH_LIMITS``)."""
     _check_recipe(mismatch, randomise, coupling)
+    check_push_limits(push_limits)
     size = SIZES[size_name]
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
@@ -250,7 +253,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log(f"[1/5] demonstrations: {size.demos} teleoperated episodes -> {data}")
     t = time.perf_counter()
     s = collect(data, size.demos, seed=seed, sensing=sensing, workers=workers, resume=data.exists(), progress=progress,
-                cluster=cluster, mismatch=mismatch, randomise=randomise, coupling=coupling)
+                cluster=cluster, mismatch=mismatch, randomise=randomise, coupling=coupling, push_limits=push_limits)
     if s["interrupted"]:
         raise KeyboardInterrupt
     step("collect", t)
@@ -270,7 +273,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         total += episodes
         s = collect(data, total, seed=seed, sensing=sensing, workers=workers, resume=True, progress=progress,
                     dagger_model=str(models / f"round{r - 1}"), beta=beta, cluster=cluster, mismatch=mismatch,
-                    randomise=randomise, coupling=coupling)
+                    randomise=randomise, coupling=coupling, push_limits=push_limits)
         if s["interrupted"]:
             raise KeyboardInterrupt
         _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble)], size, seed, log, workers, progress)
@@ -298,7 +301,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
                + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else "")
                + (f" --ensemble {ensemble}" if ensemble != 1 else "")
-               + (f" --coupling {coupling}" if coupling != "default" else ""))
+               + (f" --coupling {coupling}" if coupling != "default" else "")
+               + (f" --push-limits {push_limits}" if push_limits != "nominal" else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"} if comparisons else {}
     if paper:
@@ -312,7 +316,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     step("evaluate", t)
     timings["total"] = time.perf_counter() - t0
     summary = {"size": size_name, "study": asdict(size), "inputs": inputs, "seed": seed, "sensing": sensing,
-               "mismatch": mismatch, "randomise": randomise, "coupling": coupling,
+               "mismatch": mismatch, "randomise": randomise, "coupling": coupling, "push_limits": push_limits,
                "evaluation_seeds": res["evaluation_seeds"], "final_model": str(final), "selection": selection,
                "timings_s": timings, "goals": res["goals"]}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -372,14 +376,15 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
                     mismatch: str = "", command: str | None = None, ensemble: int = 1,
-                    coupling: str = "default", randomise: bool = False) -> dict:
+                    coupling: str = "default", randomise: bool = False, push_limits: str = "nominal") -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
     and OUT/report.md. A seed whose pipeline fails is reported as failed, never left out silently; a rerun
     resumes seed by seed (each pipeline resumes step by step). ``randomise`` and ``coupling``: as for
-    :func:`reproduce`, in every pipeline."""
+    :func:`reproduce`, in every pipeline; so is ``push_limits``."""
     _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
+    check_push_limits(push_limits)
     out.mkdir(parents=True, exist_ok=True)
     store = out / "evaluation_store"
     done: dict[int, dict] = {}
@@ -390,14 +395,14 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
                                 cluster, store, mismatch, randomise, comparisons=k == seeds[0],
-                                ensemble=ensemble, coupling=coupling)
+                                ensemble=ensemble, coupling=coupling, push_limits=push_limits)
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)
     results = {k: json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text()) for k in done}
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
-             "mismatch": mismatch, "randomise": randomise, "coupling": coupling,
+             "mismatch": mismatch, "randomise": randomise, "coupling": coupling, "push_limits": push_limits,
              "command": command or f"bipedbc reproduce --seeds {','.join(map(str, seeds))} --out {out}",
              "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
              "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
