@@ -97,9 +97,9 @@ def episode_schedule(seed: int, kind_set: str = "mixed", n_pushes: int = PUSHES_
 
     The pushes come in order of rising difficulty (amplitude as a fraction of its kind's range), so
     that a loss, which ends the episode, costs only the hardest push and not the easier ones after it. The fractions
-    are of the robot's own limits: a 20 % heavier trunk resists 16 % more force, and drawn against the nominal
-    limits its demonstrations stop short of the pushes it can just survive (docs/robustness.md, ``collect
-    --randomise``)."""
+    are of ``robot``'s limits: a 20 % heavier trunk resists 16 % more force, and drawn against the nominal limits
+    its demonstrations stop short of the pushes it can just survive (``collect --push-limits robot`` draws against
+    its own; docs/robustness.md, ``collect --randomise``)."""
     if kind_set not in PUSH_SETS:
         raise ConfigError(f"pushes must be one of {PUSH_SETS}, not {kind_set!r}")
     rng = np.random.default_rng(seed)
