@@ -29,14 +29,18 @@ limit shows where the idealisations break (most often: it used trunk rotation, i
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from scipy.signal import lfilter
 
 from bipedbc.core.params import GRAVITY, LIMIT, ROBOT
 from bipedbc.robot.mjcf import nominal_stance
+from bipedbc.robot.model import load_model
+from bipedbc.sim.mismatch import robot_for
 from bipedbc.sim.pushes import Push, format_push
 
 ASSUMPTIONS = (
@@ -79,12 +83,16 @@ class PendulumModel:
 
 def _mass_and_com_height(robot) -> tuple[float, float]:
     """Total mass (kg) and whole-body CoM height (m) of a compiled robot on its stance."""
-    import mujoco
-
     d = mujoco.MjData(robot.model)
     robot.reset(d)
     mujoco.mj_forward(robot.model, d)
     return float(np.sum(robot.model.body_mass)), float(d.subtree_com[0][2])
+
+
+@functools.cache
+def _nominal_mass_and_com_height() -> tuple[float, float]:
+    """:func:`_mass_and_com_height` of the nominal robot, once per process (a collection asks per episode)."""
+    return _mass_and_com_height(load_model("planar"))
 
 
 def pendulum_of(mismatch) -> PendulumModel:
@@ -93,12 +101,9 @@ def pendulum_of(mismatch) -> PendulumModel:
     compiled robots' ratios (a heavier trunk resists a proportionally larger force: every force of the pendulum's
     dynamics is a mass times an acceleration; longer legs raise the CoM). What acts only at run time (motors,
     latency, sensors) and the contact leave the idealised limit as it is."""
-    from bipedbc.robot.model import load_model
-    from bipedbc.sim.mismatch import robot_for
-
     if mismatch.nominal:
         return PendulumModel()
-    m0, h0 = _mass_and_com_height(load_model("planar"))
+    m0, h0 = _nominal_mass_and_com_height()
     m1, h1 = _mass_and_com_height(robot_for(mismatch))
     base = PendulumModel()
     return PendulumModel(mass=base.mass * m1 / m0, height=base.height * h1 / h0)
