@@ -338,8 +338,8 @@ def test_a_round_of_several_initialisations_answers_the_mean_of_its_members(tmp_
     from bipedbc.studies.reproduce import SIZES, _train_rounds
 
     size = replace(SIZES["tiny"], ensemble=2)
-    _train_rounds(demos_seed1, [(tmp_path / "ens", "robot+felt", 2), (tmp_path / "one", "robot+felt", 1)], size, 3,
-                  lambda msg: None, workers=1, progress=False)
+    rounds = [(tmp_path / "ens", "robot+felt", 2, 0.0), (tmp_path / "one", "robot+felt", 1, 0.0)]
+    _train_rounds(demos_seed1, rounds, size, 3, lambda msg: None, workers=1, progress=False)
     members = [tmp_path / "ens" / "members" / m for m in ("m0", "m1")]
     assert json.loads((tmp_path / "ens" / "done.json").read_text())["members"] == 2
     for n in ("dcm", "w"):

@@ -203,6 +203,23 @@ def test_a_malformed_seed_list_is_a_one_line_error(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--seeds" in r.stderr
 
 
+def test_a_bad_w_lead_is_one_line_and_a_resume_with_another_lead_is_refused(tmp_path):
+    """``--w-lead`` outside 0-200 ms: one line, exit 2. A round trained with one lead is not resumed with another
+    (its nets would silently keep the first): one line, before anything trains."""
+    from bipedbc.core.errors import ConfigError
+    from bipedbc.studies.reproduce import SIZES, _train_rounds
+
+    for bad in ("300", "-5", "x"):
+        r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--w-lead", bad, "--out",
+                            str(tmp_path)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--w-lead" in r.stderr
+    (tmp_path / "round0").mkdir()
+    (tmp_path / "round0" / "done.json").write_text(json.dumps({"data": "demos.h5", "members": 1}))
+    with pytest.raises(ConfigError, match="--w-lead 0, not 60"):
+        _train_rounds(tmp_path / "demos.h5", [(tmp_path / "round0", "robot+felt", 1, 0.06)], SIZES["tiny"], 0,
+                      lambda msg: None, workers=1, progress=False)
+
+
 @pytest.mark.slow
 def test_batched_evaluation_gives_the_one_at_a_time_answers(tmp_path):
     from bipedbc.evaluation.protocol import SuiteConfig, build_cases

@@ -527,3 +527,25 @@ def test_an_exactly_constant_axis_keeps_factor_one_whatever_the_mask_says():
     for mask in (None, np.zeros(3, bool), np.array([False, True, False])):
         s = axis_scale(y, "variance", mask)
         assert s[1] == 1.0 and np.all(np.isfinite(s))
+
+
+def test_a_target_lead_trains_on_the_operator_command_that_many_samples_later(dataset, tmp_path):
+    """TrainConfig.target_lead_s: window k's target is the one ``lead`` samples later in its episode (the last held
+    at the end), what the run draws its windows against, recorded with the model; a lead outside 0-1 s is refused."""
+    from bipedbc.learning.windows import lead_samples, load_split
+
+    lead = lead_samples(dataset, 0.06)
+    assert lead == round(0.06 / 0.0018) == 33
+    plain, led = load_split(dataset, "train", "w"), load_split(dataset, "train", "w", lead=lead)
+    for y, z in zip(plain.targets, led.targets, strict=True):
+        n = len(y)
+        np.testing.assert_array_equal(z[:max(0, n - lead)], y[lead:])
+        np.testing.assert_array_equal(z[max(0, n - lead):], np.repeat(y[-1:], min(n, lead), axis=0))
+    assert any(not np.array_equal(y, z) for y, z in zip(plain.targets, led.targets, strict=True))
+    run = TrainingRun(dataset, "w", TINY, _with(FROZEN, epochs=1, target_lead_s=0.06), tmp_path)
+    np.testing.assert_array_equal(run.train_set.targets, np.concatenate([run.norm.y(z) for z in led.targets]))
+    run.run(progress=False)
+    assert json.loads((tmp_path / "model.json").read_text())["train"]["target_lead_s"] == 0.06
+    for bad in (-0.01, 1.5, "60"):
+        with pytest.raises(ConfigError, match="target_lead_s"):
+            TrainConfig.from_dict({"target_lead_s": bad})

@@ -427,12 +427,12 @@ def cmd_reproduce(args) -> int:
             r = reproduce_seeds(args.out, args.seeds, size, args.workers, args.sensing, inputs=args.inputs,
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
                                 command=command, ensemble=args.ensemble, coupling=args.coupling,
-                                randomise=args.randomise, push_limits=args.push_limits)
+                                randomise=args.randomise, push_limits=args.push_limits, w_lead_ms=args.w_lead)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
                           randomise=args.randomise, ensemble=args.ensemble, coupling=args.coupling,
-                          push_limits=args.push_limits)
+                          push_limits=args.push_limits, w_lead_ms=args.w_lead)
     except KeyboardInterrupt:
         return _interrupted("reproduce", args.out)
     if args.seeds is None:

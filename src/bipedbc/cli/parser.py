@@ -120,6 +120,17 @@ def _ensemble_count(text: str) -> int:
     return k
 
 
+def _w_lead(text: str) -> float:
+    """``--w-lead``: a lead in ms, 0 to 200."""
+    try:
+        ms = float(text)
+    except ValueError:
+        ms = -1.0
+    if not 0.0 <= ms <= 200.0:
+        raise argparse.ArgumentTypeError(f"expected a lead in ms from 0 to 200, got {text!r}")
+    return ms
+
+
 def seed_list(text: str) -> tuple[int, ...]:
     """``0-4`` (a range, both ends included), ``0,3,7`` (a list), or one seed: distinct non-negative integers."""
     seeds: list[int] = []
@@ -390,6 +401,11 @@ def _add_reproduce(sub) -> None:
                    help="train every round K times from initialisation seeds 1000 apart and use the mean of the K "
                         "models, in one ONNX graph (K times the training and the tick's cost; docs/bc.md, \"Where "
                         "the spread comes from\"). Default: 1")
+    p.add_argument("--w-lead", type=_w_lead, default=None, metavar="MS",
+                   help="W Net learns the operator's W_ref this many ms after its window's last sample: the "
+                        "operator's reflex delay, which the student need not copy (DCM Net always learns xi_ref at "
+                        "the window's end; docs/bc.md, \"Cloning without the operator's reaction time\"). "
+                        "0 to 200. Default: the size's")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained; with --robot hardware into "

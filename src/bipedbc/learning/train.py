@@ -33,6 +33,7 @@ from bipedbc.learning.windows import (
     WindowSet,
     dataset_fingerprint,
     dataset_schema,
+    lead_samples,
     load_split,
     varying_axes,
 )
@@ -86,11 +87,12 @@ class TrainingRun:
         self.residual_gamma = None
         if net == "dcm" and cfg.dcm_residual:
             self.residual_gamma = [float(g) for g in scale_factors().gamma]
-        train_split = load_split(self.data, "train", net, self.residual_gamma, arch.inputs, cfg.operator)
+        lead = lead_samples(self.data, cfg.target_lead_s)
+        train_split = load_split(self.data, "train", net, self.residual_gamma, arch.inputs, cfg.operator, lead)
         self.norm = Normalizer.fit(train_split)
         self.train_set = WindowSet(train_split, self.norm)
         self.val_set = WindowSet(load_split(self.data, "valid", net, self.residual_gamma, arch.inputs,
-                                              cfg.operator), self.norm)
+                                              cfg.operator, lead), self.norm)
         if len(self.train_set) == 0 or len(self.val_set) == 0:
             raise DataError(f"{self.data}: train and validation splits both need samples")
         rng = np.random.default_rng(cfg.seed + 1)
@@ -130,7 +132,8 @@ class TrainingRun:
         state = torch.load(self.out / "checkpoint.pt", map_location="cpu", weights_only=True)
         if state["fingerprint"] != self.fingerprint:
             raise ConfigError(f"{self.out}: its checkpoint comes from another dataset; train into another directory")
-        if state["arch"] != to_dict(self.arch) or state["train"] != to_dict(self.cfg):
+        # a checkpoint written before a TrainConfig field existed has that field's default
+        if state["arch"] != to_dict(self.arch) or to_dict(TrainConfig.from_dict(state["train"])) != to_dict(self.cfg):
             raise ConfigError(f"{self.out}: its checkpoint has another configuration; resume with the same one")
         self.model.load_state_dict(state["model"])
         self.opt.load_state_dict(state["opt"])

@@ -48,6 +48,15 @@ def dataset_fingerprint(path: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
+def lead_samples(path: str | Path, lead_s: float) -> int:
+    """``lead_s`` seconds as samples of the dataset at ``path``."""
+    if not lead_s:
+        return 0
+    with open_dataset(path) as f:
+        period = float(json.loads(f.attrs["header"])["sample_period_s"])
+    return int(round(lead_s / period))
+
+
 def dataset_schema(path: str | Path) -> dict:
     """What a net trained on ``path`` records of it: the features, their units and period, and the equation-4
     coupling the demonstrations ran (a header without one: the loop before it was recorded)."""
@@ -68,16 +77,20 @@ DCM_FEATURES = slice(6, 9)
 
 
 def load_split(path: str | Path, split: str, net: str, residual_gamma=None, inputs: str = "robot",
-               operator: str = "all") -> Split:
+               operator: str = "all", lead: int = 0) -> Split:
     """Per-episode inputs and targets. ``inputs``: "robot" (the nine features) or "robot+felt" (plus
     the felt wrench); with ``residual_gamma`` the target is xi_ref - gamma xi_R. ``operator``: the episodes of
-    whose operator (human, synthetic, all; :func:`~bipedbc.data.dataset.trains`)."""
+    whose operator (human, synthetic, all; :func:`~bipedbc.data.dataset.trains`). ``lead``: each sample's target
+    is the one ``lead`` samples later in its episode (the last one held at the episode's end;
+    TrainConfig.target_lead_s)."""
     names, feats, targets = _read_split(Path(path), split, inputs, operator)
     key = TARGETS[net]
     if key not in targets:
         raise DatasetError(f"{path}: the '{split}' split has no '{key}' targets")
     targs = []
     for x, y in zip(feats, targets[key], strict=True):
+        if lead:
+            y = y[np.minimum(np.arange(len(y)) + lead, len(y) - 1)]
         if residual_gamma is not None:
             y = y - np.asarray(residual_gamma, dtype=np.float32) * x[:, DCM_FEATURES]
         targs.append(y)

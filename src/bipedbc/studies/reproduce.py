@@ -62,6 +62,10 @@ class StudySize:
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
     selection_pushes: tuple[str, ...] = TUNING_PUSHES
     """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
+    w_lead_s: float = 0.0
+    """How far ahead of its window W Net learns the operator's W_ref (s; ``--w-lead``, TrainConfig.target_lead_s):
+    the operator's reflex delay, which the student need not copy. DCM Net always learns xi_ref at the window's
+    end."""
     ensemble: int = 1
     """Initialisation seeds per round (``--ensemble``): the round's model is the mean of that many nets trained on
     its data, in one graph. On one dataset the initialisation alone moves a held force by up to 7 N; the mean of three
@@ -97,14 +101,14 @@ def _train_net(job: tuple) -> dict:
     from bipedbc.learning.onnx_check import export_and_check
     from bipedbc.learning.train import train
 
-    data, out, net, inputs, epochs, train_windows, seed, progress = job
+    data, out, net, inputs, epochs, train_windows, seed, lead_s, progress = job
     threads = torch.get_num_threads()
     torch.set_num_threads(TRAIN_THREADS)
     try:
         arch, cfg = default_for(net, "mlp")
         arch = ArchConfig.from_dict({**to_dict(arch), "inputs": inputs})
         cfg = TrainConfig.from_dict({**to_dict(cfg), "epochs": epochs, "seed": seed,
-                                     "max_train_windows": train_windows})
+                                     "max_train_windows": train_windows, "target_lead_s": lead_s})
         r = train(data, net, arch, cfg, Path(out) / net, resume=True, progress=progress)
         export_and_check(Path(out) / net)
     finally:
@@ -117,40 +121,46 @@ ENSEMBLE_SEED_STRIDE = 1000
 seed, so an ensemble of one is today's round)."""
 
 
-def _train_rounds(data: Path, rounds: list[tuple[Path, str, int]], size: StudySize, seed: int, log, workers: int = 2,
-                  progress: bool = True) -> None:
-    """Train the rounds ``rounds`` ((model directory, inputs, members) each) on ``data``: every net of them a job,
-    spread over ``workers`` processes (the first job shows its progress), then each round's fused graph. A round of
-    K > 1 members trains K models (``ROUND/members/mJ``, initialisation seeds apart) and its graph is their mean."""
+def _train_rounds(data: Path, rounds: list[tuple[Path, str, int, float]], size: StudySize, seed: int, log,
+                  workers: int = 2, progress: bool = True) -> None:
+    """Train the rounds ``rounds`` ((model directory, inputs, members, W Net's target lead in s) each) on ``data``:
+    every net of them a job, spread over ``workers`` processes (the first job shows its progress), then each round's
+    fused graph. A round of K > 1 members trains K models (``ROUND/members/mJ``, initialisation seeds apart) and its
+    graph is their mean."""
     from bipedbc.learning.onnx_check import export_ensemble_and_check, export_fused_and_check
 
     todo = []
-    for out, inputs, k in rounds:
+    for out, inputs, k, lead in rounds:
         if (out / "done.json").exists():
+            was = json.loads((out / "done.json").read_text()).get("w_lead_s", 0.0)
+            if was != lead:
+                raise ConfigError(f"{out} was trained with --w-lead {was * 1e3:g}, not {lead * 1e3:g}: resume with "
+                                  "the same, or start the study in another directory")
             log(f"  {out}: trained (skipped)")
         else:
-            todo.append((out, inputs, k))
+            todo.append((out, inputs, k, lead))
 
     def members(out: Path, k: int) -> list[tuple[Path, int]]:
         if k == 1:
             return [(out, seed)]
         return [(out / "members" / f"m{j}", seed + j * ENSEMBLE_SEED_STRIDE) for j in range(k)]
 
-    nets = [(m, inputs, net, s) for out, inputs, k in todo for m, s in members(out, k) for net in NETS]
-    jobs = [(str(data), str(m), net, inputs, size.epochs, size.train_windows, s, progress and i == 0)
-            for i, (m, inputs, net, s) in enumerate(nets)]
+    nets = [(m, inputs, net, s, lead if net == "w" else 0.0)
+            for out, inputs, k, lead in todo for m, s in members(out, k) for net in NETS]
+    jobs = [(str(data), str(m), net, inputs, size.epochs, size.train_windows, s, lead, progress and i == 0)
+            for i, (m, inputs, net, s, lead) in enumerate(nets)]
     for r in run_jobs(_train_net, jobs, workers, ordered=True):
         out = Path(r["out"])
         name = "" if len(nets) == len(NETS) else (
             f"{out.parents[1].name}/{out.name} " if out.parent.name == "members" else f"{out.name} ")
         log(f"  {name}{r['net']}: best epoch {r['best_epoch']} of {r['epochs']}, validation loss {r['val_loss']:.4g}")
-    for out, _, k in todo:
+    for out, _, k, lead in todo:
         if k == 1:
             export_fused_and_check(out)
         else:
             export_ensemble_and_check(out, [m for m, _ in members(out, k)])
         (out / "done.json").write_text(json.dumps({"data": str(data), "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                                                   "members": k}) + "\n")
+                                                   "members": k, "w_lead_s": lead}) + "\n")
 
 
 def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
@@ -203,6 +213,13 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
             "chosen": best["model"]}
 
 
+def check_w_lead(ms) -> float:
+    """``--w-lead``: a lead from 0 to 200 ms (ConfigError otherwise)."""
+    if not (isinstance(ms, (int, float)) and 0.0 <= ms <= 200.0):
+        raise ConfigError(f"--w-lead: a lead in ms from 0 to 200, not {ms!r}")
+    return float(ms)
+
+
 def _check_recipe(mismatch: str, randomise: bool, coupling: str) -> None:
     """Refuse a robot recipe that is not one (ConfigError): one robot or randomised robots, a known coupling."""
     if mismatch and randomise:
@@ -215,7 +232,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
               store: Path | None = None, mismatch: str = "", randomise: bool = False,
               comparisons: bool = True, ensemble: int = 1, coupling: str = "default",
-              push_limits: str = "nominal") -> dict:
+              push_limits: str = "nominal", w_lead_ms: float | None = None) -> dict:
     """The whole study for one training seed. With ``cluster`` the episodes (collection, DAgger rounds, model
     selection, evaluation) run as Ray tasks and the training on this machine; the model directories must then
     be readable at the same path on every node (docs/scaling.md). ``store``: where the evaluation caches its
@@ -228,10 +245,13 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model).
     ``coupling``: the teleoperated loop's equation-4 coupling (a name of COUPLINGS), for the demonstrations, the
     DAgger rounds (whose operator runs the model's) and the teleop baseline of the evaluation. ``push_limits``: what
-    the demonstrations' and DAgger rounds' push amplitudes are fractions of (``data.collect.PUSH_LIMITS``)."""
+    the demonstrations' and DAgger rounds' push amplitudes are fractions of (``data.collect.PUSH_LIMITS``).
+    ``w_lead_ms``: StudySize.w_lead_s in ms (None: the size's)."""
     _check_recipe(mismatch, randomise, coupling)
     check_push_limits(push_limits)
     size = SIZES[size_name]
+    if w_lead_ms is not None:
+        size = replace(size, w_lead_s=check_w_lead(w_lead_ms) / 1e3)
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
     if not isinstance(ensemble, int) or ensemble < 1:
@@ -263,7 +283,9 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     paper = comparisons and inputs != "robot"  # the paper's design differs from round 0 only with other inputs
     if paper:
         log("      and the paper's design for comparison: the nine robot features, plain cloning")
-    first = [(models / "round0", inputs, size.ensemble)] + ([(models / "paper", "robot", 1)] if paper else [])
+    # the paper's design stays plain cloning: one model, W_ref at the window's end
+    first = [(models / "round0", inputs, size.ensemble, size.w_lead_s)] + (
+        [(models / "paper", "robot", 1, 0.0)] if paper else [])
     _train_rounds(data, first, size, seed, log, workers, progress)
     step("train_round0", t)
     total = size.demos
@@ -276,7 +298,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                     randomise=randomise, coupling=coupling, push_limits=push_limits)
         if s["interrupted"]:
             raise KeyboardInterrupt
-        _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble)], size, seed, log, workers, progress)
+        _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble, size.w_lead_s)], size, seed, log, workers,
+                      progress)
         step(f"dagger_round{r}", t)
     log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
     t = time.perf_counter()
@@ -302,7 +325,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                + (f" --mismatch {mismatch}" if mismatch else "") + (" --randomise" if randomise else "")
                + (f" --ensemble {ensemble}" if ensemble != 1 else "")
                + (f" --coupling {coupling}" if coupling != "default" else "")
-               + (f" --push-limits {push_limits}" if push_limits != "nominal" else ""))
+               + (f" --push-limits {push_limits}" if push_limits != "nominal" else "")
+               + (f" --w-lead {w_lead_ms:g}" if w_lead_ms is not None else ""))
     res = evaluate(cfg, out / "evaluation", workers, command, progress, cluster=cluster, store=store)
     plain = {"round0": models / "round0"} if comparisons else {}
     if paper:
@@ -376,15 +400,18 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
                     sensing: str = "realistic", progress: bool = True, inputs: str = "robot+felt",
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
                     mismatch: str = "", command: str | None = None, ensemble: int = 1,
-                    coupling: str = "default", randomise: bool = False, push_limits: str = "nominal") -> dict:
+                    coupling: str = "default", randomise: bool = False, push_limits: str = "nominal",
+                    w_lead_ms: float | None = None) -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
     and OUT/report.md. A seed whose pipeline fails is reported as failed, never left out silently; a rerun
     resumes seed by seed (each pipeline resumes step by step). ``randomise`` and ``coupling``: as for
-    :func:`reproduce`, in every pipeline; so is ``push_limits``."""
+    :func:`reproduce`, in every pipeline; so are ``push_limits`` and ``w_lead_ms``."""
     _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
     check_push_limits(push_limits)
+    if w_lead_ms is not None:
+        check_w_lead(w_lead_ms)
     out.mkdir(parents=True, exist_ok=True)
     store = out / "evaluation_store"
     done: dict[int, dict] = {}
@@ -395,7 +422,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
         try:
             done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
                                 cluster, store, mismatch, randomise, comparisons=k == seeds[0],
-                                ensemble=ensemble, coupling=coupling, push_limits=push_limits)
+                                ensemble=ensemble, coupling=coupling, push_limits=push_limits, w_lead_ms=w_lead_ms)
         except BipedbcError as e:
             failed[k] = str(e)
             print(f"training seed {k} failed: {e}", flush=True)
@@ -403,6 +430,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
              "mismatch": mismatch, "randomise": randomise, "coupling": coupling, "push_limits": push_limits,
+             "w_lead_s": (SIZES[size_name].w_lead_s if w_lead_ms is None else w_lead_ms / 1e3),
              "command": command or f"bipedbc reproduce --seeds {','.join(map(str, seeds))} --out {out}",
              "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
              "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
