@@ -254,6 +254,8 @@ def cmd_train(args) -> int:
             t["seed"] = args.seed
         if args.operator is not None:
             t["operator"] = args.operator
+        if args.w_lead is not None and net == "w":
+            t["target_lead_s"] = args.w_lead / 1e3
         cfg = TrainConfig.from_dict(t)
         out = args.out / net if args.net == "both" else args.out
         r = train(args.data, net, arch, cfg, out, resume=args.resume)

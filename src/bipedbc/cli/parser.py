@@ -510,6 +510,9 @@ def _add_train(sub) -> None:
     p.add_argument("--operator", choices=("human", "synthetic", "all"), default=None,
                    help="learn from human (bipedbc console), synthetic or all episodes; aborted ones never. "
                         "Default: the config's (all)")
+    p.add_argument("--w-lead", type=_w_lead, default=None, metavar="MS",
+                   help="W Net learns W_ref this many ms after its window's last sample (TrainConfig.target_lead_s; "
+                        "docs/bc.md, \"Cloning without the operator's reaction time\"). Default: the config's (0)")
 
 
 def _add_distill(sub) -> None:
