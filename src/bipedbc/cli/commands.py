@@ -6,6 +6,7 @@ function: it needs PyTorch, the optional ``bipedbc[train]`` extra, and every oth
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -52,9 +53,10 @@ def _verdict(goal: dict) -> str:
 
 
 def _invoked_as() -> str | None:
-    """The command line as typed (``bipedbc ...``), for the results files; None when not run as ``bipedbc`` (from
-    Python, ``python -m bipedbc.cli``), where the caller names its own."""
-    return "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("bipedbc") else None
+    """The command line as typed, as ``bipedbc ...`` (also for ``python -m bipedbc.cli ...``), for the results files;
+    None when not run from the command line (from Python), where the caller names its own."""
+    cli = ("bipedbc", os.path.join("bipedbc", "cli", "__main__.py"))
+    return "bipedbc " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith(cli) else None
 
 
 def _interrupted(command: str, kept: Path) -> int:

@@ -62,10 +62,12 @@ class StudySize:
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
     selection_pushes: tuple[str, ...] = TUNING_PUSHES
     """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
-    w_lead_s: float = 0.0
+    w_lead_s: float = 0.09
     """How far ahead of its window W Net learns the operator's W_ref (s; ``--w-lead``, TrainConfig.target_lead_s):
-    the operator's reflex delay, which the student need not copy. DCM Net always learns xi_ref at the window's
-    end."""
+    the synthetic operator's wrench answers a felt force 60 ms late (its reflex) through a 30 ms low-pass, a
+    person's reaction time that the student need not copy. 90 ms made the study meet every goal over three training
+    seeds, the impulse goal among them (bc - frc [0.157, 0.2] N·s, against [-0.05, 0.02] with 0; docs/bc.md,
+    "Cloning without the operator's reaction time"). DCM Net always learns xi_ref at the window's end."""
     ensemble: int = 1
     """Initialisation seeds per round (``--ensemble``): the round's model is the mean of that many nets trained on
     its data, in one graph. On one dataset the initialisation alone moves a held force by up to 7 N; the mean of three
