@@ -213,7 +213,7 @@ def test_one_physical_bound_for_predictions_and_labels_pinned_on_both_sides():
 
 
 def test_shipped_models_by_name_and_the_student_is_the_smaller_one():
-    """``pretrained`` is the model of the full study, ``pretrained-student`` the small model distilled from it;
+    """``pretrained`` is the model a study shipped, ``pretrained-student`` the small model distilled from a bigger one;
     an unknown shipped name is a one-line error naming it. The student's first layers read 26 rows, not 100."""
     from bipedbc.control.bc.model_dir import ModelDir, read_meta, resolve_model
     from bipedbc.core.errors import ModelError
