@@ -335,6 +335,7 @@ def test_a_run_shows_its_progress_per_epoch_unless_told_not_to(dataset, tmp_path
     assert "3/2" not in err and "4/2" not in err
     ck = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=True)
     ck["train"]["epochs"] = 4
+    del ck["train"]["target_lead_s"]  # a checkpoint written before the field existed resumes with its default
     torch.save(ck, tmp_path / "a" / "checkpoint.pt")
     train(dataset, "w", TINY, _with(cfg, epochs=4), tmp_path / "a", resume=True)
     err = capsys.readouterr().err

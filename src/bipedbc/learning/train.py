@@ -133,7 +133,7 @@ class TrainingRun:
         if state["fingerprint"] != self.fingerprint:
             raise ConfigError(f"{self.out}: its checkpoint comes from another dataset; train into another directory")
         # a checkpoint written before a TrainConfig field existed has that field's default
-        if state["arch"] != to_dict(self.arch) or to_dict(TrainConfig.from_dict(state["train"])) != to_dict(self.cfg):
+        if state["arch"] != to_dict(self.arch) or {**to_dict(TrainConfig()), **state["train"]} != to_dict(self.cfg):
             raise ConfigError(f"{self.out}: its checkpoint has another configuration; resume with the same one")
         self.model.load_state_dict(state["model"])
         self.opt.load_state_dict(state["opt"])
