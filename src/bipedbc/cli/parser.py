@@ -7,7 +7,9 @@ from pathlib import Path
 
 from bipedbc import __version__
 from bipedbc.control.coupling import COUPLINGS
+from bipedbc.core.errors import ConfigError
 from bipedbc.core.params import OPERATOR_NOISE
+from bipedbc.learning.config import MAX_LEAD_MS, check_lead_ms
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
 from bipedbc.sim.mismatch import KEYS, ROBOTS, MismatchError, parse_mismatch
@@ -121,14 +123,11 @@ def _ensemble_count(text: str) -> int:
 
 
 def _w_lead(text: str) -> float:
-    """``--w-lead``: a lead in ms, 0 to 200."""
+    """``--w-lead``: a lead in ms (learning.config.check_lead_ms)."""
     try:
-        ms = float(text)
-    except ValueError:
-        ms = -1.0
-    if not 0.0 <= ms <= 200.0:
-        raise argparse.ArgumentTypeError(f"expected a lead in ms from 0 to 200, got {text!r}")
-    return ms
+        return check_lead_ms(float(text))
+    except (ValueError, ConfigError):
+        raise argparse.ArgumentTypeError(f"expected a lead in ms from 0 to {MAX_LEAD_MS:g}, got {text!r}") from None
 
 
 def seed_list(text: str) -> tuple[int, ...]:

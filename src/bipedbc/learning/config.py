@@ -111,6 +111,18 @@ class ArchConfig:
         return cfg
 
 
+MAX_LEAD_MS = 200.0
+"""The longest target lead (TrainConfig.target_lead_s, ``--w-lead``): beyond the operator's reflex (60 ms) and its
+slower loop (150 ms) a lead anticipates responses to forces that have gone."""
+
+
+def check_lead_ms(ms) -> float:
+    """A ``--w-lead`` value (ms) as a float, or ConfigError (one line)."""
+    if not (isinstance(ms, (int, float)) and 0.0 <= ms <= MAX_LEAD_MS):
+        raise ConfigError(f"--w-lead: a lead in ms from 0 to {MAX_LEAD_MS:g}, not {ms!r}")
+    return float(ms)
+
+
 @dataclass
 class TrainConfig:
     loss: str = "mse"
@@ -155,13 +167,13 @@ class TrainConfig:
     learnt residual's error feeds K directly; the robot fell within 0.7 s; CHANGELOG.md, 0.1.0 development record)."""
 
     target_lead_s: float = 0.0
-    """How far after a window's last sample its target is taken (s; 0: at that sample, the paper's cloning). The
-    synthetic operator answers a felt force through its reflex path, 60 ms late (``HumanParams.reflex_delay``); its
-    wrench W_H, and so W_ref, carries that delay, which is the person's reaction time and not part of the strategy.
-    A W Net that learns W_ref 60 ms ahead from the same window answers the force when the operator would have, had
-    it felt the force at once. Measured on the default study's data (docs/bc.md, "Cloning without the operator's
-    reaction time"); DCM Net stays at 0: a xi_ref ahead of the robot's DCM turns equation 4's feedback into a push
-    along the motion, and the robot fell at 1 N."""
+    """How far after a window's last sample its target is taken (s, 0 to MAX_LEAD_MS; 0: at that sample, the paper's
+    cloning). The synthetic operator answers a felt force through its reflex path, 60 ms late
+    (``HumanParams.reflex_delay``), and a 30 ms low-pass; its wrench W_H, and so W_ref, carries that delay, which is the
+    person's reaction time and not part of the strategy. A W Net that learns W_ref 90 ms ahead from the same window
+    answers the force when the operator would have, had it felt the force at once (the study's default, StudySize.
+    w_lead_s; the sweep in docs/bc.md, "Cloning without the operator's reaction time"). DCM Net stays at 0: a xi_ref
+    ahead of the robot's DCM turns equation 4's feedback into a push along the motion, and the robot fell at 1 N."""
     operator: str = "all"
     """Whose demonstrations to learn from: ``human`` (recorded at ``bipedbc console``), ``synthetic`` or ``all``.
     Aborted episodes never train (:func:`bipedbc.data.dataset.trains`)."""
@@ -175,8 +187,9 @@ class TrainConfig:
             raise ConfigError(f"optimizer must be one of {OPTIMIZERS}, not {self.optimizer!r}")
         if self.axis_weighting not in AXIS_WEIGHTINGS:
             raise ConfigError(f"axis_weighting must be one of {AXIS_WEIGHTINGS}, not {self.axis_weighting!r}")
-        if not (isinstance(self.target_lead_s, (int, float)) and 0.0 <= self.target_lead_s <= 1.0):
-            raise ConfigError(f"target_lead_s must be a time from 0 to 1 s, not {self.target_lead_s!r}")
+        if not (isinstance(self.target_lead_s, (int, float)) and 0.0 <= self.target_lead_s <= MAX_LEAD_MS / 1e3):
+            raise ConfigError(f"target_lead_s must be a time from 0 to {MAX_LEAD_MS / 1e3:g} s, not "
+                              f"{self.target_lead_s!r}")
         if not (self.lr > 0 and self.decay >= 0 and self.batch_size >= 1 and self.epochs >= 1):
             raise ConfigError("lr > 0, decay >= 0, batch_size >= 1 and epochs >= 1 are required")
 

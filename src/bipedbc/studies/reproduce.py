@@ -36,6 +36,7 @@ from bipedbc.evaluation.report import study_figure, study_jerk_front_figure
 from bipedbc.evaluation.results_table import STUDY_GOALS_NOTE, estimate_cell, goal_rows, verdict_cell
 from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_models, thresholds_table
 from bipedbc.evaluation.suite import evaluate, run_cases
+from bipedbc.learning.config import check_lead_ms
 from bipedbc.rollout.pool import run_jobs
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
@@ -215,13 +216,6 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
             "chosen": best["model"]}
 
 
-def check_w_lead(ms) -> float:
-    """``--w-lead``: a lead from 0 to 200 ms (ConfigError otherwise)."""
-    if not (isinstance(ms, (int, float)) and 0.0 <= ms <= 200.0):
-        raise ConfigError(f"--w-lead: a lead in ms from 0 to 200, not {ms!r}")
-    return float(ms)
-
-
 def _check_recipe(mismatch: str, randomise: bool, coupling: str) -> None:
     """Refuse a robot recipe that is not one (ConfigError): one robot or randomised robots, a known coupling."""
     if mismatch and randomise:
@@ -253,7 +247,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     check_push_limits(push_limits)
     size = SIZES[size_name]
     if w_lead_ms is not None:
-        size = replace(size, w_lead_s=check_w_lead(w_lead_ms) / 1e3)
+        size = replace(size, w_lead_s=check_lead_ms(w_lead_ms) / 1e3)
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
     if not isinstance(ensemble, int) or ensemble < 1:
@@ -413,7 +407,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
     check_push_limits(push_limits)
     if w_lead_ms is not None:
-        check_w_lead(w_lead_ms)
+        check_lead_ms(w_lead_ms)
     out.mkdir(parents=True, exist_ok=True)
     store = out / "evaluation_store"
     done: dict[int, dict] = {}
