@@ -225,6 +225,11 @@ def test_shipped_models_by_name_and_the_student_is_the_smaller_one():
         assert s["feature_names"] == t["feature_names"] and s["window"] == t["window"] == 100
         assert s["arch"]["stride"] == 4 and t["arch"].get("stride", 1) == 1
         assert max(s["arch"]["fc_layers"]) <= 128 < max(t["arch"]["fc_layers"])
+    full = ModelDir("pretrained-full").require()  # the paper-scale model shipped before, kept by name
+    assert full.path.name == "pretrained_full"
+    for net in ("dcm", "w"):
+        f, t = read_meta(full.net(net), None)["arch"], read_meta(teacher.net(net), None)["arch"]
+        assert (f["fc_layers"], f["inputs"], f.get("stride", 1)) == (t["fc_layers"], t["inputs"], t.get("stride", 1))
     with pytest.raises(ModelError, match="shipped model pretrained-nothing is missing"):
         resolve_model("pretrained-nothing")
 
