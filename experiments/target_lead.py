@@ -23,7 +23,7 @@ from bipedbc.cli.parser import seed_list
 from bipedbc.core.errors import BipedbcError
 from bipedbc.evaluation.protocol import SuiteConfig
 from bipedbc.evaluation.suite import evaluate
-from bipedbc.studies.reproduce import SIZES, TRAIN_THREADS
+from bipedbc.studies.reproduce import SIZES, _train_net
 
 PARTS = ("pulses", "ramps", "impulse")
 
@@ -41,24 +41,15 @@ def _leads(text: str) -> list[float]:
 
 
 def train_model(data: Path, out: Path, w_lead_ms: float, dcm_lead_ms: float) -> Path:
-    """Both nets of the study's round on ``data``, W Net's (and DCM Net's) target that many ms ahead."""
-    import torch
-
-    from bipedbc.learning.config import ArchConfig, TrainConfig, default_for, to_dict
-    from bipedbc.learning.onnx_check import export_and_check, export_fused_and_check
-    from bipedbc.learning.train import train
+    """Both nets of the study's round on ``data`` (its own training job, ``reproduce._train_net``), W Net's (and
+    DCM Net's) target that many ms ahead, and their fused graph."""
+    from bipedbc.learning.onnx_check import export_fused_and_check
 
     if (out / "bc.onnx").exists():
         return out
     size = SIZES["default"]
-    torch.set_num_threads(TRAIN_THREADS)
     for net, lead in (("dcm", dcm_lead_ms), ("w", w_lead_ms)):
-        arch, cfg = default_for(net, "mlp")
-        arch = ArchConfig.from_dict({**to_dict(arch), "inputs": "robot+felt"})
-        cfg = TrainConfig.from_dict({**to_dict(cfg), "epochs": size.epochs, "seed": 0,
-                                     "max_train_windows": size.train_windows, "target_lead_s": lead / 1e3})
-        train(data, net, arch, cfg, out / net, resume=True, progress=False)
-        export_and_check(out / net)
+        _train_net((str(data), str(out), net, "robot+felt", size.epochs, size.train_windows, 0, lead / 1e3, False))
     export_fused_and_check(out)
     return out
 

@@ -533,9 +533,9 @@ def test_an_exactly_constant_axis_keeps_factor_one_whatever_the_mask_says():
 def test_a_target_lead_trains_on_the_operator_command_that_many_samples_later(dataset, tmp_path):
     """TrainConfig.target_lead_s: window k's target is the one ``lead`` samples later in its episode (the last held
     at the end), what the run draws its windows against, recorded with the model; a lead outside 0-1 s is refused."""
-    from bipedbc.learning.windows import lead_samples, load_split
+    from bipedbc.learning.windows import dataset_schema, lead_samples, load_split
 
-    lead = lead_samples(dataset, 0.06)
+    lead = lead_samples(0.06, dataset_schema(dataset)["sample_period_s"])
     assert lead == round(0.06 / 0.0018) == 33
     plain, led = load_split(dataset, "train", "w"), load_split(dataset, "train", "w", lead=lead)
     for y, z in zip(plain.targets, led.targets, strict=True):

@@ -87,7 +87,8 @@ class TrainingRun:
         self.residual_gamma = None
         if net == "dcm" and cfg.dcm_residual:
             self.residual_gamma = [float(g) for g in scale_factors().gamma]
-        lead = lead_samples(self.data, cfg.target_lead_s)
+        self.schema = dataset_schema(self.data)
+        lead = lead_samples(cfg.target_lead_s, self.schema["sample_period_s"])
         train_split = load_split(self.data, "train", net, self.residual_gamma, arch.inputs, cfg.operator, lead)
         self.norm = Normalizer.fit(train_split)
         self.train_set = WindowSet(train_split, self.norm)
@@ -112,7 +113,6 @@ class TrainingRun:
         self.history: list[dict] = []
         self.rng = np.random.default_rng(cfg.seed)
         self.fingerprint = dataset_fingerprint(self.data)
-        self.schema = dataset_schema(self.data)
         if arch.inputs != "robot":
             self.schema = {**self.schema, "feature_names": list(INPUT_SETS[arch.inputs]),
                            "feature_units": list(self.schema["feature_units"]) + list(FELT_UNITS)}

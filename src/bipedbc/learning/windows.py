@@ -48,13 +48,10 @@ def dataset_fingerprint(path: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
-def lead_samples(path: str | Path, lead_s: float) -> int:
-    """``lead_s`` seconds as samples of the dataset at ``path``."""
-    if not lead_s:
-        return 0
-    with open_dataset(path) as f:
-        period = float(json.loads(f.attrs["header"])["sample_period_s"])
-    return int(round(lead_s / period))
+def lead_samples(lead_s: float, period_s: float) -> int:
+    """A target lead of ``lead_s`` seconds as samples of a dataset sampled every ``period_s`` (its schema's
+    ``sample_period_s``)."""
+    return int(round(lead_s / period_s))
 
 
 def dataset_schema(path: str | Path) -> dict:

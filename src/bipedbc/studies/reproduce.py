@@ -216,6 +216,11 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
             "chosen": best["model"]}
 
 
+def _w_lead_s(size_name: str, w_lead_ms: float | None) -> float:
+    """StudySize.w_lead_s of a run: ``--w-lead`` (ms, checked), or the size's when it is not given."""
+    return SIZES[size_name].w_lead_s if w_lead_ms is None else check_lead_ms(w_lead_ms) / 1e3
+
+
 def _check_recipe(mismatch: str, randomise: bool, coupling: str) -> None:
     """Refuse a robot recipe that is not one (ConfigError): one robot or randomised robots, a known coupling."""
     if mismatch and randomise:
@@ -245,9 +250,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     ``w_lead_ms``: StudySize.w_lead_s in ms (None: the size's)."""
     _check_recipe(mismatch, randomise, coupling)
     check_push_limits(push_limits)
-    size = SIZES[size_name]
-    if w_lead_ms is not None:
-        size = replace(size, w_lead_s=check_lead_ms(w_lead_ms) / 1e3)
+    size = replace(SIZES[size_name], w_lead_s=_w_lead_s(size_name, w_lead_ms))
     if xi_ref_filters is not None:
         size = replace(size, xi_ref_filters=tuple(sorted(set(xi_ref_filters), reverse=True)))
     if not isinstance(ensemble, int) or ensemble < 1:
@@ -406,8 +409,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     :func:`reproduce`, in every pipeline; so are ``push_limits`` and ``w_lead_ms``."""
     _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
     check_push_limits(push_limits)
-    if w_lead_ms is not None:
-        check_lead_ms(w_lead_ms)
+    lead_s = _w_lead_s(size_name, w_lead_ms)
     out.mkdir(parents=True, exist_ok=True)
     store = out / "evaluation_store"
     done: dict[int, dict] = {}
@@ -426,7 +428,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
              "mismatch": mismatch, "randomise": randomise, "coupling": coupling, "push_limits": push_limits,
-             "w_lead_s": (SIZES[size_name].w_lead_s if w_lead_ms is None else w_lead_ms / 1e3),
+             "w_lead_s": lead_s,
              "command": command or f"bipedbc reproduce --seeds {','.join(map(str, seeds))} --out {out}",
              "training_seeds": list(seeds), "finished_seeds": sorted(done), "failed_seeds": failed,
              "evaluation_seeds": results[min(results)]["evaluation_seeds"] if results else [],
