@@ -280,7 +280,7 @@ def test_randomised_demonstrations_store_each_episodes_robot_and_a_resume_keeps_
         collect(own, 2, seed=4, workers=1, progress=False, resume=True, randomise=True)
     from bipedbc.core.errors import ConfigError
 
-    with pytest.raises(ConfigError, match=r"^--push-limits: expected one of nominal, robot, got 'own'$"):
+    with pytest.raises(ConfigError, match=r"^--push-limits: expected one of nominal, robot, robot-pulses, got 'own'$"):
         collect(tmp_path / "x.h5", 1, seed=4, workers=1, progress=False, randomise=True, push_limits="own")
 
 
@@ -313,6 +313,18 @@ def test_a_heavier_robot_resists_a_proportionally_larger_force_and_is_pushed_tha
     for a, b in zip(light_pushes, heavy_pushes, strict=True):  # the same draw, scaled (amplitudes to 0.1 N)
         assert (a.kind, a.width, a.point) == (b.kind, b.width, b.point)
         assert abs(b.amplitude) > abs(a.amplitude) * 1.1
+    # --push-limits robot-pulses: ramps stay fractions of the nominal limits, every other kind scales with the robot
+    mixed = [episode_schedule(s, "mixed", robot=heavy, nominal_kinds=("ramp",))[0] for s in range(7, 12)]
+    plain = [episode_schedule(s, "mixed")[0] for s in range(7, 12)]
+    kinds = set()
+    for a, b in zip(sum(plain, []), sum(mixed, []), strict=True):
+        assert (a.kind, a.width, a.point) == (b.kind, b.width, b.point)
+        kinds.add(a.kind)
+        if a.kind == "ramp":
+            assert b.amplitude == a.amplitude
+        else:
+            assert abs(b.amplitude) > abs(a.amplitude) * 1.1
+    assert kinds >= {"ramp", "square"}
 
 
 def test_one_weak_motor_delivers_its_own_fraction_and_the_others_the_common_scale():

@@ -9,6 +9,7 @@ from bipedbc import __version__
 from bipedbc.control.coupling import COUPLINGS
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.params import OPERATOR_NOISE
+from bipedbc.data.schedule import PUSH_LIMITS
 from bipedbc.learning.config import MAX_LEAD_MS, check_lead_ms
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults
@@ -60,10 +61,11 @@ def _robot_options(p: argparse.ArgumentParser, faults: bool = True) -> None:
 
 
 def _push_limits_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--push-limits", choices=("nominal", "robot"), default="nominal",
+    p.add_argument("--push-limits", choices=tuple(PUSH_LIMITS), default="nominal",
                    help="what each demonstration push's amplitude is a fraction of: the nominal robot's reference "
-                        "limits, or (robot) those of the robot the episode runs on (--randomise, --mismatch), "
-                        "recorded in the dataset header (docs/robustness.md). Default: nominal")
+                        "limits, (robot) those of the robot the episode runs on (--randomise, --mismatch), or "
+                        "(robot-pulses) the robot's own for pulses, series and irregular pushes and the nominal "
+                        "robot's for ramps; recorded in the dataset header (docs/robustness.md). Default: nominal")
 
 
 def _coupling_option(p: argparse.ArgumentParser, what: str) -> None:

@@ -24,12 +24,12 @@ from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.params import ROBOT, SIM, human_params
 from bipedbc.data.dagger import DAggerController
 from bipedbc.data.dataset import DatasetWriter
-from bipedbc.data.schedule import episode_schedule
+from bipedbc.data.schedule import PUSH_LIMITS, episode_schedule
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.pool import CtrlC, run_jobs
-from bipedbc.sim.limit import PendulumModel, pendulum_of
-from bipedbc.sim.mismatch import draw_mismatch, parse_mismatch
+from bipedbc.sim.limit import pendulum_of
+from bipedbc.sim.mismatch import Mismatch, draw_mismatch, parse_mismatch
 from bipedbc.sim.pushes import format_push
 
 BATCH = 32
@@ -70,7 +70,7 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
     human = human_params(operator_noise)
     seeds = [episode_seed(seed, i) for i in indices]
     robots = [draw_mismatch(s) if randomise else parse_mismatch(mismatch) for s in seeds]
-    schedules = [episode_schedule(s, pushes_kind, robot=pendulum_of(r) if push_limits == "robot" else PendulumModel())
+    schedules = [episode_schedule(s, pushes_kind, **schedule_limits(push_limits, r))
                  for s, r in zip(seeds, robots, strict=True)]
     ctls = [_episode_controller(s, dagger_model, beta, human, coupling) for s in seeds]
     robots = [r.spec() for r in robots]
@@ -134,17 +134,18 @@ def demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta:
     return index, arrays, attrs
 
 
-PUSH_LIMITS = ("nominal", "robot")
-"""``--push-limits``: what each push's amplitude is a fraction of. ``nominal`` (the default): the nominal robot's
-reference limits, whatever robot the episode runs on. ``robot``: its own robot's
-(:func:`~bipedbc.sim.limit.pendulum_of`), recorded in the header as ``push_limits``; a resume does not mix the two.
-Measured over two training seeds on randomised robots (docs/robustness.md, "Three training seeds"), ``robot`` wins
-the pulse goal on heavy trunks and weak motors and loses the ramp goal there: not the default."""
-
-
 def check_push_limits(push_limits: str) -> None:
     if push_limits not in PUSH_LIMITS:
         raise ConfigError(f"--push-limits: expected one of {', '.join(PUSH_LIMITS)}, got {push_limits!r}")
+
+
+def schedule_limits(push_limits: str, robot: Mismatch) -> dict:
+    """:func:`~bipedbc.data.schedule.episode_schedule`'s limit arguments for an episode on ``robot`` under the rule
+    ``push_limits``."""
+    nominal_kinds = PUSH_LIMITS[push_limits]
+    if len(nominal_kinds) == 4:
+        return {}
+    return {"robot": pendulum_of(robot), "nominal_kinds": nominal_kinds}
 
 
 def dataset_header(seed: int, pushes_kind: str, sensing: str, operator_noise: str = "literature", mismatch: str = "",

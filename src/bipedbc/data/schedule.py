@@ -46,6 +46,16 @@ above the CoM acts as (1 + dz/h) times its force, :mod:`bipedbc.sim.limit`); dem
 alone never showed the nets such a moment, and the cloned controller fell where its teacher stood
 (docs/bc.md)."""
 
+PUSH_LIMITS = {"nominal": ("square", "series", "ramp", "irregular"), "robot": (),
+               "robot-pulses": ("ramp",)}
+"""``--push-limits``: what each push's amplitude is a fraction of, as the push kinds drawn against the nominal
+robot's reference limits (the rest against the episode's own robot's, :func:`~bipedbc.sim.limit.pendulum_of`).
+``nominal`` (the default): every kind, whatever robot the episode runs on. ``robot``: none. ``robot-pulses``: the
+ramps alone (pulses, series and irregular pushes against the robot's own). Recorded in the header as
+``push_limits``; a resume does not mix them. Measured over three training seeds on randomised robots
+(docs/robustness.md, "Three training seeds"), ``robot`` wins the pulse goal on heavy trunks and weak motors and
+loses the ramp goal there, hence the per-kind rule."""
+
 _LIMITS: dict[tuple, float] = {}
 _PENDULUM = PendulumModel()
 
@@ -91,9 +101,11 @@ def _shape(rng: np.random.Generator, kind_set: str) -> tuple[str, Push]:
 
 
 def episode_schedule(seed: int, kind_set: str = "mixed", n_pushes: int = PUSHES_PER_EPISODE,
-                     robot: PendulumModel = _PENDULUM) -> tuple[list[Push], float]:
+                     robot: PendulumModel = _PENDULUM, nominal_kinds: tuple[str, ...] = ()) -> tuple[list[Push], float]:
     """The pushes of one episode and its duration (s), from ``seed``, for the robot whose reference model is
-    ``robot`` (default: the nominal one; :func:`~bipedbc.sim.limit.pendulum_of` gives another's).
+    ``robot`` (default: the nominal one; :func:`~bipedbc.sim.limit.pendulum_of` gives another's). Pushes of the
+    kinds in ``nominal_kinds`` (of "square", "series", "ramp", "irregular") are fractions of the nominal robot's
+    limits whatever ``robot`` is. The draws do not depend on either: only the amplitudes scale.
 
     The pushes come in order of rising difficulty (amplitude as a fraction of its kind's range), so
     that a loss, which ends the episode, costs only the hardest push and not the easier ones after it. The fractions
@@ -109,7 +121,8 @@ def episode_schedule(seed: int, kind_set: str = "mixed", n_pushes: int = PUSHES_
         lo, hi = AMPLITUDE_RANGES[str(kind)]
         frac = float(rng.uniform(lo, hi))
         sign = 1.0 if rng.random() < 0.5 else -1.0
-        drawn.append(((frac - lo) / (hi - lo), shape.scaled(round(sign * frac * _limit(shape, robot), 1))))
+        limit = _limit(shape, _PENDULUM if kind in nominal_kinds else robot)
+        drawn.append(((frac - lo) / (hi - lo), shape.scaled(round(sign * frac * limit, 1))))
     pushes = []
     t = FIRST_PUSH
     for _, push in sorted(drawn, key=lambda d: d[0]):
