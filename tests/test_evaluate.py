@@ -186,6 +186,20 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     r2 = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert r2.returncode == 0 and "trained (skipped)" in r2.stdout
     assert json.loads((out / "results.json").read_text())["goals"] == study["goals"]
+    # the pipelines ran side by side, a process each, each logging to its own file: the same study as one after
+    # another, every threshold and goal the same
+    assert "side by side" in r.stdout and "[seed 1] [3/5] DAgger round 1" in r.stdout
+    assert "[1/5] demonstrations" in (out / "seed_1" / "log.txt").read_text()
+    serial = tmp_path / "serial"
+    r4 = subprocess.run(argv[:-1] + [str(serial), "--one-seed-at-a-time"], capture_output=True, text=True,
+                        timeout=1500)
+    assert r4.returncode == 0 and "=== training seed 1 (2 of 2) ===" in r4.stdout, r4.stderr[-2000:]
+    other = json.loads((serial / "results.json").read_text())
+    assert other["goals"] == study["goals"] and other["thresholds"] == study["thresholds"]
+    for k in (0, 1):
+        a, b = (json.loads((d / f"seed_{k}" / "evaluation" / "results.json").read_text()) for d in (out, serial))
+        for part in ("pulses", "ramps", "jerk", "impulse"):
+            assert a[part] == b[part]
     # the model the study ships: its final models scored alike by the selection rule, the best one installed
     from bipedbc.studies.reproduce import choose_from_study, install_pretrained
     shipped = choose_from_study(out, study, "realistic", 2, False)

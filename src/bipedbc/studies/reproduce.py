@@ -30,7 +30,7 @@ from bipedbc.control.coupling import named_coupling
 from bipedbc.core.errors import BipedbcError, ConfigError
 from bipedbc.data.collect import check_push_limits, collect
 from bipedbc.evaluation.goals import goals_over_models
-from bipedbc.evaluation.protocol import Case, SuiteConfig, controller_spec
+from bipedbc.evaluation.protocol import Case, SuiteConfig, build_cases, controller_spec
 from bipedbc.evaluation.provenance import provenance
 from bipedbc.evaluation.report import study_figure, study_jerk_front_figure
 from bipedbc.evaluation.results_table import STUDY_GOALS_NOTE, estimate_cell, goal_rows, verdict_cell
@@ -38,6 +38,7 @@ from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_mode
 from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.learning.config import check_lead_ms
 from bipedbc.rollout.pool import run_jobs
+from bipedbc.studies.seed_processes import LOG_FILE, run_side_by_side
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
 
@@ -314,10 +315,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log("[5/5] evaluation: frc, frc_i, teleop, bc (final model)"
         + ("; plain-cloning models on pulses and ramps" if comparisons else ""))
     t = time.perf_counter()
-    kw = {"controllers": ("frc", "frc_i", "bc", "teleop"), "model": str(final), "sensing": sensing, "seed": 0,
-          "evaluation_seeds": tuple(range(size.evaluation_seeds)), "mismatch": mismatch, "coupling": coupling}
     make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
-    cfg = make(**kw)
+    cfg = _suite(size, sensing, mismatch, coupling, ("frc", "frc_i", "bc", "teleop"), str(final))
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
                + ("" if xi_ref_filters is None else f" --xi-ref-filters {','.join(f'{f:g}' for f in xi_ref_filters)}")
@@ -346,6 +345,25 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     _write_report(out, summary, res, res0)
     log(f"wrote {out / 'report.md'} ({timings['total'] / 60:.1f} min)")
     return summary
+
+
+def _suite(size: StudySize, sensing: str, mismatch: str, coupling: str, controllers: tuple[str, ...],
+           model: str | None = None) -> SuiteConfig:
+    """The suite a pipeline's final evaluation runs (its size's, on evaluation seeds 0..N-1)."""
+    make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
+    return make(controllers=controllers, model=model, sensing=sensing, seed=0,
+                evaluation_seeds=tuple(range(size.evaluation_seeds)), mismatch=mismatch, coupling=coupling)
+
+
+def baseline_cases(store: Path, size_name: str, sensing: str, mismatch: str, coupling: str, workers: int) -> None:
+    """Every case of the baselines (frc, frc_i, teleop) that each pipeline's evaluation runs, into the study's
+    shared ``store``: the same cases, so each pipeline finds them there (batched equals serial: a case's result does
+    not depend on the cases it ran beside)."""
+    cfg = _suite(SIZES[size_name], sensing, mismatch, coupling, ("frc", "frc_i", "teleop"))
+    print(f"baselines: {len(build_cases(cfg))} cases of frc, frc_i, teleop -> {store}", flush=True)
+    t = time.perf_counter()
+    run_cases(build_cases(cfg), cfg, store, workers, progress=False)
+    print(f"baselines: done ({(time.perf_counter() - t) / 60:.1f} min)", flush=True)
 
 
 def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
@@ -400,13 +418,15 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
                     mismatch: str = "", command: str | None = None, ensemble: int = 1,
                     coupling: str = "default", randomise: bool = False, push_limits: str = "nominal",
-                    w_lead_ms: float | None = None) -> dict:
+                    w_lead_ms: float | None = None, side_by_side: bool = True) -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
     and OUT/report.md. A seed whose pipeline fails is reported as failed, never left out silently; a rerun
     resumes seed by seed (each pipeline resumes step by step). ``randomise`` and ``coupling``: as for
-    :func:`reproduce`, in every pipeline; so are ``push_limits`` and ``w_lead_ms``."""
+    :func:`reproduce`, in every pipeline; so are ``push_limits`` and ``w_lead_ms``. ``side_by_side`` (on one
+    machine, with more than one seed): the pipelines run at once, a process each, after the baselines' cases
+    (:mod:`bipedbc.studies.seed_processes`: the same results, in less time); otherwise one after another."""
     _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
     check_push_limits(push_limits)
     lead_s = _w_lead_s(size_name, w_lead_ms)
@@ -415,15 +435,36 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     done: dict[int, dict] = {}
     failed: dict[int, str] = {}
     t0 = time.perf_counter()
-    for k in seeds:
-        print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
-        try:
-            done[k] = reproduce(out / f"seed_{k}", size_name, k, workers, sensing, progress, inputs, xi_ref_filters,
-                                cluster, store, mismatch, randomise, comparisons=k == seeds[0],
-                                ensemble=ensemble, coupling=coupling, push_limits=push_limits, w_lead_ms=w_lead_ms)
-        except BipedbcError as e:
-            failed[k] = str(e)
-            print(f"training seed {k} failed: {e}", flush=True)
+    def pipeline(k: int, show_progress: bool) -> tuple[tuple, dict]:
+        return ((out / f"seed_{k}", size_name, k, workers, sensing, show_progress, inputs, xi_ref_filters, cluster,
+                 store, mismatch, randomise),
+                {"comparisons": k == seeds[0], "ensemble": ensemble, "coupling": coupling,
+                 "push_limits": push_limits, "w_lead_ms": w_lead_ms})
+
+    if side_by_side and cluster is None and len(seeds) > 1:
+        print(f"training seeds {', '.join(map(str, seeds))} side by side, a process each (logs in "
+              f"{out}/seed_K/{LOG_FILE}), after the baselines' cases", flush=True)
+        tasks = {"baselines": (baseline_cases, (store, size_name, sensing, mismatch, coupling, workers), {},
+                               out / "baselines")}
+        tasks |= {f"seed {k}": (reproduce, *pipeline(k, False), out / f"seed_{k}") for k in seeds}
+        outcomes = run_side_by_side(tasks)
+        if not outcomes["baselines"]["ok"]:
+            print(f"baselines failed ({outcomes['baselines']['error']}); each pipeline ran its own", flush=True)
+        for k in seeds:
+            if outcomes[f"seed {k}"]["ok"]:
+                done[k] = json.loads((out / f"seed_{k}" / "reproduce.json").read_text())
+            else:
+                failed[k] = outcomes[f"seed {k}"]["error"]
+                print(f"training seed {k} failed: {failed[k]}", flush=True)
+    else:
+        for k in seeds:
+            print(f"=== training seed {k} ({list(seeds).index(k) + 1} of {len(seeds)}) ===", flush=True)
+            args, kwargs = pipeline(k, progress)
+            try:
+                done[k] = reproduce(*args, **kwargs)
+            except BipedbcError as e:
+                failed[k] = str(e)
+                print(f"training seed {k} failed: {e}", flush=True)
     results = {k: json.loads((out / f"seed_{k}" / "evaluation" / "results.json").read_text()) for k in done}
     goals = goals_over_models([results[k] for k in sorted(results)]) if results else []
     study = {"schema": "bipedbc.reproduce_seeds/1", "size": size_name, "inputs": inputs, "sensing": sensing,
