@@ -89,6 +89,33 @@ class WorkerPool:
         return list(self.imap(fn, jobs))
 
 
+_KEPT: WorkerPool | None = None
+_KEPT_WORKERS = 0
+
+
+@contextmanager
+def kept_workers(workers: int):
+    """Inside the block, every :func:`run_jobs` call of this process with ``workers`` workers uses one pool, started
+    once: a pipeline of many steps (collection, training, DAgger rounds, selection, evaluation) would otherwise start
+    a pool, and import PyTorch, MuJoCo and ONNX Runtime in each worker, a dozen times, about 2 s of both cores each.
+    A job is a function of its arguments alone (seeds, files), so it computes the same in a fresh worker or in one
+    that ran others before (tests/test_evaluate.py compares whole studies). The pool stops when the block ends;
+    an error or a Ctrl-C inside terminates it."""
+    global _KEPT, _KEPT_WORKERS
+    if workers <= 1 or _KEPT is not None:  # nothing to keep, or an enclosing block keeps one already
+        yield
+        return
+    pool = WorkerPool(workers)
+    _KEPT, _KEPT_WORKERS = pool, workers
+    ok = False
+    try:
+        yield
+        ok = True
+    finally:
+        _KEPT, _KEPT_WORKERS = None, 0
+        pool.close(graceful=ok)
+
+
 def run_jobs(fn: Callable, jobs: Iterable, workers: int, ordered: bool = False,
              ctrl_c: CtrlC | None = None, cluster: str | None = None) -> Iterator:
     """``fn(job)`` for every job, on ``workers`` processes (1: in this process) or, with ``cluster``, as tasks
@@ -101,6 +128,12 @@ def run_jobs(fn: Callable, jobs: Iterable, workers: int, ordered: bool = False,
 
         with ctrl_c or CtrlC() as ctrl_c:
             for r in run_on_ray(fn, jobs, cluster, ordered):
+                yield r
+                ctrl_c.check()
+        return
+    if _KEPT is not None and workers == _KEPT_WORKERS and len(jobs) > 1:
+        with ctrl_c or CtrlC() as ctrl_c:
+            for r in _KEPT.imap(fn, jobs, ordered):
                 yield r
                 ctrl_c.check()
         return

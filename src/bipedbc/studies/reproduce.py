@@ -18,6 +18,8 @@ episodes). Sizes: :data:`SIZES` (default: under 20 minutes on 2 cores; ``--full`
 
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 import os
 import shutil
@@ -37,7 +39,7 @@ from bipedbc.evaluation.results_table import STUDY_GOALS_NOTE, estimate_cell, go
 from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_models, thresholds_table
 from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.learning.config import check_lead_ms
-from bipedbc.rollout.pool import run_jobs
+from bipedbc.rollout.pool import kept_workers, run_jobs
 from bipedbc.studies.seed_processes import LOG_FILE, run_side_by_side
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
@@ -229,6 +231,21 @@ def _check_recipe(mismatch: str, randomise: bool, coupling: str) -> None:
     named_coupling(coupling)
 
 
+def _keeping_workers(pipeline):
+    """``pipeline`` with one worker pool for all its steps on this machine (:func:`~bipedbc.rollout.pool.kept_workers`;
+    on a cluster the episodes run as Ray tasks)."""
+    signature = inspect.signature(pipeline)
+
+    @functools.wraps(pipeline)
+    def run(*args, **kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        with kept_workers(bound.arguments["workers"] if bound.arguments["cluster"] is None else 1):
+            return pipeline(*args, **kwargs)
+    return run
+
+
+@_keeping_workers
 def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int = 2, sensing: str = "realistic",
               progress: bool = True, inputs: str = "robot+felt",
               xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
