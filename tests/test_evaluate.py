@@ -126,7 +126,8 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     """Two pipelines (training seeds 0 and 1) at the tiny size, every final model and the baselines on the same
     suite and evaluation seeds; the goals judged over both; each seed's own report complete; a rerun resumes."""
     out = tmp_path / "rep"
-    argv = [sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--seeds", "0,1", "--out", str(out)]
+    argv = [sys.executable, "-m", "bipedbc.cli", "reproduce", "--tiny", "--seeds", "0,1", "--side-by-side", "--out",
+            str(out)]
     r = subprocess.run(argv, capture_output=True, text=True, timeout=1500)
     assert r.returncode == 0, r.stderr[-2000:]
     study = json.loads((out / "results.json").read_text())
@@ -187,12 +188,12 @@ def test_reproduce_tiny_over_two_training_seeds_end_to_end(tmp_path):
     assert r2.returncode == 0 and "trained (skipped)" in r2.stdout
     assert json.loads((out / "results.json").read_text())["goals"] == study["goals"]
     # the pipelines ran side by side, a process each, each logging to its own file: the same study as one after
-    # another, every threshold and goal the same
+    # another (the default), every threshold and goal the same
     assert "side by side" in r.stdout and "[seed 1] [3/5] DAgger round 1" in r.stdout
     assert "[1/5] demonstrations" in (out / "seed_1" / "log.txt").read_text()
     serial = tmp_path / "serial"
-    r4 = subprocess.run(argv[:-1] + [str(serial), "--one-seed-at-a-time"], capture_output=True, text=True,
-                        timeout=1500)
+    r4 = subprocess.run([a for a in argv[:-1] if a != "--side-by-side"] + [str(serial)], capture_output=True,
+                        text=True, timeout=1500)
     assert r4.returncode == 0 and "=== training seed 1 (2 of 2) ===" in r4.stdout, r4.stderr[-2000:]
     other = json.loads((serial / "results.json").read_text())
     assert other["goals"] == study["goals"] and other["thresholds"] == study["thresholds"]

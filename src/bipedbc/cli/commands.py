@@ -432,7 +432,7 @@ def cmd_reproduce(args) -> int:
                                 xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),
                                 command=command, ensemble=args.ensemble, coupling=args.coupling,
                                 randomise=args.randomise, push_limits=args.push_limits, w_lead_ms=args.w_lead,
-                                side_by_side=not args.one_seed_at_a_time)
+                                side_by_side=args.side_by_side)
         else:
             r = reproduce(args.out, size, args.seed, args.workers, args.sensing, inputs=args.inputs,
                           xi_ref_filters=filters, cluster=cluster_from(args.cluster), mismatch=_robot(args),

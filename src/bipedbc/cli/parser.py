@@ -407,10 +407,11 @@ def _add_reproduce(sub) -> None:
                         "operator's reflex delay, which the student need not copy (DCM Net always learns xi_ref at "
                         "the window's end; docs/bc.md, \"Cloning without the operator's reaction time\"). "
                         "0 to 200. Default: the size's")
-    p.add_argument("--one-seed-at-a-time", action="store_true",
-                   help="with --seeds on one machine: run the pipelines one after another in this process, with "
-                        "progress bars, instead of side by side (a process each, logs in OUT/seed_K/log.txt, the "
-                        "baselines' cases first): the same results, in more time")
+    p.add_argument("--side-by-side", action="store_true",
+                   help="with --seeds on one machine: run the pipelines at once, a process each (logs in "
+                        "OUT/seed_K/log.txt, every line echoed with its seed), after the baselines' cases, instead "
+                        "of one after another: the same results; faster only with cores to spare (at least "
+                        "--workers per seed; on 2 cores it was slower, docs/scaling.md)")
     p.add_argument("--install-pretrained", action="store_true",
                    help="copy the final model into the package (bipedbc/pretrained: model.json of both nets and "
                         "the fused bc.onnx), the model behind --model pretrained; with --robot hardware into "

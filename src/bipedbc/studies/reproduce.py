@@ -52,7 +52,7 @@ class StudySize:
     train_windows: int
     """Windows per training epoch (TrainConfig.max_train_windows)."""
     dagger_rounds: tuple[tuple[int, float], ...]
-    """(episodes, beta) per DAgger round."""
+    """(episodes, beta) per DAgger round, on one robot (the nominal one, or ``--robot``'s)."""
     evaluation: str
     """Suite size: "tiny", "quick" or "full" (SuiteConfig)."""
     evaluation_seeds: int = 5
@@ -72,6 +72,13 @@ class StudySize:
     person's reaction time that the student need not copy. 90 ms made the study meet every goal over three training
     seeds, the impulse goal among them (bc - frc [0.157, 0.2] N·s, against [-0.05, 0.02] with 0; docs/bc.md,
     "Cloning without the operator's reaction time"). DCM Net always learns xi_ref at the window's end."""
+    randomised_dagger_rounds: tuple[tuple[int, float], ...] | None = None
+    """The DAgger rounds with ``--randomise`` (None: ``dagger_rounds``). At the default size one robot's pipeline
+    runs two rounds and a randomised one three: the model selection never chose a third round in the six pipelines
+    of the nominal recipe with and without the W Net lead (docs/results/reproduce_seeds012.json and
+    reproduce_seeds012_no_lead.json chose rounds 0-2), so two rounds give those studies' final models, byte for byte,
+    in about 4 minutes less of `make reproduce`; on randomised robots it chose the third in five of six
+    (reproduce_seeds012_randomised_latency_robust*.json)."""
     ensemble: int = 1
     """Initialisation seeds per round (``--ensemble``): the round's model is the mean of that many nets trained on
     its data, in one graph. On one dataset the initialisation alone moves a held force by up to 7 N; the mean of three
@@ -83,7 +90,8 @@ SIZES = {
     "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny",
                       evaluation_seeds=1, xi_ref_filters=(8.0, 0.0), selection_pushes=TUNING_PUSHES[1::4]),
     "default": StudySize(demos=100, epochs=8, train_windows=100_000,
-                         dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
+                         dagger_rounds=((60, 0.5), (60, 0.3)),
+                         randomised_dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
     "full": StudySize(demos=400, epochs=15, train_windows=200_000,
                       dagger_rounds=((150, 0.5), (150, 0.3), (150, 0.2)), evaluation="full", evaluation_seeds=10),
 }
@@ -274,6 +282,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     if not isinstance(ensemble, int) or ensemble < 1:
         raise ConfigError(f"--ensemble: a number of models per round (1 or more), not {ensemble!r}")
     size = replace(size, ensemble=ensemble)
+    if randomise and size.randomised_dagger_rounds is not None:
+        size = replace(size, dagger_rounds=size.randomised_dagger_rounds)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -435,7 +445,7 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
                     xi_ref_filters: tuple[float, ...] | None = None, cluster: str | None = None,
                     mismatch: str = "", command: str | None = None, ensemble: int = 1,
                     coupling: str = "default", randomise: bool = False, push_limits: str = "nominal",
-                    w_lead_ms: float | None = None, side_by_side: bool = True) -> dict:
+                    w_lead_ms: float | None = None, side_by_side: bool = False) -> dict:
     """K independent pipelines (one per training seed: demonstrations, training, DAgger, model selection), every
     final model and the baselines evaluated on the same suite and evaluation seeds (one shared store, so each
     baseline case runs once); the goals judged over all of them. Writes OUT/seed_K/ per seed, OUT/results.json
@@ -443,7 +453,8 @@ def reproduce_seeds(out: Path, seeds: tuple[int, ...], size_name: str = "default
     resumes seed by seed (each pipeline resumes step by step). ``randomise`` and ``coupling``: as for
     :func:`reproduce`, in every pipeline; so are ``push_limits`` and ``w_lead_ms``. ``side_by_side`` (on one
     machine, with more than one seed): the pipelines run at once, a process each, after the baselines' cases
-    (:mod:`bipedbc.studies.seed_processes`: the same results, in less time); otherwise one after another."""
+    (:mod:`bipedbc.studies.seed_processes`: the same results; faster with cores to spare); otherwise one after
+    another."""
     _check_recipe(mismatch, randomise, coupling)  # here, before any pipeline, not as every seed failing
     check_push_limits(push_limits)
     lead_s = _w_lead_s(size_name, w_lead_ms)
