@@ -9,7 +9,7 @@ from bipedbc import __version__
 from bipedbc.control.coupling import COUPLINGS
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.params import OPERATOR_NOISE
-from bipedbc.data.schedule import PUSH_LIMITS
+from bipedbc.data.push_limits import PUSH_LIMITS
 from bipedbc.learning.config import MAX_LEAD_MS, check_lead_ms
 from bipedbc.rollout.controllers import controller_names
 from bipedbc.sim.faults import KINDS, FaultError, format_fault, parse_faults

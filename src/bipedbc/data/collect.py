@@ -24,7 +24,8 @@ from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.params import ROBOT, SIM, human_params
 from bipedbc.data.dagger import DAggerController
 from bipedbc.data.dataset import DatasetWriter
-from bipedbc.data.schedule import PUSH_LIMITS, episode_schedule
+from bipedbc.data.push_limits import PUSH_LIMITS, check_push_limits
+from bipedbc.data.schedule import episode_schedule
 from bipedbc.rollout.batch import run_batch
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.pool import CtrlC, run_jobs
@@ -132,11 +133,6 @@ def demonstration(index: int, s: int, pushes, summary: dict, dagger_model, beta:
     if mismatch:
         attrs["mismatch"] = mismatch
     return index, arrays, attrs
-
-
-def check_push_limits(push_limits: str) -> None:
-    if push_limits not in PUSH_LIMITS:
-        raise ConfigError(f"--push-limits: expected one of {', '.join(PUSH_LIMITS)}, got {push_limits!r}")
 
 
 def schedule_limits(push_limits: str, robot: Mismatch) -> dict:

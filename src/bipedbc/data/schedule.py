@@ -46,16 +46,6 @@ above the CoM acts as (1 + dz/h) times its force, :mod:`bipedbc.sim.limit`); dem
 alone never showed the nets such a moment, and the cloned controller fell where its teacher stood
 (docs/bc.md)."""
 
-PUSH_LIMITS = {"nominal": ("square", "series", "ramp", "irregular"), "robot": (),
-               "robot-pulses": ("ramp",)}
-"""``--push-limits``: what each push's amplitude is a fraction of, as the push kinds drawn against the nominal
-robot's reference limits (the rest against the episode's own robot's, :func:`~bipedbc.sim.limit.pendulum_of`).
-``nominal`` (the default): every kind, whatever robot the episode runs on. ``robot``: none. ``robot-pulses``: the
-ramps alone (pulses, series and irregular pushes against the robot's own). Recorded in the header as
-``push_limits``; a resume does not mix them. Measured over three training seeds on randomised robots
-(docs/robustness.md, "Three training seeds"), ``robot`` wins the pulse goal on heavy trunks and weak motors and
-loses the ramp goal there, hence the per-kind rule."""
-
 _LIMITS: dict[tuple, float] = {}
 _PENDULUM = PendulumModel()
 

@@ -272,7 +272,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     ``ensemble``: initialisation seeds per round (StudySize.ensemble; the paper's design stays one model).
     ``coupling``: the teleoperated loop's equation-4 coupling (a name of COUPLINGS), for the demonstrations, the
     DAgger rounds (whose operator runs the model's) and the teleop baseline of the evaluation. ``push_limits``: what
-    the demonstrations' and DAgger rounds' push amplitudes are fractions of (``data.collect.PUSH_LIMITS``).
+    the demonstrations' and DAgger rounds' push amplitudes are fractions of (``data.push_limits.PUSH_LIMITS``).
     ``w_lead_ms``: StudySize.w_lead_s in ms (None: the size's)."""
     _check_recipe(mismatch, randomise, coupling)
     check_push_limits(push_limits)
