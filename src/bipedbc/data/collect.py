@@ -139,7 +139,7 @@ def schedule_limits(push_limits: str, robot: Mismatch) -> dict:
     """:func:`~bipedbc.data.schedule.episode_schedule`'s limit arguments for an episode on ``robot`` under the rule
     ``push_limits``."""
     nominal_kinds = PUSH_LIMITS[push_limits]
-    if len(nominal_kinds) == 4:
+    if nominal_kinds == PUSH_LIMITS["nominal"]:  # every kind against the nominal limits: the schedule's default
         return {}
     return {"robot": pendulum_of(robot), "nominal_kinds": nominal_kinds}
 

@@ -99,7 +99,7 @@ def kept_workers(workers: int):
     once: a pipeline of many steps (collection, training, DAgger rounds, selection, evaluation) would otherwise start
     a pool, and import PyTorch, MuJoCo and ONNX Runtime in each worker, a dozen times, about 2 s of both cores each.
     A job is a function of its arguments alone (seeds, files), so it computes the same in a fresh worker or in one
-    that ran others before (tests/test_evaluate.py compares whole studies). The pool stops when the block ends;
+    that ran others before (tests/test_pool.py). The pool stops when the block ends;
     an error or a Ctrl-C inside terminates it."""
     global _KEPT, _KEPT_WORKERS
     if workers <= 1 or _KEPT is not None:  # nothing to keep, or an enclosing block keeps one already

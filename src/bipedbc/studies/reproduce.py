@@ -342,7 +342,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     log("[5/5] evaluation: frc, frc_i, teleop, bc (final model)"
         + ("; plain-cloning models on pulses and ramps" if comparisons else ""))
     t = time.perf_counter()
-    make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
+    make = _suite_maker(size)
     cfg = _suite(size, sensing, mismatch, coupling, ("frc", "frc_i", "bc", "teleop"), str(final))
     command = (f"bipedbc reproduce --out {out}" + {"default": "", "full": " --full", "tiny": " --tiny"}[size_name]
                + ("" if inputs == "robot+felt" else f" --inputs {inputs}")
@@ -374,11 +374,15 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
     return summary
 
 
+def _suite_maker(size: StudySize):
+    """The SuiteConfig constructor of ``size``'s evaluation ("tiny", "quick" or "full")."""
+    return {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
+
+
 def _suite(size: StudySize, sensing: str, mismatch: str, coupling: str, controllers: tuple[str, ...],
            model: str | None = None) -> SuiteConfig:
     """The suite a pipeline's final evaluation runs (its size's, on evaluation seeds 0..N-1)."""
-    make = {"tiny": SuiteConfig.tiny, "quick": SuiteConfig.quick, "full": SuiteConfig}[size.evaluation]
-    return make(controllers=controllers, model=model, sensing=sensing, seed=0,
+    return _suite_maker(size)(controllers=controllers, model=model, sensing=sensing, seed=0,
                 evaluation_seeds=tuple(range(size.evaluation_seeds)), mismatch=mismatch, coupling=coupling)
 
 

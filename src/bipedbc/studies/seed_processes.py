@@ -5,7 +5,9 @@ One pipeline alone leaves a core idle for a fifth of its time: a training round'
 writes datasets and starts its worker pools. The training seeds' pipelines are independent, so running them at
 once lets the operating system give one pipeline's idle core to another's work; every job of a pipeline is the
 same deterministic job as when the seeds run one after another, so the results are the same, bit for bit
-(tests/test_studies.py). The baselines' evaluation cases (frc, frc_i, teleop: the same for every seed) run first,
+(tests/test_evaluate.py). It pays only with cores to spare: on 2 cores the same work took 17 % more CPU time and
+the study ran slower (docs/scaling.md), so ``bipedbc reproduce --side-by-side`` is opt-in.
+The baselines' evaluation cases (frc, frc_i, teleop: the same for every seed) run first,
 in a process of their own, into the study's shared evaluation store, so that no pipeline computes them again.
 
 Each process writes its output to ``SEED_DIR/log.txt``; the driver prints the steps of every pipeline as they
@@ -66,9 +68,9 @@ class _Tail:
             return []
         with open(self.path, "rb") as f:
             f.seek(self.offset)
-            chunk = f.read().decode(errors="replace")
-        self.offset += len(chunk.encode(errors="replace"))
-        text = (self.rest + chunk).replace("\r", "\n")
+            data = f.read()
+        self.offset += len(data)
+        text = (self.rest + data.decode(errors="replace")).replace("\r", "\n")
         *whole, self.rest = text.split("\n")
         return [w for w in whole if w.strip()]
 
