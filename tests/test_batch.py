@@ -17,6 +17,17 @@ from bipedbc.sim.pushes import parse_push
 CONTROLLERS = ("frc", "frc_i", "teleop", "bc")
 
 
+@pytest.fixture(autouse=True, params=["own data", "scratch data"])
+def physics_data(request, monkeypatch):
+    """Every test twice: each episode stepping its own MjData (small batches), and every batch stepping through
+    the scratch MjData of sim.scratch (large batches; here from 1 robot on)."""
+    from bipedbc.sim import scratch
+
+    if request.param == "scratch data":
+        monkeypatch.setattr(scratch, "MIN_BATCH", 1)
+    return request.param
+
+
 def test_math_and_numpy_agree_bit_for_bit():
     """The premise of core.ops: one robot's floats and a batch's arrays go through the same IEEE operations."""
     x = np.random.default_rng(0).normal(0.0, 2.0, 20000)
@@ -143,3 +154,18 @@ def test_jerk_samples_recorded_for_some_episodes_of_a_batch_are_those_of_a_batch
         assert ("jerk" in b) == w
         assert (a.pop("jerk") == b.pop("jerk")) if w else a.pop("jerk")
         assert _same(a, b)
+
+
+def test_a_diverging_episode_ends_alone_and_the_episodes_stepped_after_it_are_untouched():
+    """A 1e6 N pulse makes MuJoCo diverge (and reset that robot's state): that episode is lost and ends there, and
+    the episodes stepped after it in the same tick (through the same scratch data, when there is one) compute what
+    they compute alone, with no warning carried over."""
+    specs = ["square:amp=10,width=0.1,start=0.2", "square:amp=1e6,width=0.05,start=0.2",
+             "square:amp=25,width=0.1,start=0.2", "ramp:peak=8,rise=0.3,hold=0.2,start=0.2"]
+    pushes = [[parse_push(s)] for s in specs]
+    batch = run_batch("frc", pushes, 1.0, [0, 1, 2, 3], batch=4, stop_after_loss=None)
+    assert batch[1]["balance_lost"] and "unstable" in batch[1]["sim_warning"]
+    for p, seed, b in zip(pushes, [0, 1, 2, 3], batch, strict=True):
+        one = run_episode("frc", p, 1.0, seed=seed, record=False, stop_after_loss=None).summary
+        assert _same(b, one), {k: (b[k], one[k]) for k in one if k not in TIMING and b[k] != one[k]}
+    assert [b["sim_unstable_time_s"] is None for b in batch] == [True, False, True, True]

@@ -169,13 +169,19 @@ def test_batched_episodes_on_a_mismatched_robot_equal_one_at_a_time():
     assert batched[2]["balance_lost"] and not batched[0]["balance_lost"]  # the batch held different outcomes
 
 
-def test_one_batch_with_a_robot_per_episode_equals_each_episode_on_its_robot_alone():
+@pytest.mark.parametrize("scratch_from", [None, 1])
+def test_one_batch_with_a_robot_per_episode_equals_each_episode_on_its_robot_alone(scratch_from, monkeypatch):
     """A randomised collection's batch: every episode on its own drawn robot (its own compiled model, motors, IMU
-    offset), a nominal one among them; each equals its episode run alone on that robot."""
+    offset), a nominal one among them; each equals its episode run alone on that robot. Also when the batch steps
+    through scratch data (sim.scratch: one per compiled model)."""
     from conftest import same_summary
 
     from bipedbc.rollout.batch import run_batch
+    from bipedbc.sim import scratch
     from bipedbc.sim.mismatch import draw_mismatch
+
+    if scratch_from is not None:
+        monkeypatch.setattr(scratch, "MIN_BATCH", scratch_from)
 
     robots = [draw_mismatch(3).spec(), "", draw_mismatch(4).spec(), "imu_offset=0.02,motor_scale_left_knee=0.6"]
     pushes = [[parse_push(f"square:amp={a},width=0.1,start=0.3")] for a in (10, 25, 18, 40)]

@@ -34,6 +34,7 @@ from bipedbc.rollout.balance import EVENTS, BalanceMonitors
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.rollout.episode import STOP_AFTER_LOSS, STOP_ON, episode_summary, fault_report, run_episode
 from bipedbc.rollout.jerk import jerk_costs
+from bipedbc.sim import scratch as physics_scratch
 from bipedbc.sim.mismatch import parse_mismatch, robot_for
 from bipedbc.sim.sensing import SensorArray
 from bipedbc.sim.simulator import Simulator, balance_readings, saturate_batch
@@ -111,6 +112,15 @@ class Lockstep:
             self._read(i)
             self.balance[i] = self._views[i][2]
         self._readings = tuple(r.copy() for r in balance_readings(self.balance, self.truth()[0]))
+        # a large batch on one thread steps through one scratch MjData per model (sim.scratch: the cache)
+        self.scratch = physics_scratch.ScratchPhysics(self.sims) \
+            if self.threads == 1 and n >= physics_scratch.MIN_BATCH else None
+        if self.scratch is not None:
+            self._views = [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in self.sims]
+        self.keep_pose = False
+        """Keep every row's trunk pose after each step (a log of the CoM reads it)."""
+        self._unstable: list[int] = []
+        """Rows whose physics diverged in the step under way (appended by :meth:`_advance`)."""
 
     def _read(self, i: int) -> None:
         """Robot i's state after its last step: what the sensors see next tick (and the jerk cost's velocities)."""
@@ -125,8 +135,11 @@ class Lockstep:
                 rec[sim.tick] = (sim.time, f[2], f[3], f[5])
 
     def _advance(self, rows: range, tau: np.ndarray) -> None:
+        scratch = self.scratch
         for i in rows:
             sim = self.sims[i]
+            if scratch is not None:
+                scratch.enter(i)
             if self.per_robot_motors:
                 sim.step(tau[i])
             else:
@@ -134,6 +147,17 @@ class Lockstep:
             self.push_now[i] = sim.push_force_now
             self.balance[i] = self._views[i][2]
             self._read(i)
+            if scratch is not None:
+                scratch.leave(i, self.keep_pose)
+            if sim.unstable is not None:
+                self._unstable.append(i)
+
+    def com_x(self) -> list[float]:
+        """Each row's whole-body CoM x of its last forward pass (what ``true_com_x`` logs)."""
+        if self.scratch is not None:
+            return self.scratch.pose[:, 0].tolist()
+        trunk = self.sims[0].robot.trunk_body
+        return [sim.data.subtree_com[trunk][0] for sim in self.sims]
 
     def truth(self) -> tuple:
         """(angle (B,), rate (B,), q (B, 6), qd (B, 6)): the ground truth the sensors sample."""
@@ -156,6 +180,7 @@ class Lockstep:
         if not self.per_robot_motors:
             tau = saturate_batch(tau, self.qvel[:, self._jd])
         n = len(self.sims)
+        self._unstable = []
         if self.threads == 1:
             self._advance(range(n), tau)
         else:
@@ -167,8 +192,9 @@ class Lockstep:
         self.k += 1
         angle = self.truth()[0]
         readings = balance_readings(self.balance, angle)
-        unstable = np.array([s.unstable is not None for s in self.sims])
-        if unstable.any():  # a diverged robot's state is MuJoCo's reset, not a reading: it ends before it
+        if self._unstable:  # a diverged robot's state is MuJoCo's reset, not a reading: it ends before it
+            unstable = np.zeros(n, dtype=bool)
+            unstable[self._unstable] = True
             self.stop_tick[unstable] = self.k
             readings = tuple(np.where(unstable.reshape((-1,) + (1,) * (r.ndim - 1)), last, r)
                              for r, last in zip(readings, self._readings, strict=True))
@@ -227,6 +253,8 @@ class Lockstep:
         self.n_ticks = np.concatenate([self.n_ticks, own])
         self.ids = np.concatenate([self.ids, np.asarray(episodes, dtype=int)])
         self.sims = self.sims + sims
+        if self.scratch is not None:
+            self.scratch.add(sims, [int(j) for j in src])
         self._views += [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in sims]
         for name in ("qpos", "qvel", "balance", "push_now", "imu_offsets"):
             setattr(self, name, getattr(self, name)[sel])
@@ -236,6 +264,8 @@ class Lockstep:
         return sel
 
     def keep(self, idx: np.ndarray) -> None:
+        if self.scratch is not None:
+            self.scratch.keep(idx)
         self.sims = [self.sims[i] for i in idx]
         self._views = [self._views[i] for i in idx]
         for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance", "push_now", "imu_offsets"):
@@ -396,7 +426,6 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
     robots = per_episode(mismatch, len(pushes))
     threads = default_threads() if threads is None else threads
     out: list[dict | None] = [None] * len(pushes)
-    trunk = load_model("planar").trunk_body
     for lo in range(0, len(pushes), batch):
         idx = list(range(lo, min(lo + batch, len(pushes))))
         if len(idx) == 1 or faults:  # the one-robot path (floats; the same numbers, several times faster for one)
@@ -412,6 +441,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
                        stop_after_loss, stop_on, [jerk[i] for i in idx], threads, [robots[i] for i in idx])
         guard = SafetyGuard(batch=len(idx))
         logs = _TickLog(log, [s.n_ticks for s in run.sims]) if log else None
+        run.keep_pose = logs is not None and logs.com is not None
         # only the leaders run until the fork tick
         fork = _shared_start(run, guard, ctl, [shared_start[i] for i in idx]) if shared_start and ctl is not None \
             else None
@@ -426,7 +456,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
             k = run.k
             rows = logs.record(len(run.sims), ctl, ctls, k * run.sims[0].dt) if log else None
             if log and logs.com is not None:  # what the one-robot path records: the CoM of the state before this step
-                rows[:, logs.com] = [sim.data.subtree_com[trunk][0] for sim in run.sims]
+                rows[:, logs.com] = run.com_x()
             run.step(tau)
             if log:
                 if logs.push is not None:

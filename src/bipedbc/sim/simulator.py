@@ -94,6 +94,7 @@ class Simulator:
         self._jds = slice(int(jd[0]), int(jd[0]) + 6) if contiguous else jd
         self._act = self.robot.actuators
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
+        self._own_data = self.data
         self._dcm_T = DCM_TIME_CONSTANT
         self._bal = self.robot.balance_sensors
         self.push_force_now = 0.0
@@ -138,6 +139,27 @@ class Simulator:
         self.motors = copy.deepcopy(other.motors)
         self.torque_factors = None if other.torque_factors is None else list(other.torque_factors)
         self.unstable, self.unstable_time = other.unstable, other.unstable_time
+
+    def use_data(self, data: mujoco.MjData | None) -> None:
+        """Step through ``data`` (a scratch shared by many simulators, :mod:`bipedbc.sim.scratch`) from now on; None:
+        this simulator's own data again."""
+        self.data = self._own_data if data is None else data
+        self._warnings = self.data.warning.number
+
+    def push_pose(self) -> np.ndarray:
+        """What a push reads of the data before it steps (:meth:`_apply_push`): the trunk's subtree CoM, CoM, origin
+        and rotation from the last forward pass, as 18 numbers."""
+        d, b = self.data, self.robot.trunk_body
+        return np.concatenate([d.subtree_com[b], d.xipos[b], d.xpos[b], d.xmat[b]])
+
+    def set_push_pose(self, pose: np.ndarray) -> None:
+        """Put back what :meth:`push_pose` read (into a scratch data holding this simulator's state)."""
+        d, b = self.data, self.robot.trunk_body
+        d.subtree_com[b], d.xipos[b], d.xpos[b], d.xmat[b] = pose[0:3], pose[3:6], pose[6:9], pose[9:18]
+
+    def pushes_next_tick(self) -> bool:
+        """Whether a push acts during the next tick."""
+        return self.tick < self.n_ticks and self._mode[self.tick] != 0
 
     def first_push_tick(self) -> int:
         """The first tick during which a push acts (``n_ticks`` if none does): until then the pushes change
