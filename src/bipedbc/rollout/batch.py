@@ -127,6 +127,9 @@ class Lockstep:
         qpos, qvel, _ = self._views[i]
         self.qpos[i] = qpos
         self.qvel[i] = qvel
+        self._record_jerk(i)
+
+    def _record_jerk(self, i: int) -> None:
         sim = self.sims[i]
         if self.jerk is not None and sim.tick < sim.n_ticks:
             rec = self.jerk[self.ids[i]]
@@ -135,11 +138,11 @@ class Lockstep:
                 rec[sim.tick] = (sim.time, f[2], f[3], f[5])
 
     def _advance(self, rows: range, tau: np.ndarray) -> None:
-        scratch = self.scratch
+        if self.scratch is not None:
+            self._advance_through_scratch(rows, tau)
+            return
         for i in rows:
             sim = self.sims[i]
-            if scratch is not None:
-                scratch.enter(i)
             if self.per_robot_motors:
                 sim.step(tau[i])
             else:
@@ -147,10 +150,28 @@ class Lockstep:
             self.push_now[i] = sim.push_force_now
             self.balance[i] = self._views[i][2]
             self._read(i)
-            if scratch is not None:
-                scratch.leave(i, self.keep_pose)
             if sim.unstable is not None:
                 self._unstable.append(i)
+
+    def _advance_through_scratch(self, rows: range, tau: np.ndarray) -> None:
+        """:meth:`_advance` with the physics through :attr:`scratch`: what a step leaves in the scratch is read
+        before the next row's step; the joint state comes from the integration states, for all rows at once."""
+        scratch, keep_pose = self.scratch, self.keep_pose
+        for i in rows:
+            sim = self.sims[i]
+            scratch.enter(i)
+            if self.per_robot_motors:
+                sim.step(tau[i])
+            else:
+                sim.advance(tau[i])
+            self.push_now[i] = sim.push_force_now
+            self.balance[i] = self._views[i][2]
+            self._record_jerk(i)
+            scratch.leave(i, keep_pose)
+            if sim.unstable is not None:
+                self._unstable.append(i)
+        cut = slice(rows.start, rows.stop)
+        self.qpos[cut], self.qvel[cut] = scratch.qpos(cut), scratch.qvel(cut)
 
     def com_x(self) -> list[float]:
         """Each row's whole-body CoM x of its last forward pass (what ``true_com_x`` logs)."""

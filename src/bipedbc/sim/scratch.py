@@ -35,6 +35,9 @@ class ScratchPhysics:
         self._scratch: dict[int, mujoco.MjData] = {}
         self.state = np.empty((0, mujoco.mj_stateSize(sims[0].model, SPEC)))
         self.pose = np.empty((0, 18))
+        m = sims[0].model
+        start = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)  # the state's layout: time, qpos, qvel, ...
+        self._qpos, self._qvel = slice(start, start + m.nq), slice(start + m.nq, start + m.nq + m.nv)
         self.sims: list = []
         self.pushing: list[bool] = []
         """Per row: whether a push acts during its next tick (its pose is kept for it)."""
@@ -50,6 +53,9 @@ class ScratchPhysics:
             if rows is None:
                 mujoco.mj_getState(sim.model, sim.data, state[j], SPEC)
                 pose[j] = sim.push_pose()
+                if not (np.array_equal(state[j, self._qpos], sim.data.qpos)
+                        and np.array_equal(state[j, self._qvel], sim.data.qvel)):
+                    raise RuntimeError("mjSTATE_INTEGRATION is not laid out as time, qpos, qvel: update sim.scratch")
             else:
                 state[j], pose[j] = self.state[rows[j]], self.pose[rows[j]]
             pushing[j] = sim.pushes_next_tick()
@@ -60,6 +66,13 @@ class ScratchPhysics:
         self.pose = np.concatenate([self.pose, pose])
         self.sims = self.sims + list(sims)
         self.pushing = self.pushing + pushing
+
+    def qpos(self, rows: slice) -> np.ndarray:
+        """The rows' qpos after their last step (from their integration states; qvel alike)."""
+        return self.state[rows, self._qpos]
+
+    def qvel(self, rows: slice) -> np.ndarray:
+        return self.state[rows, self._qvel]
 
     def enter(self, i: int) -> None:
         """Row ``i``'s state into its scratch, before its step."""

@@ -22,6 +22,9 @@ WARNINGS = {n: int(getattr(mujoco.mjtWarning, n)) for n in dir(mujoco.mjtWarning
 
 
 _LAST_WARNING: list[str] = []
+"""The text of MuJoCo's last warning in this process; empty while there was none. MuJoCo calls the handler the first
+time a data meets each kind of warning (``mj_warning``), so until a warning has been seen no data's counters can be
+non-zero and a step need not read them."""
 
 
 def _record_warning(message: str) -> None:
@@ -244,7 +247,7 @@ class Simulator:
         self.tick += 1
         # MuJoCo resets the state itself on a non-finite or huge qpos/qvel/qacc and counts a warning:
         # any warning at all is treated as a failed simulation
-        if np.count_nonzero(self._warnings):
+        if _LAST_WARNING and np.count_nonzero(self._warnings):
             names = [n for n, i in WARNINGS.items() if self._warnings[i]]
             text = _LAST_WARNING[0] if _LAST_WARNING else "non-finite or huge state"
             self.unstable = f"{', '.join(names)}: {text}"
