@@ -3,7 +3,7 @@
 Why: a MuJoCo step of this robot touches about 28 kB of its ``MjData`` (its arrays and the arena's stack). A batch
 of 128-256 episodes, each with its own ``MjData``, cycles 4-7 MB through a 1 MB L2 cache every tick, so every step
 starts from cold memory; measured on the 2-core machine of docs/scaling.md, a step of 256 distinct ``MjData`` costs
-about 1.4x a step of 32 of them. Stepped instead through one scratch ``MjData`` that takes each episode's integration
+more than a step of 32 of them. Stepped instead through one scratch ``MjData`` that takes each episode's integration
 state before its step and gives it back after, 256 episodes cost what a few do.
 
 Exactness: ``mjSTATE_INTEGRATION`` (time, qpos, qvel, controls, applied forces, the solver's warm start) is
@@ -21,9 +21,10 @@ import numpy as np
 
 SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
-MIN_BATCH = 32
-"""Batches from this size step through the scratch (smaller ones fit the cache with their own ``MjData`` and would
-only pay the state copies)."""
+MIN_BATCH = 64
+"""Batches from this size step through the scratch. Measured (``python experiments/scratch_speedup.py``, frc, docs/
+scaling.md): 0.97x at 32 robots (they fit the cache with their own ``MjData`` and only pay the state copies), 1.0x
+at 64, 1.24x at 128, 1.16x at 256."""
 
 
 class ScratchPhysics:
