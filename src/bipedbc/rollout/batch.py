@@ -156,17 +156,20 @@ class Lockstep:
     def _advance_through_scratch(self, rows: range, tau: np.ndarray) -> None:
         """:meth:`_advance` with the physics through :attr:`scratch`: what a step leaves in the scratch is read
         before the next row's step; the joint state comes from the integration states, for all rows at once."""
-        scratch, keep_pose = self.scratch, self.keep_pose
+        scratch, keep_pose, sims, views = self.scratch, self.keep_pose, self.sims, self._views
+        push_now, balance, jerk = self.push_now, self.balance, self.jerk is not None
+        per_robot = self.per_robot_motors
         for i in rows:
-            sim = self.sims[i]
+            sim = sims[i]
             scratch.enter(i)
-            if self.per_robot_motors:
+            if per_robot:
                 sim.step(tau[i])
             else:
                 sim.advance(tau[i])
-            self.push_now[i] = sim.push_force_now
-            self.balance[i] = self._views[i][2]
-            self._record_jerk(i)
+            push_now[i] = sim.push_force_now
+            balance[i] = views[i][2]
+            if jerk:
+                self._record_jerk(i)
             scratch.leave(i, keep_pose)
             if sim.unstable is not None:
                 self._unstable.append(i)

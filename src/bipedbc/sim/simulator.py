@@ -33,6 +33,7 @@ def _record_warning(message: str) -> None:
 
 
 mujoco.set_mju_user_warning(_record_warning)
+_mj_step = mujoco.mj_step
 
 
 def trunk_angle_from_xmat(xmat: np.ndarray) -> float:
@@ -98,6 +99,7 @@ class Simulator:
         self._act = self.robot.actuators
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._own_data = self.data
+        self._ctrl = self.data.ctrl  # a live view (reading the attribute builds a new one every time)
         self._dcm_T = DCM_TIME_CONSTANT
         self._bal = self.robot.balance_sensors
         self.push_force_now = 0.0
@@ -148,6 +150,7 @@ class Simulator:
         this simulator's own data again."""
         self.data = self._own_data if data is None else data
         self._warnings = self.data.warning.number
+        self._ctrl = self.data.ctrl
 
     def push_pose(self) -> np.ndarray:
         """What a push reads of the data before it steps (:meth:`_apply_push`): the trunk's subtree CoM, CoM, origin
@@ -216,17 +219,21 @@ class Simulator:
             raise SimulationError(f"simulation stepped after it failed at t={self.time:.4f} s: {self.unstable}")
         d, m = self.data, self.model
         self.applied_torque = tau
-        d.ctrl[self._act] = tau
-        trunk = self.robot.trunk_body
+        self._ctrl[self._act] = tau
         tick = self.tick
         mode = self._mode[tick] if tick < self.n_ticks else 0
         if mode == 0:
             if self._pushed_last:
-                d.xfrc_applied[trunk] = 0.0
+                d.xfrc_applied[self.robot.trunk_body] = 0.0
                 self._pushed_last = False
             self.push_force_now = 0.0
-            mujoco.mj_step(m, d, self.substeps)
-        elif mode == 1:
+            _mj_step(m, d, self.substeps)
+            self.tick = tick + 1
+            if _LAST_WARNING:
+                self._check_warnings()
+            return
+        trunk = self.robot.trunk_body
+        if mode == 1:
             # one push at the CoM, constant over this tick: apply once, step in one call
             d.xfrc_applied[trunk] = 0.0
             fx = self._tick_force[tick]
@@ -245,9 +252,13 @@ class Simulator:
                 mujoco.mj_step(m, d)
             self._pushed_last = True
         self.tick += 1
+        if _LAST_WARNING:
+            self._check_warnings()
+
+    def _check_warnings(self) -> None:
         # MuJoCo resets the state itself on a non-finite or huge qpos/qvel/qacc and counts a warning:
         # any warning at all is treated as a failed simulation
-        if _LAST_WARNING and np.count_nonzero(self._warnings):
+        if np.count_nonzero(self._warnings):
             names = [n for n, i in WARNINGS.items() if self._warnings[i]]
             text = _LAST_WARNING[0] if _LAST_WARNING else "non-finite or huge state"
             self.unstable = f"{', '.join(names)}: {text}"
