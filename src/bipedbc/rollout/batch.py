@@ -260,7 +260,7 @@ class Lockstep:
         sel = np.concatenate([np.arange(len(self.sims)), np.asarray(rows, dtype=int)]).astype(int)
         sims = [self._parked.pop(e) for e in episodes]
         for e, sim, j in zip(episodes, sims, rows, strict=True):
-            sim.take_state(self.sims[j])
+            sim.take_state(self.sims[j])  # with a scratch, its MjData copy is stale: scratch.add below gives the state
             if self.jerk is not None and self.jerk[e] is not None:  # the samples recorded so far (ticks 0 .. tick)
                 lead, mine = self.jerk[int(self.ids[j])], self.jerk[e]
                 if lead is None:  # :func:`_shared_start` makes a recording episode the leader when one is
