@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 from collections.abc import Callable
 from pathlib import Path
 
@@ -11,6 +12,12 @@ import pytest
 
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.pushes import parse_push
+
+# A shell runs a background job ("make test &" in a script) with SIGINT ignored, and its children inherit that: the
+# tests that stop a command with SIGINT (its Ctrl-C) would wait for it in vain. A handler is not inherited across
+# exec, so with one here every command the tests start gets the default again.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 SUMMARY_TIMING = ("wall_time_s", "real_time_factor")
 """Episode-summary keys that measure the machine, not the episode."""
