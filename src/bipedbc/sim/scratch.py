@@ -23,8 +23,8 @@ SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 MIN_BATCH = 64
 """Batches from this size step through the scratch. Measured (``python experiments/scratch_speedup.py``, frc, docs/
-scaling.md): 0.97x at 32 robots (they fit the cache with their own ``MjData`` and only pay the state copies), 1.0x
-at 64, 1.24x at 128, 1.16x at 256."""
+scaling.md): 0.99x at 32 robots (they fit the cache with their own ``MjData`` and only pay the state copies), 1.28x
+at 64, 1.34x at 128, 1.40x at 256."""
 
 
 class ScratchPhysics:
