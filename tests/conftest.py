@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,6 +19,26 @@ from bipedbc.sim.pushes import parse_push
 # exec, so with one here every command the tests start gets the default again.
 if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+_STARTED: list[subprocess.Popen] = []
+
+
+def stopped_after_the_test(proc: subprocess.Popen) -> subprocess.Popen:
+    """``proc``, killed after the test that started it if it still runs then: a test that fails before it stops its
+    command (a console server, say) would otherwise leave it running, and busy, for good."""
+    _STARTED.append(proc)
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _no_command_outlives_its_test():
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+
 
 SUMMARY_TIMING = ("wall_time_s", "real_time_factor")
 """Episode-summary keys that measure the machine, not the episode."""

@@ -15,6 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import stopped_after_the_test
 
 from bipedbc.console.devices import BoardCalibration, CommandStream, EvdevParser, board_events, device_kind
 from bipedbc.core.errors import ConfigError, DataError
@@ -190,27 +191,13 @@ def test_a_recorded_board_drives_an_episode_after_calibration(tmp_path):
     assert validate(tmp_path / "o" / "demonstrations.h5") == []
 
 
-_STARTED: list[subprocess.Popen] = []
-
-
-@pytest.fixture(autouse=True)
-def _no_server_outlives_its_test():
-    """A test that fails before it stops its console would leave the server running (and busy) for good."""
-    yield
-    while _STARTED:
-        proc = _STARTED.pop()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
-
-
 class Server:
     """A real console server in a subprocess, on a free loopback port."""
 
     def __init__(self, out: Path, *extra: str):
-        self.proc = subprocess.Popen([*BIN, "console", "--out", str(out), "--no-browser", "--port", "0", *extra],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _STARTED.append(self.proc)
+        argv = [*BIN, "console", "--out", str(out), "--no-browser", "--port", "0", *extra]
+        self.proc = stopped_after_the_test(subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                                            text=True))
         self.url = self.proc.stdout.readline().strip()
         assert self.url.startswith("http://"), self.proc.stderr.read()
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import h5py
 import pytest
+from conftest import stopped_after_the_test
 
 from bipedbc.data.dataset import validate
 
@@ -23,25 +24,11 @@ playwright = pytest.importorskip("playwright.sync_api")
 SHOTS = Path(os.environ.get("BIPEDBC_SCREENSHOTS", "")) if os.environ.get("BIPEDBC_SCREENSHOTS") else None
 
 
-_STARTED: list[subprocess.Popen] = []
-
-
-@pytest.fixture(autouse=True)
-def _no_server_outlives_its_test():
-    """A test that fails before it stops its console would leave the server running (and busy) for good."""
-    yield
-    while _STARTED:
-        proc = _STARTED.pop()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
-
-
 class Console:
     def __init__(self, *args: str):
-        self.proc = subprocess.Popen([BIN, "console", "--no-browser", "--port", "0", *args], stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
-        _STARTED.append(self.proc)
+        argv = [BIN, "console", "--no-browser", "--port", "0", *args]
+        self.proc = stopped_after_the_test(subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                                            text=True))
         self.url = self.proc.stdout.readline().strip()
         assert self.url.startswith("http://127.0.0.1:"), self.proc.stderr.read()
 
