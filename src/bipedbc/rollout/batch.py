@@ -138,43 +138,33 @@ class Lockstep:
                 rec[sim.tick] = (sim.time, f[2], f[3], f[5])
 
     def _advance(self, rows: range, tau: np.ndarray) -> None:
-        if self.scratch is not None:
-            self._advance_through_scratch(rows, tau)
-            return
-        for i in rows:
-            sim = self.sims[i]
-            if self.per_robot_motors:
-                sim.step(tau[i])
-            else:
-                sim.advance(tau[i])
-            self.push_now[i] = sim.push_force_now
-            self.balance[i] = self._views[i][2]
-            self._read(i)
-            if sim.unstable is not None:
-                self._unstable.append(i)
-
-    def _advance_through_scratch(self, rows: range, tau: np.ndarray) -> None:
-        """:meth:`_advance` with the physics through :attr:`scratch`: what a step leaves in the scratch is read
-        before the next row's step; the joint state comes from the integration states, for all rows at once."""
+        """Step ``rows`` and read what their sensors and monitors see next. Through :attr:`scratch`, what a step leaves
+        in the scratch is read before the next row's step, and the joint state comes from the integration states,
+        for all rows at once."""
         scratch, keep_pose, sims, views = self.scratch, self.keep_pose, self.sims, self._views
         push_now, balance, jerk = self.push_now, self.balance, self.jerk is not None
         per_robot = self.per_robot_motors
         for i in rows:
             sim = sims[i]
-            scratch.enter(i)
+            if scratch is not None:
+                scratch.enter(i)
             if per_robot:
                 sim.step(tau[i])
             else:
                 sim.advance(tau[i])
             push_now[i] = sim.push_force_now
             balance[i] = views[i][2]
+            if scratch is None:
+                self.qpos[i], self.qvel[i] = views[i][0], views[i][1]
             if jerk:
                 self._record_jerk(i)
-            scratch.leave(i, keep_pose)
+            if scratch is not None:
+                scratch.leave(i, keep_pose)
             if sim.unstable is not None:
                 self._unstable.append(i)
-        cut = slice(rows.start, rows.stop)
-        self.qpos[cut], self.qvel[cut] = scratch.qpos(cut), scratch.qvel(cut)
+        if scratch is not None:
+            cut = slice(rows.start, rows.stop)
+            self.qpos[cut], self.qvel[cut] = scratch.qpos(cut), scratch.qvel(cut)
 
     def com_x(self) -> list[float]:
         """Each row's whole-body CoM x of its last forward pass (what ``true_com_x`` logs)."""
