@@ -139,29 +139,36 @@ class Lockstep:
 
     def _advance(self, rows: range, tau: np.ndarray) -> None:
         """Step ``rows`` and read what their sensors and monitors see next. Through :attr:`scratch`, what a step leaves
-        in the scratch is read before the next row's step, and the joint state comes from the integration states,
-        for all rows at once."""
-        scratch, keep_pose, sims, views = self.scratch, self.keep_pose, self.sims, self._views
-        push_now, balance, jerk = self.push_now, self.balance, self.jerk is not None
-        per_robot = self.per_robot_motors
-        for i in rows:
-            sim = sims[i]
-            if scratch is not None:
-                scratch.enter(i)
-            if per_robot:
-                sim.step(tau[i])
-            else:
-                sim.advance(tau[i])
-            push_now[i] = sim.push_force_now
-            balance[i] = views[i][2]
-            if scratch is None:
-                self.qpos[i], self.qvel[i] = views[i][0], views[i][1]
-            if jerk:
-                self._record_jerk(i)
-            if scratch is not None:
-                scratch.leave(i, keep_pose)
-            if sim.unstable is not None:
-                self._unstable.append(i)
+        in the scratch is read before the next row's step (:meth:`ScratchPhysics.step`), and the joint state comes
+        from the integration states, for all rows at once."""
+        scratch, sims, views = self.scratch, self.sims, self._views
+        push_now, balance = self.push_now, self.balance
+        record = self._record_jerk if self.jerk is not None else None
+        if scratch is not None and not self.per_robot_motors:
+            push_now[rows.start:rows.stop] = 0.0
+
+            def pushed(i: int) -> None:
+                push_now[i] = sims[i].push_force_now
+
+            self._unstable += scratch.step(rows, tau, balance, self.keep_pose, record, pushed)
+        else:
+            for i in rows:
+                sim = sims[i]
+                if scratch is not None:
+                    scratch.enter(i)
+                    sim.step(tau[i])
+                else:
+                    sim.step(tau[i]) if self.per_robot_motors else sim.advance(tau[i])
+                push_now[i] = sim.push_force_now
+                balance[i] = views[i][2]
+                if scratch is None:
+                    self.qpos[i], self.qvel[i] = views[i][0], views[i][1]
+                if record is not None:
+                    record(i)
+                if scratch is not None:
+                    scratch.leave(i, self.keep_pose)
+                if sim.unstable is not None:
+                    self._unstable.append(i)
         if scratch is not None:
             cut = slice(rows.start, rows.stop)
             self.qpos[cut], self.qvel[cut] = scratch.qpos(cut), scratch.qvel(cut)

@@ -19,7 +19,15 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from bipedbc.sim.simulator import LAST_WARNING
+
 SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def _columns(m: mujoco.MjModel, part: mujoco.mjtState) -> slice:
+    """Where ``part`` lies in an ``SPEC`` state: its fields come in the order of their bits."""
+    start = mujoco.mj_stateSize(m, SPEC & (int(part) - 1))
+    return slice(start, start + mujoco.mj_stateSize(m, part))
 
 MIN_BATCH = 64
 """Batches from this size step through the scratch. Measured (``python experiments/scratch_speedup.py``, frc, docs/
@@ -37,9 +45,15 @@ class ScratchPhysics:
         self.state = np.empty((0, mujoco.mj_stateSize(sims[0].model, SPEC)))
         self.pose = np.empty((0, 18))
         m = sims[0].model
-        start = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)  # the state's layout: time, qpos, qvel, ...
-        self._qpos, self._qvel = slice(start, start + m.nq), slice(start + m.nq, start + m.nq + m.nv)
+        self._qpos, self._qvel = _columns(m, mujoco.mjtState.mjSTATE_QPOS), _columns(m, mujoco.mjtState.mjSTATE_QVEL)
+        # the controls (in the order the simulator writes them) and the trunk's applied wrench, within the state
+        ctrl = _columns(m, mujoco.mjtState.mjSTATE_CTRL)
+        self._ctrl = np.arange(ctrl.start, ctrl.stop)[np.asarray(sims[0].robot.actuators)]
+        xfrc = _columns(m, mujoco.mjtState.mjSTATE_XFRC_APPLIED).start + 6 * sims[0].robot.trunk_body
+        self._trunk_xfrc = slice(xfrc, xfrc + 6)
         self.sims: list = []
+        self._rows: list[tuple] = []
+        """Per row: its model, its scratch and the scratch's balance sensors (live views)."""
         self.pushing: list[bool] = []
         """Per row: whether a push acts during its next tick (its pose is kept for it)."""
         self.add(sims)
@@ -55,14 +69,19 @@ class ScratchPhysics:
                 mujoco.mj_getState(sim.model, sim.data, state[j], SPEC)
                 pose[j] = sim.push_pose()
                 if not (np.array_equal(state[j, self._qpos], sim.data.qpos)
-                        and np.array_equal(state[j, self._qvel], sim.data.qvel)):
-                    raise RuntimeError("mjSTATE_INTEGRATION is not laid out as time, qpos, qvel: update sim.scratch")
+                        and np.array_equal(state[j, self._qvel], sim.data.qvel)
+                        and np.array_equal(state[j, self._ctrl], sim.data.ctrl[sim.robot.actuators])
+                        and np.array_equal(state[j, self._trunk_xfrc], sim.data.xfrc_applied[sim.robot.trunk_body])):
+                    raise RuntimeError("mjSTATE_INTEGRATION is not laid out as MuJoCo's mjtState: update sim.scratch")
             else:
                 state[j], pose[j] = self.state[rows[j]], self.pose[rows[j]]
             pushing[j] = sim.pushes_next_tick()
             if id(sim.model) not in self._scratch:
-                self._scratch[id(sim.model)] = mujoco.MjData(sim.model)
-            sim.use_data(self._scratch[id(sim.model)])
+                d = mujoco.MjData(sim.model)
+                self._scratch[id(sim.model)] = (d, d.sensordata[sim.robot.balance_sensors])
+            d, balance = self._scratch[id(sim.model)]
+            sim.use_data(d)
+            self._rows.append((sim.model, d, balance))
         self.state = np.concatenate([self.state, state])
         self.pose = np.concatenate([self.pose, pose])
         self.sims = self.sims + list(sims)
@@ -74,6 +93,51 @@ class ScratchPhysics:
 
     def qvel(self, rows: slice) -> np.ndarray:
         return self.state[rows, self._qvel]
+
+    def step(self, rows: range, tau: np.ndarray, balance: np.ndarray, keep_pose: bool, record, pushed) -> list[int]:
+        """One tick of ``rows`` with torques ``tau`` (within the actuator limits): each row's balance sensors into
+        ``balance``; ``record(i)`` after each row's step (its jerk samples, or None); ``pushed(i)`` for a row that a
+        push acts on, which steps through :meth:`~bipedbc.sim.simulator.Simulator.advance`. Returns the rows whose
+        physics diverged.
+
+        Why a loop of its own: most rows of most ticks are quiet (no push acts), and for them everything
+        ``Simulator.advance`` does besides the step is array-wide here: their controls go into their integration
+        states for all rows at once and their trunk's applied wrench is cleared there (the push of a previous tick
+        is over), so a row costs MuJoCo's three calls and the bookkeeping of its tick."""
+        cut = slice(rows.start, rows.stop)
+        state, pushing, sims, table = self.state, self.pushing, self.sims, self._rows
+        state[cut, self._ctrl] = tau[cut]
+        quiet = [i for i in rows if not pushing[i]]
+        state[quiet, self._trunk_xfrc] = 0.0
+        set_state, step, get_state = mujoco.mj_setState, mujoco.mj_step, mujoco.mj_getState
+        unstable = []
+        for i in rows:
+            sim = sims[i]
+            m, d, sensors = table[i]
+            if pushing[i]:
+                self.enter(i)
+                sim.advance(tau[i])
+                pushed(i)
+            else:
+                row = state[i]
+                set_state(m, d, row, SPEC)
+                step(m, d, sim.substeps)
+                sim.tick += 1
+                sim.applied_torque, sim.push_force_now, sim._pushed_last = tau[i], 0.0, False
+                if LAST_WARNING:
+                    sim._check_warnings()
+            balance[i] = sensors
+            if record is not None:
+                record(i)
+            get_state(m, d, state[i], SPEC)
+            tick = sim.tick
+            nxt = pushing[i] = tick < sim.n_ticks and sim._mode[tick] != 0
+            if keep_pose or nxt:
+                self.pose[i] = sim.push_pose()
+            if sim.unstable is not None:  # the scratch's warning counters must not carry to the next row
+                d.warning.number[:] = 0
+                unstable.append(i)
+        return unstable
 
     def enter(self, i: int) -> None:
         """Row ``i``'s state into its scratch, before its step."""
@@ -102,5 +166,6 @@ class ScratchPhysics:
                 mujoco.mj_setState(sim.model, sim.data, self.state[i], SPEC)
                 mujoco.mj_forward(sim.model, sim.data)
         self.sims = [self.sims[i] for i in idx]
+        self._rows = [self._rows[i] for i in idx]
         self.pushing = [self.pushing[i] for i in idx]
         self.state, self.pose = self.state[idx], self.pose[idx]

@@ -21,7 +21,7 @@ from bipedbc.sim.pushes import Push
 WARNINGS = {n: int(getattr(mujoco.mjtWarning, n)) for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}
 
 
-_LAST_WARNING: list[str] = []
+LAST_WARNING: list[str] = []
 """The text of MuJoCo's last warning in this process; empty while there was none. MuJoCo calls the handler the first
 time a data meets each kind of warning (``mj_warning``), so until a warning has been seen no data's counters can be
 non-zero and a step need not read them."""
@@ -29,7 +29,7 @@ non-zero and a step need not read them."""
 
 def _record_warning(message: str) -> None:
     """MuJoCo warning handler: keep the text for the SimulationError instead of printing it."""
-    _LAST_WARNING[:] = [str(message).strip()]
+    LAST_WARNING[:] = [str(message).strip()]
 
 
 mujoco.set_mju_user_warning(_record_warning)
@@ -229,7 +229,7 @@ class Simulator:
             self.push_force_now = 0.0
             _mj_step(m, d, self.substeps)
             self.tick = tick + 1
-            if _LAST_WARNING:
+            if LAST_WARNING:
                 self._check_warnings()
             return
         trunk = self.robot.trunk_body
@@ -252,7 +252,7 @@ class Simulator:
                 mujoco.mj_step(m, d)
             self._pushed_last = True
         self.tick += 1
-        if _LAST_WARNING:
+        if LAST_WARNING:
             self._check_warnings()
 
     def _check_warnings(self) -> None:
@@ -260,7 +260,7 @@ class Simulator:
         # any warning at all is treated as a failed simulation
         if np.count_nonzero(self._warnings):
             names = [n for n, i in WARNINGS.items() if self._warnings[i]]
-            text = _LAST_WARNING[0] if _LAST_WARNING else "non-finite or huge state"
+            text = LAST_WARNING[0] if LAST_WARNING else "non-finite or huge state"
             self.unstable = f"{', '.join(names)}: {text}"
             self.unstable_time = self.time
 
