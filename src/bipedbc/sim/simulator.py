@@ -96,7 +96,10 @@ class Simulator:
         contiguous = bool(np.all(np.diff(jq) == 1) and np.all(np.diff(jd) == 1))
         self._jq = slice(int(jq[0]), int(jq[0]) + 6) if contiguous else jq
         self._jds = slice(int(jd[0]), int(jd[0]) + 6) if contiguous else jd
-        self._act = self.robot.actuators
+        act = np.asarray(self.robot.actuators)
+        # the controls in JOINT_NAMES order: a slice where they are MuJoCo's order (a slice assigns in a third of
+        # the time an index array takes, on every tick)
+        self._act = slice(None) if np.array_equal(act, np.arange(self.model.nu)) else act
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._own_data = self.data
         self._ctrl = self.data.ctrl  # a live view (reading the attribute builds a new one every time)
