@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from bipedbc.rollout.balance import BalanceMonitor
 
@@ -143,14 +144,18 @@ def _random_readings(rng, n_robots: int, n_ticks: int):
     return feet0, roll0, ticks
 
 
-def test_batched_monitors_equal_each_robots_own_monitor_and_the_criteria_restated():
+@pytest.mark.parametrize("n", [6, 10])
+def test_batched_monitors_equal_each_robots_own_monitor_and_the_criteria_restated(n):
     """B robots in one BalanceMonitors give each robot's own BalanceMonitor summary, also after robots leave the
     batch (``keep``); and each robot's first event times and maxima equal the criteria restated here: lift over
-    5 mm, slip (centre motion less r x roll, r = 15 mm) over 2 mm, tilt over 20 deg, DCM outside the feet."""
+    5 mm, slip (centre motion less r x roll, r = 15 mm) over 2 mm, tilt over 20 deg, DCM outside the feet. Six
+    robots go robot by robot (ROW_BY_ROW_MAX) throughout; ten go on arrays until two leave, then robot by robot."""
+    from bipedbc.control.base import ROW_BY_ROW_MAX
     from bipedbc.rollout.balance import BalanceMonitors
 
+    assert 6 <= ROW_BY_ROW_MAX < 10 and 10 - 2 <= ROW_BY_ROW_MAX
     rng = np.random.default_rng(7)
-    n, n_ticks = 6, 40
+    n_ticks = 40
     feet0, roll0, ticks = _random_readings(rng, n, n_ticks)
     batch = BalanceMonitors(feet0, roll0)
     alone = [BalanceMonitor(feet0[i], tuple(roll0[i])) for i in range(n)]

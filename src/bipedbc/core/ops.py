@@ -22,6 +22,12 @@ class ScalarOps:
     batched = False
     cos = staticmethod(math.cos)
     sin = staticmethod(math.sin)
+    maximum = staticmethod(max)
+    minimum = staticmethod(min)
+
+    @staticmethod
+    def logical_not(x):
+        return not x
 
     @staticmethod
     def clip(x, lo, hi):
@@ -43,6 +49,9 @@ class ArrayOps:
     batched = True
     cos = staticmethod(np.cos)
     sin = staticmethod(np.sin)
+    maximum = staticmethod(np.maximum)
+    minimum = staticmethod(np.minimum)
+    logical_not = staticmethod(np.logical_not)
 
     @staticmethod
     def clip(x, lo, hi):

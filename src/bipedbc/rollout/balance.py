@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bipedbc.core.ops import rows_of, take
+from bipedbc.control.base import ROW_BY_ROW_MAX
+from bipedbc.core.ops import ARRAY, SCALAR, rows_of, take
 from bipedbc.core.params import ROBOT, THRESHOLDS, BalanceThresholds
 
 LOSS_REASONS = ("contact_loss", "dcm_outside_support", "trunk_tilt")
@@ -50,18 +51,19 @@ class BalanceMonitors:
                normal_force: np.ndarray) -> None:
         """One tick: ``feet`` (B, 4) = (left x, left z, right x, right z) of the foot centres (m), ``roll`` (B, 2)
         the feet's rotation about y (rad), ``dcm_x`` (B,) (m), ``angle`` (B,) the trunk angle (rad),
-        ``normal_force`` (B, 2) (N)."""
-        th, f0, r0, rad = self.th, self.f0, self.r0, self.radius
-        lx, lz, rx, rz = feet.T
-        lift = np.maximum(np.abs(lz - f0[:, 1]), np.abs(rz - f0[:, 3]))
-        slip = np.maximum(np.abs(lx - f0[:, 0] - rad * (roll[:, 0] - r0[:, 0])),
-                          np.abs(rx - f0[:, 2] - rad * (roll[:, 1] - r0[:, 1])))
+        ``normal_force`` (B, 2) (N). At most ROW_BY_ROW_MAX robots go robot by robot (:meth:`update_row`)."""
+        if len(feet) <= ROW_BY_ROW_MAX:
+            for i, args in enumerate(zip(feet.tolist(), roll.tolist(), np.asarray(dcm_x).tolist(),
+                                         np.asarray(angle).tolist(), normal_force.tolist(), strict=True)):
+                self.update_row(i, t, *args)
+            return
+        th, f0, r0 = self.th, self.f0, self.r0
+        lift, slip, tilt, events = _criteria(ARRAY, th, self.radius, tuple(f0.T), tuple(r0.T), tuple(feet.T),
+                                             tuple(roll.T), dcm_x, angle)
         np.maximum(self.max_lift, lift, out=self.max_lift)
         np.maximum(self.max_slip, slip, out=self.max_slip)
-        np.maximum(self.max_angle, np.abs(angle), out=self.max_angle)
-        outside = ~((np.minimum(lx, rx) <= dcm_x) & (dcm_x <= np.maximum(lx, rx)))
-        hit = np.stack((lift > th.contact_loss_height, outside, np.abs(angle) > th.trunk_tilt,
-                        slip > th.slip_distance), axis=1)
+        np.maximum(self.max_angle, tilt, out=self.max_angle)
+        hit = np.stack(events, axis=1)
         first = self.first
         first[hit & np.isnan(first)] = t
         low = normal_force < th.unloaded_force
@@ -69,6 +71,27 @@ class BalanceMonitors:
         self.since[low & ~open_] = t
         for i, side in zip(*np.nonzero(~low & open_), strict=True):
             self._close(i, side, t)
+
+    def update_row(self, i: int, t: float, feet, roll, dcm_x: float, angle: float, normal_force) -> None:
+        """:meth:`update` of robot ``i`` alone, on plain numbers: the same criteria (:func:`_criteria`) and the same
+        bookkeeping, a few microseconds where NumPy's arrays of a handful of robots cost tens."""
+        th = self.th
+        lift, slip, tilt, events = _criteria(SCALAR, th, self.radius, self.f0[i].tolist(), self.r0[i].tolist(),
+                                             feet, roll, dcm_x, angle)
+        for arr, v in ((self.max_lift, lift), (self.max_slip, slip), (self.max_angle, tilt)):
+            if v > arr[i]:  # np.maximum of two non-negative numbers
+                arr[i] = v
+        first = self.first[i]
+        for c, hit in enumerate(events):
+            if hit and first[c] != first[c]:  # not yet (NaN)
+                first[c] = t
+        since = self.since[i]
+        for side in range(2):
+            low, open_ = normal_force[side] < th.unloaded_force, since[side] == since[side]
+            if low and not open_:
+                since[side] = t
+            elif open_ and not low:
+                self._close(i, side, t)
 
     def _close(self, i: int, side: int, t: float) -> None:
         since = float(self.since[i, side])
@@ -105,6 +128,19 @@ class BalanceMonitors:
         }
 
 
+def _criteria(ops, th: BalanceThresholds, radius: float, f0, r0, feet, roll, dcm_x, angle) -> tuple:
+    """This tick's foot lift, foot slip (beyond what rolling explains) and trunk tilt, and the four events of
+    EVENTS, from one robot's numbers or from (B,) columns (``ops``: :mod:`bipedbc.core.ops`; the same expressions
+    either way). ``f0`` and ``feet`` are (left x, left z, right x, right z), ``r0`` and ``roll`` (left, right)."""
+    lx, lz, rx, rz = feet
+    lift = ops.maximum(abs(lz - f0[1]), abs(rz - f0[3]))
+    slip = ops.maximum(abs(lx - f0[0] - radius * (roll[0] - r0[0])), abs(rx - f0[2] - radius * (roll[1] - r0[1])))
+    tilt = abs(angle)
+    inside = (ops.minimum(lx, rx) <= dcm_x) & (dcm_x <= ops.maximum(lx, rx))
+    return lift, slip, tilt, (lift > th.contact_loss_height, ops.logical_not(inside), tilt > th.trunk_tilt,
+                              slip > th.slip_distance)
+
+
 def loss_of(first: dict[str, float | None]) -> tuple[str | None, float | None]:
     """(reason, time) of the first balance-loss criterion met, or (None, None)."""
     times = [(first[r], r) for r in LOSS_REASONS if first[r] is not None]
@@ -123,8 +159,8 @@ class BalanceMonitor:
                                    foot_radius, thresholds)
 
     def update(self, t: float, feet, roll, dcm_x: float, angle: float, normal_force) -> None:
-        self.all.update(t, np.array([feet], dtype=float), np.array([roll], dtype=float), np.array([dcm_x]),
-                        np.array([angle]), np.array([normal_force], dtype=float))
+        self.all.update_row(0, t, [float(v) for v in feet], [float(v) for v in roll], float(dcm_x), float(angle),
+                            [float(v) for v in normal_force])
 
     def close(self, t: float) -> None:
         self.all.close(t, 0)
