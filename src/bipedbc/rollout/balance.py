@@ -169,6 +169,12 @@ class BalanceMonitor:
     def first(self) -> dict[str, float | None]:
         return self.all.events(0)
 
+    def any_of(self, events: tuple[str, ...]) -> bool:
+        """Whether any of ``events`` has happened (what a stop rule asks every tick, without building
+        :attr:`first`)."""
+        first = self.all.first[0]
+        return any(first[EVENTS.index(e)] == first[EVENTS.index(e)] for e in events)
+
     @property
     def max_lift(self) -> float:
         return float(self.all.max_lift[0])

@@ -137,8 +137,7 @@ class EpisodeRun:
         self.monitor.update(sim.time, feet, roll, dcm_x, angle, normal)
         self.k += 1
         if self.stop_tick == self.n and self.stop_after_loss is not None:
-            first = self.monitor.first
-            if any(first[r] is not None for r in self.stop_on):
+            if self.monitor.any_of(self.stop_on):
                 self.stop_tick = self.k + int(round(self.stop_after_loss / sim.dt))
 
     def summary(self, wall: float) -> dict:
