@@ -56,3 +56,22 @@ def test_actuator_and_joint_properties_come_from_params():
     np.testing.assert_allclose(m.dof_armature[robot.joint_dofs], a.armature)
     np.testing.assert_allclose(m.dof_damping[robot.joint_dofs], a.damping)
     assert np.all(m.jnt_limited[[m.dof_jntid[i] for i in robot.joint_dofs]])
+
+
+def test_jerk_samples_are_the_true_com_velocity_and_trunk_rate():
+    """What the jerk cost differentiates (Simulator.jerk_sample) is the ground truth of true_features, and that
+    velocity is the CoM's: its positions one tick apart, differenced, agree with it during a push."""
+    from bipedbc.sim.pushes import parse_push
+    from bipedbc.sim.simulator import Simulator
+
+    sim = Simulator([parse_push("square:amp=25,width=0.1,start=0.02")], 0.3)
+    x_prev, peak = None, 0.0
+    for _ in range(100):
+        sim.step([0.0] * 6)
+        f = sim.true_features()
+        vx, vz, rate = sim.jerk_sample()
+        assert (vx, vz, rate) == (f[2], f[3], f[5])
+        if x_prev is not None and sim.time > 0.03:
+            assert abs((f[0] - x_prev) / sim.dt - vx) < 0.02 + 0.05 * abs(vx)
+        x_prev, peak = f[0], max(peak, abs(vx))
+    assert peak > 0.01  # the push moved the CoM: the comparison above was not of a robot at rest

@@ -134,8 +134,7 @@ class Lockstep:
         if self.jerk is not None and sim.tick < sim.n_ticks:
             rec = self.jerk[self.ids[i]]
             if rec is not None:
-                f = sim.true_features()
-                rec[sim.tick] = (sim.time, f[2], f[3], f[5])
+                rec[sim.tick] = (sim.time, *sim.jerk_sample())
 
     def _advance(self, rows: range, tau: np.ndarray) -> None:
         """Step ``rows`` and read what their sensors and monitors see next. Through :attr:`scratch`, what a step leaves

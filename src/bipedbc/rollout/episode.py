@@ -124,8 +124,7 @@ class EpisodeRun:
         """Apply the torques for one control period; check balance; apply the stop rule."""
         sim = self.sim
         if self.jerk_log is not None:
-            f = sim.true_features()
-            self.jerk_log[self.k] = (sim.time, f[2], f[3], f[5])
+            self.jerk_log[self.k] = (sim.time, *sim.jerk_sample())
         if self.injector is not None:
             self.injector.physical(self.k, sim)
         sim.step(tau)

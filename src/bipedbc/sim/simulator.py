@@ -342,6 +342,14 @@ class Simulator:
         return np.array([com[0], com[2], vel[0], vel[2], angle, rate,
                          com[0] + T * vel[0], com[2] + T * vel[2], angle + T * rate])
 
+    def jerk_sample(self) -> tuple[float, float, float]:
+        """The entries of :meth:`true_features` that the jerk cost differentiates (2, 3 and 5: the CoM's velocity in x
+        and z, the trunk's rate), without computing the others: every tick of every episode that records its jerk."""
+        d = self.data
+        mujoco.mj_subtreeVel(self.model, d)
+        vel = d.subtree_linvel[self.robot.trunk_body]
+        return float(vel[0]), float(vel[2]), self.imu_truth()[1]
+
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint angles and velocities (for the sensor model)."""
         return self.data.qpos[self._jq].copy(), self.data.qvel[self._jds].copy()
