@@ -1,6 +1,6 @@
-"""Where a batch should run its state estimate and joint torque controller robot by robot (the one-robot path,
-floats) rather than on (B,) arrays: the wall time per tick of real batched episodes (square pulses at the CoM,
-each robot its own evaluation seed) both ways, for every controller and several batch sizes. Sets
+"""Where a batch should run its state estimate, joint torque controller and balance monitors robot by robot (the
+one-robot path, floats) rather than on (B,) arrays: the wall time per tick of real batched episodes (square pulses
+at the CoM, each robot its own evaluation seed) both ways, for every controller and several batch sizes. Sets
 ``bipedbc.control.base.ROW_BY_ROW_MAX`` (docs/scaling.md).
 
     python experiments/row_by_row.py [--controllers frc,teleop,bc] [--sizes 2,4,8,12,16,24,32] [--out FILE]

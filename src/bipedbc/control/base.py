@@ -19,7 +19,8 @@ from bipedbc.core.types import Measurement
 
 ROW_BY_ROW_MAX = 8
 """A batch of at most this many robots runs its state estimate and joint torque controller (stateless, and most
-of a tick's fixed cost) robot by robot on the one-robot path. On (B,) arrays the two cost about 0.3 ms per tick
+of a tick's fixed cost) robot by robot on the one-robot path, and so do its balance monitors
+(:meth:`bipedbc.rollout.balance.BalanceMonitors.update_row`). On (B,) arrays the two cost about 0.3 ms per tick
 whatever B up to a few dozen (NumPy's cost per operation); on floats about 30-40 us per robot in a pushed episode.
 ``experiments/row_by_row.py`` measures both in real batched episodes (docs/scaling.md): the break-even is near 8
 robots for frc, teleop and bc. The same numbers either way (:mod:`bipedbc.core.ops`)."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bipedbc.control.base import ROW_BY_ROW_MAX
+from bipedbc.control import base as control_base
 from bipedbc.core.ops import ARRAY, SCALAR, rows_of, take
 from bipedbc.core.params import ROBOT, THRESHOLDS, BalanceThresholds
 
@@ -51,8 +51,9 @@ class BalanceMonitors:
                normal_force: np.ndarray) -> None:
         """One tick: ``feet`` (B, 4) = (left x, left z, right x, right z) of the foot centres (m), ``roll`` (B, 2)
         the feet's rotation about y (rad), ``dcm_x`` (B,) (m), ``angle`` (B,) the trunk angle (rad),
-        ``normal_force`` (B, 2) (N). At most ROW_BY_ROW_MAX robots go robot by robot (:meth:`update_row`)."""
-        if len(feet) <= ROW_BY_ROW_MAX:
+        ``normal_force`` (B, 2) (N). At most ``ROW_BY_ROW_MAX`` robots (:mod:`bipedbc.control.base`) go robot by
+        robot (:meth:`update_row`)."""
+        if len(feet) <= control_base.ROW_BY_ROW_MAX:
             for i, args in enumerate(zip(feet.tolist(), roll.tolist(), np.asarray(dcm_x).tolist(),
                                          np.asarray(angle).tolist(), normal_force.tolist(), strict=True)):
                 self.update_row(i, t, *args)
