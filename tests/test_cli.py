@@ -187,3 +187,21 @@ def test_each_ratio_to_physics_comes_from_paired_runs_and_the_speed_table_shows_
            "| >= 0.5 | met |")
     assert row in text
     assert "| teleop, one worker, batch 64 | 0.490 of physics" in text and "**missed**" in text
+
+
+def test_the_scratch_batch_size_comes_from_the_environment_and_a_bad_one_is_one_line(tmp_path):
+    """BIPEDBC_SCRATCH_MIN_BATCH sets where a batch starts stepping through one scratch MjData (0: never); a value that
+    is not a number of robots stops a command before any episode, in one line, exit 2."""
+    import os
+
+    probe = "import sys; from bipedbc.sim import scratch; print(scratch.MIN_BATCH == sys.maxsize, scratch.MIN_BATCH)"
+    for value, want in (("0", "True"), ("16", "False 16")):
+        r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                           env={**os.environ, "BIPEDBC_SCRATCH_MIN_BATCH": value})
+        assert r.returncode == 0 and r.stdout.split()[:len(want.split())] == want.split(), r.stderr
+    r = subprocess.run([sys.executable, "-m", "bipedbc.cli", "evaluate", "--controllers", "frc", "--quick", "--parts",
+                        "jerk", "--out", str(tmp_path / "e")], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "BIPEDBC_SCRATCH_MIN_BATCH": "many"})
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "BIPEDBC_SCRATCH_MIN_BATCH" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "e" / "results.json").exists()

@@ -16,9 +16,13 @@ the step, while the scratch still holds it, except the trunk's pose that a push 
 
 from __future__ import annotations
 
+import os
+import sys
+
 import mujoco
 import numpy as np
 
+from bipedbc.core.errors import ConfigError
 from bipedbc.sim.simulator import LAST_WARNING
 
 SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -29,10 +33,26 @@ def _columns(m: mujoco.MjModel, part: mujoco.mjtState) -> slice:
     start = mujoco.mj_stateSize(m, SPEC & (int(part) - 1))
     return slice(start, start + mujoco.mj_stateSize(m, part))
 
-MIN_BATCH = 64
+def _min_batch() -> int:
+    """The default 64, or ``BIPEDBC_SCRATCH_MIN_BATCH`` (a number of robots; 0: never). Whether the scratch pays
+    depends on the machine's caches (docs/scaling.md): measure with ``experiments/scratch_speedup.py``."""
+    env = os.environ.get("BIPEDBC_SCRATCH_MIN_BATCH")
+    if env is None:
+        return 64
+    try:
+        value = int(env)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ConfigError(f"BIPEDBC_SCRATCH_MIN_BATCH must be a number of robots (0: never), not {env!r}")
+    return value if value > 0 else sys.maxsize
+
+
+MIN_BATCH = _min_batch()
 """Batches from this size step through the scratch. Measured (``python experiments/scratch_speedup.py``, frc, docs/
-scaling.md): 0.99x at 32 robots (they fit the cache with their own ``MjData`` and only pay the state copies), 1.28x
-at 64, 1.34x at 128, 1.40x at 256."""
+scaling.md) on two machines: one gained 1.28x at 64 robots, 1.34x at 128 and 1.40x at 256
+(``docs/results/scratch_speedup_frc.json``); one with a 32 MB L3 cache lost 11-21 % at 64-128 robots and broke even at
+256 (``docs/results/scratch_speedup_frc_20261223.json``)."""
 
 
 class ScratchPhysics:
