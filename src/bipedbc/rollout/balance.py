@@ -14,6 +14,8 @@ duration of each such interval; that alone is no loss either (a point foot can u
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bipedbc.control import base as control_base
@@ -174,7 +176,7 @@ class BalanceMonitor:
         """Whether any of ``events`` has happened (what a stop rule asks every tick, without building
         :attr:`first`)."""
         first = self.all.first[0]
-        return any(first[EVENTS.index(e)] == first[EVENTS.index(e)] for e in events)
+        return any(not math.isnan(first[EVENTS.index(e)]) for e in events)
 
     @property
     def max_lift(self) -> float:

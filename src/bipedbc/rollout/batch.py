@@ -155,9 +155,10 @@ class Lockstep:
                 sim = sims[i]
                 if scratch is not None:
                     scratch.enter(i)
+                if self.per_robot_motors:
                     sim.step(tau[i])
                 else:
-                    sim.step(tau[i]) if self.per_robot_motors else sim.advance(tau[i])
+                    sim.advance(tau[i])
                 push_now[i] = sim.push_force_now
                 balance[i] = views[i][2]
                 if scratch is None:

@@ -23,7 +23,6 @@ import mujoco
 import numpy as np
 
 from bipedbc.core.errors import ConfigError
-from bipedbc.sim.simulator import LAST_WARNING
 
 SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -32,6 +31,7 @@ def _columns(m: mujoco.MjModel, part: mujoco.mjtState) -> slice:
     """Where ``part`` lies in an ``SPEC`` state: its fields come in the order of their bits."""
     start = mujoco.mj_stateSize(m, SPEC & (int(part) - 1))
     return slice(start, start + mujoco.mj_stateSize(m, part))
+
 
 def _min_batch() -> int:
     """The default 64, or ``BIPEDBC_SCRATCH_MIN_BATCH`` (a number of robots; 0: never). Whether the scratch pays
@@ -123,13 +123,13 @@ class ScratchPhysics:
         Why a loop of its own: most rows of most ticks are quiet (no push acts), and for them everything
         ``Simulator.advance`` does besides the step is array-wide here: their controls go into their integration
         states for all rows at once and their trunk's applied wrench is cleared there (the push of a previous tick
-        is over), so a row costs MuJoCo's three calls and the bookkeeping of its tick."""
+        is over), so a quiet row costs MuJoCo's two calls and :meth:`leave`."""
         cut = slice(rows.start, rows.stop)
         state, pushing, sims, table = self.state, self.pushing, self.sims, self._rows
         state[cut, self._ctrl] = tau[cut]
         quiet = [i for i in rows if not pushing[i]]
         state[quiet, self._trunk_xfrc] = 0.0
-        set_state, step, get_state = mujoco.mj_setState, mujoco.mj_step, mujoco.mj_getState
+        set_state, step = mujoco.mj_setState, mujoco.mj_step
         unstable = []
         for i in rows:
             sim = sims[i]
@@ -139,23 +139,15 @@ class ScratchPhysics:
                 sim.advance(tau[i])
                 pushed(i)
             else:
-                row = state[i]
-                set_state(m, d, row, SPEC)
+                set_state(m, d, state[i], SPEC)
                 step(m, d, sim.substeps)
-                sim.tick += 1
-                sim.applied_torque, sim.push_force_now, sim._pushed_last = tau[i], 0.0, False
-                if LAST_WARNING:
-                    sim._check_warnings()
+                sim.applied_torque = tau[i]
+                sim.quiet_tick_stepped()
             balance[i] = sensors
             if record is not None:
                 record(i)
-            get_state(m, d, state[i], SPEC)
-            tick = sim.tick
-            nxt = pushing[i] = tick < sim.n_ticks and sim._mode[tick] != 0
-            if keep_pose or nxt:
-                self.pose[i] = sim.push_pose()
-            if sim.unstable is not None:  # the scratch's warning counters must not carry to the next row
-                d.warning.number[:] = 0
+            self.leave(i, keep_pose)
+            if sim.unstable is not None:
                 unstable.append(i)
         return unstable
 

@@ -228,12 +228,8 @@ class Simulator:
         if mode == 0:
             if self._pushed_last:
                 d.xfrc_applied[self.robot.trunk_body] = 0.0
-                self._pushed_last = False
-            self.push_force_now = 0.0
             _mj_step(m, d, self.substeps)
-            self.tick = tick + 1
-            if LAST_WARNING:
-                self._check_warnings()
+            self.quiet_tick_stepped()
             return
         trunk = self.robot.trunk_body
         if mode == 1:
@@ -254,6 +250,15 @@ class Simulator:
                 self.push_force_now = self._step_force[base + k]
                 mujoco.mj_step(m, d)
             self._pushed_last = True
+        self.tick += 1
+        if LAST_WARNING:
+            self._check_warnings()
+
+    def quiet_tick_stepped(self) -> None:
+        """The bookkeeping of a tick no push acts on, once its physics has stepped (here, or through a scratch that
+        cleared the trunk's applied wrench itself, :mod:`bipedbc.sim.scratch`)."""
+        self.push_force_now = 0.0
+        self._pushed_last = False
         self.tick += 1
         if LAST_WARNING:
             self._check_warnings()
