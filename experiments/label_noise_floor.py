@@ -37,7 +37,8 @@ def _clone(op, sway: bool):
     c = copy.copy(op)
     c._hist = op._hist.copy()
     c._noise = np.zeros((len(op.seeds), op._CHUNK, 2))
-    c._i = 0
+    c._i = np.zeros(len(op.seeds), dtype=int)  # every operator at the start of its (zero) chunk
+    c._fresh = op._CHUNK
     if not sway:
         c._sway = np.zeros_like(op._sway)
     return c

@@ -13,7 +13,7 @@ import numpy as np
 
 from bipedbc.control.estimator import RowEstimates, StateEstimate, StateEstimator
 from bipedbc.control.joint_torque import GRFQP, JointTorqueController
-from bipedbc.core.ops import SCALAR, ops_for, take
+from bipedbc.core.ops import SCALAR, join, ops_for, take
 from bipedbc.core.params import ROBOT, SIM
 from bipedbc.core.types import Measurement
 
@@ -63,6 +63,18 @@ class BalanceController:
         """Batch only: keep the robots ``idx`` (the episodes still running), drop the others' state."""
         take(self, idx, self.batch_state)
         self.batch = len(idx)
+
+    def join(self, other: BalanceController, idx: np.ndarray) -> None:
+        """Batch only: append copies of robots ``idx`` of ``other`` (a batch of the same controller, at a tick of its
+        own): episodes that join a running batch from a snapshot of their start (:mod:`bipedbc.rollout.stream`)."""
+        join(self, other, idx, self.batch_state)
+        self.batch += len(idx)
+
+    @property
+    def can_join(self) -> bool:
+        """Whether this batch can take robots of another batch (:meth:`join`); a controller with state that
+        :meth:`join` does not carry says no."""
+        return type(self).join is not BalanceController.join or type(self).keep is BalanceController.keep
     def wrench(self, est: StateEstimate) -> np.ndarray:
         raise NotImplementedError
 

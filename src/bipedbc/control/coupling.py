@@ -12,7 +12,7 @@ import numpy as np
 from bipedbc.control.scaling import robot_inertia, scale_factors
 from bipedbc.core.errors import ConfigError, ModelError
 from bipedbc.core.filters import LowPass, lowpass_gain
-from bipedbc.core.ops import take
+from bipedbc.core.ops import join, take
 from bipedbc.core.params import (
     HUMAN,
     ROBOT,
@@ -85,6 +85,14 @@ class ExternalWrenchEstimator:
         if self.v0 is not None:
             self.v0 = (self.v0[0][idx], self.v0[1][idx])
         take(self, idx, ("int_f", "int_m", "f", "mom"))
+
+    def join(self, other: ExternalWrenchEstimator, idx) -> None:
+        """Batch only: append copies of robots ``idx`` of ``other`` (:func:`bipedbc.core.ops.join`)."""
+        if (self.v0 is None) != (other.v0 is None):
+            raise ValueError("cannot join momentum observers of which one has not started")
+        if self.v0 is not None:
+            self.v0 = tuple(np.concatenate([a, b[idx]]) for a, b in zip(self.v0, other.v0, strict=True))
+        join(self, other, idx, ("int_f", "int_m", "f", "mom"))
 
     def update(self, vx, rate, produced: np.ndarray) -> tuple:
         """Floats, or (B,) arrays for a batch; ``produced`` (3,) or (B, 3). One robot's values are taken as Python

@@ -13,6 +13,8 @@ action on the CoM x position so that a sustained force does not leave the CoM di
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from bipedbc.control.base import BalanceController
@@ -61,6 +63,29 @@ class FRCController(BalanceController):
         if self.names is not None:
             self.kp, self.kd = self.kp[:, idx], self.kd[:, idx]
             self.names = [self.names[i] for i in idx]
+
+    def join(self, other, idx) -> None:
+        """Batch only: append copies of robots ``idx`` of ``other`` (a batch of FRC controllers with the same integral
+        term); where the two batches' gains differ, each robot keeps its own (the FRC family's form)."""
+        g, h = self.gains, other.gains
+        if (g.ki_x, g.integral_limit) != (h.ki_x, h.integral_limit):
+            raise ValueError("cannot join FRC batches with different integral terms")
+        if self.names is not None or other.names is not None or g != h or self.name != other.name:
+            self._gains_per_robot()
+            other = copy.copy(other)
+            other._gains_per_robot()
+        super().join(other, idx)
+        if self.names is not None:
+            self.kp, self.kd = (np.concatenate([a, b[:, idx]], axis=1) for a, b in ((self.kp, other.kp),
+                                                                                     (self.kd, other.kd)))
+            self.names = self.names + [other.names[i] for i in idx]
+
+    def _gains_per_robot(self) -> None:
+        """The batch's gains as one column per robot (kp[i] (B,)): the same products for every robot."""
+        if self.names is None:
+            self.kp = np.repeat(self.kp[:, None], self.batch, axis=1)
+            self.kd = np.repeat(self.kd[:, None], self.batch, axis=1)
+            self.names = [self.name] * self.batch
 
     def row_name(self, i: int) -> str:
         return self.name if self.names is None else self.names[i]

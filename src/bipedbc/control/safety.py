@@ -54,6 +54,15 @@ class SafetyGuard:
         self.counts = {c: v[idx] for c, v in self.counts.items()}
         self.batch = len(idx)
 
+    def join(self, other: SafetyGuard, idx: np.ndarray) -> None:
+        """Batch only: append copies of robots ``idx`` of ``other`` (a guard that has seen its first tick too)."""
+        if not (self.started and other.started):
+            raise ValueError("cannot join safety guards before their first tick")
+        self.last, self.jump_run, self.last_tau = (np.concatenate([a, b[idx]]) for a, b in (
+            (self.last, other.last), (self.jump_run, other.jump_run), (self.last_tau, other.last_tau)))
+        self.counts = {c: np.concatenate([v, other.counts[c][idx]]) for c, v in self.counts.items()}
+        self.batch += len(idx)
+
     def stats(self, i: int | None = None) -> dict[str, int]:
         """The counters of robot ``i`` (or of the one robot)."""
         return {c: int(v[0 if i is None else i]) for c, v in self.counts.items()}

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from bipedbc.core.ops import join
+
 
 def lowpass_gain(cutoff_hz: float, dt: float) -> float:
     """Per-step gain ``a`` of a first-order low-pass at ``cutoff_hz`` sampled every ``dt`` s (1: no filter,
@@ -52,3 +54,7 @@ class LowPass:
         """Batch only: keep rows ``idx`` of the state."""
         if self.y is not None and np.ndim(self.y):
             self.y = self.y[idx]
+
+    def join(self, other: LowPass, idx) -> None:
+        """Batch only: append copies of rows ``idx`` of ``other``'s state (:func:`bipedbc.core.ops.join`)."""
+        join(self, other, idx, ("y",))

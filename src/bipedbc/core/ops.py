@@ -97,3 +97,29 @@ def take(obj, idx, names: tuple[str, ...]) -> None:
         v = getattr(obj, n)
         if v is not None and np.ndim(v):
             setattr(obj, n, v[idx])
+
+
+def join(obj, other, idx, names: tuple[str, ...]) -> None:
+    """Append copies of rows ``idx`` of ``other``'s per-robot arrays ``names`` to ``obj``'s (episodes that join a
+    running batch from a snapshot of their shared start, :mod:`bipedbc.rollout.stream`; ``other`` is a batch of the
+    same kind, left as it is). A value that is still a scalar on one side (a state no tick has set yet) is that
+    value for each of its rows; a value None on both sides stays None."""
+    idx = np.asarray(idx, dtype=int)
+    for n in names:
+        a, b = getattr(obj, n), getattr(other, n)
+        if a is None and b is None:
+            continue
+        if a is None or b is None:
+            raise ValueError(f"cannot join batches where {type(obj).__name__}.{n} is set in one only")
+        if not np.ndim(a) and not np.ndim(b) and a == b:
+            continue
+        b = np.asarray(b)[idx] if np.ndim(b) else np.full(len(idx), b)
+        if not np.ndim(a):
+            raise ValueError(f"cannot join batches where {type(obj).__name__}.{n} has not started")
+        setattr(obj, n, np.concatenate([a, b.astype(np.asarray(a).dtype, copy=False)]))
+
+
+def joined(items: list, other: list, idx) -> list:
+    """``items`` with deep copies of ``other[i]`` for i in ``idx`` appended (per-robot lists: generators, event
+    lists; :func:`join`)."""
+    return list(items) + [copy.deepcopy(other[int(i)]) for i in idx]

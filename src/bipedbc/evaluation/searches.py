@@ -24,8 +24,14 @@ from bipedbc.rollout.batch import per_episode, run_batch
 from bipedbc.rollout.cache import EpisodeCache, read_json, write_json
 from bipedbc.rollout.episode import run_episode
 from bipedbc.rollout.jerk import jerk_costs
+from bipedbc.rollout.stream import Stream, streamable
 from bipedbc.sim.limit import reference_limit
 from bipedbc.sim.pushes import Push, format_push, irregular_push, parse_push
+
+STREAM = True
+""":func:`run_group` runs a group's episodes as one stream (:mod:`bipedbc.rollout.stream`) where its controller allows;
+False: in rounds, every search's next episodes in one batch (the same answers; ``experiments/stream_speedup.py``
+compares the two)."""
 
 SWAY_WINDOW = 1.0
 """The last this many seconds of a ramp's hold, over which the CoM's peak-to-peak sway is measured (s)."""
@@ -218,6 +224,8 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
             continue
         plan = _plan(c)
         live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitudes asked for
+    if STREAM and live and _can_stream(live[0][0].spec, live[0][0].seed):
+        return results + _stream_group(live, sensing, out, batch, t0, len(cases))
     while live:
         answers: dict[tuple[int, int], dict] = {}
         # one batch for the round (the episodes that record their jerk samples among the others), one for the
@@ -246,4 +254,73 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
                 _save_case(out, c, result)
                 results.append((c.key, result))
         live = still
+    return results
+
+
+def _can_stream(spec: dict, seed: int) -> bool:
+    """Whether a group's episodes can run as one stream (:mod:`bipedbc.rollout.stream`): its controller has a batched
+    form that takes rows of others, and no fault makes each episode a robot's own event."""
+    return not spec.get("faults") and streamable(build_controller(spec, seed))
+
+
+def _stream_group(live: list, sensing: str, out: Path, batch: int, t0: float, n_cases: int) -> list[tuple[str, dict]]:
+    """:func:`run_group`'s searches with their episodes in one stream: each search's next episode joins the running
+    batch as soon as its last outcome is in, instead of waiting for the round's longest episode. The same searches
+    over the same episodes (each computes what it computes alone), so the same answers."""
+    store = EpisodeCache(out / "episodes")
+    stream = Stream(sensing, batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+    waiting: dict[int, tuple[list, dict]] = {}  # a search with episodes under way -> (search, outcomes so far)
+    results: list[tuple[str, dict]] = []
+
+    def key_of(it: list, a) -> tuple:
+        c, plan = it[0], it[1]
+        return _episode_key(c.spec, plan.push_at(a), sensing, c.seed, plan.jerk, plan.sway)
+
+    def ask(it: list) -> None:
+        """Submit the episodes of the search's round that are not cached; advance it while all are."""
+        while True:
+            c, plan = it[0], it[1]
+            got = {}
+            for a in it[3]:
+                key = key_of(it, a)
+                hit = store.get(*key)
+                if hit is not None:
+                    got[a] = hit
+                    continue
+                push = plan.push_at(a)
+                stream.submit((id(it), a), lambda c=c: build_controller(c.spec, c.seed),
+                              (json.dumps(key[0], sort_keys=True), c.seed), [push], episode_duration(push), c.seed,
+                              jerk=plan.jerk, log=plan.sway, mismatch=c.spec.get("mismatch"))
+            if len(got) < len(it[3]):
+                waiting[id(it)] = (it, got)
+                return
+            if not advance(it, [got[a] for a in it[3]]):
+                return
+
+    def advance(it: list, got: list) -> bool:
+        """Send the round's outcomes; False when the search has finished (its case is saved)."""
+        c, plan, runs, asked = it
+        runs.update(zip(asked, got, strict=True))
+        try:
+            it[3] = plan.search.send(got)
+            return True
+        except StopIteration as stop:
+            result = plan.finish(stop.value, runs)
+            result["wall_s"] = (time.perf_counter() - t0) / max(1, n_cases)
+            _save_case(out, c, result)
+            results.append((c.key, result))
+            return False
+
+    for it in live:
+        ask(it)
+    for (search, a), summary in stream.results():
+        it, got = waiting[search]
+        plan = it[1]
+        outcome = _outcome(plan.push_at(a), summary, summary.get("jerk"), summary.get("log") if plan.sway else None)
+        store.put(outcome, *key_of(it, a))
+        got[a] = outcome
+        if len(got) == len(it[3]):
+            del waiting[search]
+            if advance(it, [got[x] for x in it[3]]):
+                ask(it)
     return results

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from bipedbc.control import base as control_base
-from bipedbc.core.ops import ARRAY, SCALAR, rows_of, take
+from bipedbc.core.ops import ARRAY, SCALAR, join, joined, rows_of, take
 from bipedbc.core.params import ROBOT, THRESHOLDS, BalanceThresholds
 
 LOSS_REASONS = ("contact_loss", "dcm_outside_support", "trunk_tilt")
@@ -49,7 +49,12 @@ class BalanceMonitors:
         self.unloaded = rows_of(self.unloaded, idx)
         take(self, idx, ("f0", "r0", "first", "max_lift", "max_slip", "max_angle", "since"))
 
-    def update(self, t: float, feet: np.ndarray, roll: np.ndarray, dcm_x: np.ndarray, angle: np.ndarray,
+    def join(self, other: BalanceMonitors, idx: np.ndarray) -> None:
+        """Append copies of robots ``idx`` of ``other``."""
+        self.unloaded = joined(self.unloaded, other.unloaded, idx)
+        join(self, other, idx, ("f0", "r0", "first", "max_lift", "max_slip", "max_angle", "since"))
+
+    def update(self, t: float | np.ndarray, feet: np.ndarray, roll: np.ndarray, dcm_x: np.ndarray, angle: np.ndarray,
                normal_force: np.ndarray) -> None:
         """One tick: ``feet`` (B, 4) = (left x, left z, right x, right z) of the foot centres (m), ``roll`` (B, 2)
         the feet's rotation about y (rad), ``dcm_x`` (B,) (m), ``angle`` (B,) the trunk angle (rad),
@@ -58,7 +63,7 @@ class BalanceMonitors:
         if len(feet) <= control_base.ROW_BY_ROW_MAX:
             for i, args in enumerate(zip(feet.tolist(), roll.tolist(), np.asarray(dcm_x).tolist(),
                                          np.asarray(angle).tolist(), normal_force.tolist(), strict=True)):
-                self.update_row(i, t, *args)
+                self.update_row(i, float(t[i]) if np.ndim(t) else t, *args)
             return
         th, f0, r0 = self.th, self.f0, self.r0
         lift, slip, tilt, events = _criteria(ARRAY, th, self.radius, tuple(f0.T), tuple(r0.T), tuple(feet.T),
@@ -68,12 +73,15 @@ class BalanceMonitors:
         np.maximum(self.max_angle, tilt, out=self.max_angle)
         hit = np.stack(events, axis=1)
         first = self.first
-        first[hit & np.isnan(first)] = t
+        rows_t = np.ndim(t) > 0  # one time per robot (robots of a batch at ticks of their own)
+        new = hit & np.isnan(first)
+        first[new] = np.broadcast_to(t[:, None], first.shape)[new] if rows_t else t
         low = normal_force < th.unloaded_force
         open_ = ~np.isnan(self.since)
-        self.since[low & ~open_] = t
+        start = low & ~open_
+        self.since[start] = np.broadcast_to(t[:, None], start.shape)[start] if rows_t else t
         for i, side in zip(*np.nonzero(~low & open_), strict=True):
-            self._close(i, side, t)
+            self._close(i, side, float(t[i]) if rows_t else t)
 
     def update_row(self, i: int, t: float, feet, roll, dcm_x: float, angle: float, normal_force) -> None:
         """:meth:`update` of robot ``i`` alone, on plain numbers: the same criteria (:func:`_criteria`) and the same
@@ -161,7 +169,7 @@ class BalanceMonitor:
         self.all = BalanceMonitors(np.asarray(initial_feet, dtype=float)[None], np.asarray(initial_roll)[None],
                                    foot_radius, thresholds)
 
-    def update(self, t: float, feet, roll, dcm_x: float, angle: float, normal_force) -> None:
+    def update(self, t: float | np.ndarray, feet, roll, dcm_x: float, angle: float, normal_force) -> None:
         self.all.update_row(0, t, [float(v) for v in feet], [float(v) for v in roll], float(dcm_x), float(angle),
                             [float(v) for v in normal_force])
 

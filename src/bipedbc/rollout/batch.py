@@ -19,6 +19,7 @@ the summaries are equal, number for number, for every controller, and for batche
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -71,7 +72,7 @@ class Lockstep:
 
     def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
                  stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: list[bool],
-                 threads: int, mismatch: list):
+                 threads: int, mismatch: list, scratch: bool = True):
         n = len(pushes)
         # one robot per episode (the same for all, or one each in a randomised collection); episodes on the same robot
         # share its compiled model (a shared start needs that): the nominal one compiled here, the others cached by
@@ -87,13 +88,18 @@ class Lockstep:
         self.ids = np.arange(n)  # each live row's episode
         self.pushes, self.durations, self.seeds, self.sensing = pushes, durations, seeds, sensing
         self.sensors = SensorArray(sensing, seeds)
-        self.monitors = BalanceMonitors(np.stack([s.foot_positions() for s in self.sims]),
-                                        np.array([s.foot_roll_angles() for s in self.sims]))
+        self.monitors = BalanceMonitors(np.array([s.foot_positions() for s in self.sims]).reshape(n, 2, 3),
+                                        np.array([s.foot_roll_angles() for s in self.sims]).reshape(n, 2))
         self.n_ticks = np.array([s.n_ticks for s in self.sims])
         self.stop_tick = self.n_ticks.copy()
         self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
         self._stop_cols = [EVENTS.index(e) for e in stop_on]
         self.k = 0
+        """Steps taken by this batch."""
+        self.ticks = np.zeros(n, dtype=int)
+        """Each row's tick: ``k`` for all but rows that joined from a snapshot of their start (:meth:`join`)."""
+        self.aligned = True
+        """Whether every row is at tick ``k`` (no row joined)."""
         r = nominal  # every variant has the nominal robot's joints and sensors
         self._jq, self._jd, self._rot = r.joint_qpos, r.joint_dofs, r.base_dofs[2]
         self.planar = r.base == "planar"
@@ -113,8 +119,9 @@ class Lockstep:
             self.balance[i] = self._views[i][2]
         self._readings = tuple(r.copy() for r in balance_readings(self.balance, self.truth()[0]))
         # a large batch on one thread steps through one scratch MjData per model (sim.scratch: the cache)
+        self._scratch_allowed = scratch
         self.scratch = physics_scratch.ScratchPhysics(self.sims) \
-            if self.threads == 1 and n >= physics_scratch.MIN_BATCH else None
+            if scratch and self.threads == 1 and n >= physics_scratch.MIN_BATCH else None
         if self.scratch is not None:
             self._views = [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in self.sims]
         self.keep_pose = False
@@ -211,24 +218,26 @@ class Lockstep:
             for f in futures:
                 f.result()
         self.k += 1
+        self.ticks += 1
         angle = self.truth()[0]
         readings = balance_readings(self.balance, angle)
         if self._unstable:  # a diverged robot's state is MuJoCo's reset, not a reading: it ends before it
             unstable = np.zeros(n, dtype=bool)
             unstable[self._unstable] = True
-            self.stop_tick[unstable] = self.k
+            self.stop_tick[unstable] = self.ticks[unstable]
             readings = tuple(np.where(unstable.reshape((-1,) + (1,) * (r.ndim - 1)), last, r)
                              for r, last in zip(readings, self._readings, strict=True))
         self._readings = tuple(r.copy() for r in readings)
-        self.monitors.update(self.k * self.sims[0].dt, *readings)
+        dt = self.sims[0].dt
+        self.monitors.update(self.k * dt if self.aligned else self.ticks * dt, *readings)
         if self.stop_after_loss is not None and self._stop_cols:
             lost = ~np.isnan(self.monitors.first[:, self._stop_cols]).all(axis=1)
             newly = lost & (self.stop_tick == self.n_ticks)
-            self.stop_tick[newly] = self.k + int(round(self.stop_after_loss / self.sims[0].dt))
+            self.stop_tick[newly] = self.ticks[newly] + int(round(self.stop_after_loss / dt))
 
     def finished(self) -> np.ndarray:
         """Rows whose episode has ended."""
-        return np.flatnonzero(self.k >= np.minimum(self.n_ticks, self.stop_tick))
+        return np.flatnonzero(self.ticks >= np.minimum(self.n_ticks, self.stop_tick))
 
     def summary(self, i: int, name: str, stats: dict, wall: float, guard: dict) -> dict:
         e, sim = int(self.ids[i]), self.sims[i]
@@ -273,6 +282,7 @@ class Lockstep:
         self.stop_tick = np.concatenate([self.stop_tick, np.where(lost, self.stop_tick[src], own)])
         self.n_ticks = np.concatenate([self.n_ticks, own])
         self.ids = np.concatenate([self.ids, np.asarray(episodes, dtype=int)])
+        self.ticks = self.ticks[sel]
         self.sims = self.sims + sims
         if self.scratch is not None:
             self.scratch.add(sims, [int(j) for j in src])
@@ -284,16 +294,94 @@ class Lockstep:
         self._readings = tuple(r[sel] for r in self._readings)
         return sel
 
+    def join(self, res: Lockstep, rows, sims: list[Simulator], seeds: list[int], record_jerk: list[bool]) -> list[int]:
+        """New episodes join as copies of rows ``rows`` of ``res`` (their leaders, stopped at their shared start
+        before any of the new pushes acts; ``res`` stays as it is): ``sims`` (one per new episode, on its leader's
+        compiled robot, with its own pushes and length) take the leader's state, and every per-robot array (sensors
+        with their generators, balance monitors, recorded jerk samples) its row. Returns the new episodes' ids. The
+        controller and the guard join the same rows of their own leaders' (:mod:`bipedbc.rollout.stream`)."""
+        rows = [int(j) for j in rows]
+        if not rows:
+            return []
+        if res.stop_after_loss != self.stop_after_loss or res.stop_on != self.stop_on or res.sensing != self.sensing:
+            raise ValueError("a snapshot joins a batch with the same stop rule and sensing only")
+        first = len(self.pushes)
+        ids = list(range(first, first + len(rows)))
+        self.pushes = self.pushes + [list(s.pushes) for s in sims]
+        self.durations = self.durations + [s.duration for s in sims]
+        self.seeds = self.seeds + list(seeds)
+        for j, sim in zip(rows, sims, strict=True):
+            lead = res.sims[j]
+            if not res.aligned or res.scratch is not None or res.stop_tick[j] != res.n_ticks[j] \
+                    or lead.unstable is not None or sim.first_push_tick() < lead.tick:
+                raise ValueError("a snapshot of a shared start is taken before any push acts and before its leader "
+                                 "ends, at one tick, from simulators with their own data")
+            sim.take_state(lead)
+        if self.jerk is None:
+            self.jerk = [None] * first
+        for j, sim, want in zip(rows, sims, record_jerk, strict=True):
+            rec = np.zeros((sim.n_ticks, 4)) if want else None
+            if want:
+                lead = res.jerk[int(res.ids[j])] if res.jerk is not None else None
+                if lead is None:
+                    raise ValueError("a snapshot's leader must record the jerk samples its copies need")
+                n = min(sim.tick + 1, len(lead), len(rec))
+                rec[:n] = lead[:n]
+            self.jerk.append(rec)
+        src = np.asarray(rows, dtype=int)
+        empty = not self.sims
+        if empty:  # the first rows (or the first since all left): the snapshot's sensors and monitors, those rows
+            self.sensors, self.monitors = copy.deepcopy(res.sensors), copy.deepcopy(res.monitors)
+            self.sensors.keep(src)
+            self.monitors.keep(src)
+            self._readings = tuple(r[src] for r in res._readings)
+        else:
+            self.sensors.join(res.sensors, src)
+            self.monitors.join(res.monitors, src)
+            self._readings = tuple(np.concatenate([a, b[src]]) for a, b in zip(self._readings, res._readings,
+                                                                                strict=True))
+        own = np.array([s.n_ticks for s in sims])
+        self.n_ticks = np.concatenate([self.n_ticks, own])
+        self.stop_tick = np.concatenate([self.stop_tick, own])
+        self.ids = np.concatenate([self.ids, np.asarray(ids, dtype=int)])
+        self.ticks = np.concatenate([self.ticks, res.ticks[src]])
+        self.aligned = self.aligned and bool(np.all(self.ticks == self.k))
+        for name in ("qpos", "qvel", "balance", "push_now", "imu_offsets"):
+            setattr(self, name, np.concatenate([getattr(self, name), getattr(res, name)[src]]))
+        self.per_robot_motors = self.per_robot_motors or res.per_robot_motors
+        self._imu_offset = bool(np.any(self.imu_offsets))
+        self.sims = self.sims + sims
+        if self.scratch is not None:
+            self.scratch.add(sims)
+        elif self.threads == 1 and len(self.sims) >= physics_scratch.MIN_BATCH and self._scratch_allowed:
+            self.scratch = physics_scratch.ScratchPhysics(self.sims)
+            self._views = []
+            sims = self.sims
+        self._views += [(s.data.qpos, s.data.qvel, s.data.sensordata[self._bal]) for s in sims]
+        return ids
+
     def keep(self, idx: np.ndarray) -> None:
         if self.scratch is not None:
             self.scratch.keep(idx)
         self.sims = [self.sims[i] for i in idx]
         self._views = [self._views[i] for i in idx]
-        for name in ("ids", "n_ticks", "stop_tick", "qpos", "qvel", "balance", "push_now", "imu_offsets"):
+        for name in ("ids", "n_ticks", "stop_tick", "ticks", "qpos", "qvel", "balance", "push_now", "imu_offsets"):
             setattr(self, name, getattr(self, name)[idx])
         self.sensors.keep(idx)
         self.monitors.keep(idx)
         self._readings = tuple(r[idx] for r in self._readings)
+
+
+def torques(run: Lockstep, guard: SafetyGuard, ctl, ctls: list | None) -> np.ndarray:
+    """This tick's torques of every row: the sensors sampled, the guard on the readings, the batched controller
+    (``ctl``) or one controller per row (``ctls``), the guard on the commands."""
+    angle, rate, q, qd = run.imu()
+    meas = guard.measurement(run.sensors.measure(angle, rate, q, qd))
+    if ctl is not None:
+        tau = ctl.step(meas)
+    else:
+        tau = np.array([c.step(m) for m, c in zip(meas.robots(), ctls, strict=True)])
+    return guard.torques(tau)
 
 
 class _Fork(NamedTuple):
@@ -349,7 +437,7 @@ def _controllers(controller, seeds: list[int], model_dir, given: list | None = N
     return (batched, None) if batched is not None else (None, ctls)
 
 
-def _alone(controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on, record_jerk,
+def run_alone(controller, pushes, duration, seed, sensing, model_dir, stop_after_loss, stop_on, record_jerk,
            log, mismatch=None, faults=()) -> dict:
     """One episode of :func:`run_batch` through :func:`~bipedbc.rollout.episode.run_episode` (``controller``: a
     name or a built controller)."""
@@ -452,7 +540,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
         if len(idx) == 1 or faults:  # the one-robot path (floats; the same numbers, several times faster for one)
             for i in idx:
                 one = controller[i] if isinstance(controller, list) else controller
-                out[i] = _alone(one() if callable(one) else one, pushes[i], durations[i], seeds[i], sensing,
+                out[i] = run_alone(one() if callable(one) else one, pushes[i], durations[i], seeds[i], sensing,
                                 model_dir, stop_after_loss, stop_on, jerk[i], log, robots[i], faults)
             continue
         t0 = time.perf_counter()
@@ -467,13 +555,7 @@ def run_batch(controller, pushes: list[list], duration: float | list[float], see
         fork = _shared_start(run, guard, ctl, [shared_start[i] for i in idx]) if shared_start and ctl is not None \
             else None
         while len(run.sims):
-            angle, rate, q, qd = run.imu()
-            meas = guard.measurement(run.sensors.measure(angle, rate, q, qd))
-            if ctl is not None:
-                tau = ctl.step(meas)
-            else:
-                tau = np.array([c.step(m) for m, c in zip(meas.robots(), ctls, strict=True)])
-            tau = guard.torques(tau)
+            tau = torques(run, guard, ctl, ctls)
             k = run.k
             rows = logs.record(len(run.sims), ctl, ctls, k * run.sims[0].dt) if log else None
             if log and logs.com is not None:  # what the one-robot path records: the CoM of the state before this step

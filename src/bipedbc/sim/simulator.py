@@ -117,6 +117,7 @@ class Simulator:
         step is tabled once (zero-order hold over one physics step). A live session (the operator console) moves a
         push that has not started yet; the ticks already simulated are not touched."""
         self.pushes = list(pushes)
+        self.duration = duration
         self.n_ticks = int(round(duration / self.dt))
         n_phys = self.n_ticks * self.substeps + 1
         t_phys = np.arange(n_phys) * self.model.opt.timestep

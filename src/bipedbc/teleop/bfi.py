@@ -82,6 +82,12 @@ class TeleopController(BalanceController):
         self.ext.keep(idx)
         self.operator.keep(idx)
 
+    def join(self, other: TeleopController, idx) -> None:
+        super().join(other, idx)
+        self.coupling.filter.join(other.coupling.filter, idx)
+        self.ext.join(other.ext, idx)
+        self.operator.join(other.operator, idx)
+
     def reset(self) -> None:
         self.coupling.reset()
         self.ext.reset()

@@ -35,7 +35,7 @@ import numpy as np
 
 from bipedbc.control.scaling import moment_at_com
 from bipedbc.core.filters import lowpass_gain
-from bipedbc.core.ops import rows_of
+from bipedbc.core.ops import joined, rows_of
 from bipedbc.core.params import GRAVITY, HUMAN, SIM, HumanParams
 from bipedbc.teleop.operator import BFIFeedback, OperatorOutput
 
@@ -105,15 +105,16 @@ class SyntheticHumans:
         self._n_reflex = np.minimum(self._n, max(1, int(round(p.reflex_delay / self.dt))))
         self._L = int(self._n.max()) + 1
         self._hist = np.zeros((n, self._L, 4))  # (x, vx, felt force, felt moment) of tick t at t mod L
-        self._k = 0
+        self._k = np.zeros(n, dtype=int)  # each operator's tick (operators that joined later are at ticks of their own)
         self._rows = np.arange(n)
         z = np.zeros(n)
         self.x, self.vx, self.z, self.vz, self.th, self.om = z, z, z + self.h, z, z, z
         self._sway = self._force_lp = self._force_lp2 = self._force_fast = self._moment_lp = z
         self.x_ref = self.cop = z
         self.fx, self.fz, self.my = z, z + self.m * GRAVITY, z
-        self._noise = None
-        self._i = self._CHUNK
+        self._noise = np.zeros((n, self._CHUNK, 2))
+        self._i = np.full(n, self._CHUNK)  # each operator's next draw in its chunk
+        self._fresh = 0  # ticks until some operator's chunk runs out
         return self.output(z, z)
 
     def keep(self, idx) -> None:
@@ -121,12 +122,32 @@ class SyntheticHumans:
         self.seeds = [self.seeds[i] for i in idx]
         self.rngs = rows_of(self.rngs, idx)
         names = ("delay", "lean_gain", "_n", "_n_reflex", "_hist", "x", "vx", "z", "vz", "th", "om", "_sway",
-                 "_force_lp", "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_noise")
+                 "_force_lp", "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_noise",
+                 "_k", "_i")
         for name in names:
             v = getattr(self, name)
             if v is not None:
                 setattr(self, name, v[idx])
         self._rows = np.arange(len(idx))
+
+    _ROW_STATE = ("delay", "lean_gain", "_n", "_n_reflex", "x", "vx", "z", "vz", "th", "om", "_sway", "_force_lp",
+                  "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_noise", "_k", "_i")
+
+    def join(self, other: SyntheticHumans, idx) -> None:
+        """Append copies of operators ``idx`` of ``other`` (at ticks of their own). Their perception histories are
+        laid out on this batch's ring length (the longest delay of either)."""
+        idx = np.asarray(idx, dtype=int)
+        L = max(self._L, other._L)
+        mine, theirs = _relaid(self._hist, self._k, self._L, L), _relaid(other._hist[idx], other._k[idx], other._L, L)
+        self.seeds = self.seeds + [other.seeds[i] for i in idx]
+        self.rngs = joined(self.rngs, other.rngs, idx)
+        for name in self._ROW_STATE:
+            a, b = getattr(self, name), getattr(other, name)
+            setattr(self, name, np.concatenate([np.broadcast_to(a, (len(self.seeds) - len(idx),) + np.shape(b)[1:]),
+                                                np.broadcast_to(b, (len(other.seeds),) + np.shape(b)[1:])[idx]]))
+        self._hist, self._L = np.concatenate([mine, theirs]), L
+        self._rows = np.arange(len(self.seeds))
+        self._fresh = int(self._CHUNK - self._i.max())
 
     def output(self, force_x, moment_y) -> tuple:
         """(W_H (B, 3), xi_H (B, 3), signals) now, with the feedback that acted (for the log)."""
@@ -138,9 +159,12 @@ class SyntheticHumans:
         return wrench, dcm, signals
 
     def _draw(self) -> None:
-        """Standard normal draws for the next _CHUNK ticks of every operator (per tick: sway, then CoP noise)."""
-        self._noise = np.stack([r.standard_normal((self._CHUNK, 2)) for r in self.rngs])
-        self._i = 0
+        """Standard normal draws for the next _CHUNK ticks of each operator whose chunk is used up (per tick: sway,
+        then CoP noise)."""
+        for r in np.flatnonzero(self._i >= self._CHUNK):
+            self._noise[r] = self.rngs[r].standard_normal((self._CHUNK, 2))
+            self._i[r] = 0
+        self._fresh = int(self._CHUNK - self._i.max())
 
     def _lean_filter(self, f_d, f_reflex) -> tuple:
         """The felt force smoothed twice for the lean. It builds up with the neural loop's delay and the lean's
@@ -158,18 +182,20 @@ class SyntheticHumans:
     def step(self, force_x: np.ndarray, moment_y: np.ndarray) -> tuple:
         p, m, h, dt = self.p, self.m, self.h, self.dt
         g = GRAVITY
-        if self._i >= self._CHUNK:
+        if self._fresh <= 0:
             self._draw()
-        noise = self._noise[:, self._i]
-        self._i += 1
+        rows = self._rows
+        noise = self._noise[rows, self._i]
+        self._i = self._i + 1
+        self._fresh -= 1
         # delayed perception: own state and the force the arms apply, tau seconds ago (the felt force
         # also along the faster reflex path)
-        k, L, rows = self._k, self._L, self._rows
+        k, L = self._k, self._L
         old = self._hist[rows, (k - self._n) % L]
         x_d, vx_d, f_d = old[:, 0], old[:, 1], old[:, 2]
         reflex = self._hist[rows, (k - self._n_reflex) % L]
         f_reflex = reflex[:, 2]
-        self._hist[:, k % L] = np.stack((self.x, self.vx, force_x, moment_y), axis=1)
+        self._hist[rows, k % L] = np.stack((self.x, self.vx, force_x, moment_y), axis=1)
         self._k = k + 1
         # pre-programmed lean into a sustained perceived force (low-passed: impacts barely count)
         self._force_lp, self._force_lp2 = force_lp, force_lp2 = self._lean_filter(f_d, f_reflex)
@@ -193,6 +219,18 @@ class SyntheticHumans:
             p, self.x, self.vx, self.z, self.vz, self.th, self.om, cop, force_x, moment_y, dt)
         self.cop = cop
         return self.output(force_x, moment_y)
+
+
+def _relaid(hist: np.ndarray, k: np.ndarray, L: int, to: int) -> np.ndarray:
+    """Perception histories (B, L, 4), tick t of row i at t mod L, laid out on a ring of ``to`` >= L ticks: the last
+    L - 1 ticks before each row's tick ``k[i]`` (all a delay of at most L - 1 ticks reads)."""
+    if to == L:
+        return hist
+    out = np.zeros((len(hist), to, 4))
+    back = k[:, None] - np.arange(1, L)[None, :]
+    rows = np.arange(len(hist))[:, None]
+    out[rows, back % to] = hist[rows, back % L]
+    return out
 
 
 class SyntheticHuman:

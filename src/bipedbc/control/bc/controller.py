@@ -103,6 +103,21 @@ class BCController(BalanceController):
         if self.felt is not None:
             self.felt.keep(idx)
 
+    def join(self, other: BCController, idx) -> None:
+        """Batch only: append copies of robots ``idx`` of ``other``. Their windows are rotated to this batch's
+        ring position (the ring holds each window twice, so its first WINDOW rows say everything)."""
+        if self.model_dir != other.model_dir or not (self.filled and other.filled):
+            raise ValueError("cannot join cloned controllers of other models or before their first tick")
+        idx = np.asarray(idx, dtype=int)
+        base = np.roll(other.ring[idx, :WINDOW], self.head - other.head, axis=1)
+        super().join(other, idx)
+        self.ring[-len(idx):] = np.concatenate([base, base], axis=1)
+        for f, g in zip(self._filters, other._filters, strict=True):
+            f.join(g, idx)
+        self.coupling.filter.join(other.coupling.filter, idx)
+        if self.felt is not None:
+            self.felt.join(other.felt, idx)
+
     def reset(self) -> None:
         self.fallback.reset()
         self.filled = False

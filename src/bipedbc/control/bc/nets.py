@@ -63,6 +63,10 @@ class BCNets:
             raise ModelError(f"{model.path}: no ONNX graph ({model.fused_onnx.name} or {{dcm,w}}/"
                              f"{model.net_onnx('dcm').name}): run bipedbc export {model.path}")
 
+    def __deepcopy__(self, memo) -> BCNets:
+        """The networks are read-only and cached per process (:meth:`load`): a copied controller shares them."""
+        return self
+
     @staticmethod
     def load(model: ModelDir) -> BCNets:
         key = str(model.path.resolve()) + "".join(f":{f}:{f.stat().st_mtime_ns}" for f in model.files())
