@@ -236,9 +236,15 @@ def test_a_bad_w_lead_is_one_line_and_a_resume_with_another_lead_is_refused(tmp_
 
 
 @pytest.mark.slow
-def test_batched_evaluation_gives_the_one_at_a_time_answers(tmp_path):
+@pytest.mark.parametrize("stream", [True, False], ids=["streamed", "in rounds"])
+def test_batched_evaluation_gives_the_one_at_a_time_answers(tmp_path, monkeypatch, stream):
+    """The searches of a group streamed (rollout/stream.py: each search's next episode joins the running batch) or
+    in rounds (every search's next episode in one batch): the answers of the searches run episode by episode."""
+    import bipedbc.evaluation.searches as searches
     from bipedbc.evaluation.protocol import SuiteConfig, build_cases
     from bipedbc.evaluation.suite import run_cases
+
+    monkeypatch.setattr(searches, "STREAM", stream)
 
     cfg = SuiteConfig(controllers=("frc", "bc"), model=PRETRAINED, widths_ms=(100,), series_widths_ms=(),
                       parts=("pulses", "impulse"), impulse_sets=1, impulse_cases=1)
