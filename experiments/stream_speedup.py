@@ -39,13 +39,13 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--small", action="store_true", help="a suite of small groups: 100 and 500 ms pulses, the 100 ms "
                     "series, the ramps and one impulse set of three pushes (9 searches per controller)")
-    ap.add_argument("--below", type=int, default=None, help="searches.STREAM_BELOW (default the code's)")
+    ap.add_argument("--stream-batch", type=int, default=None, help="searches.STREAM_BATCH (default the code's)")
     args = ap.parse_args(argv)
     small = dict(widths_ms=(100, 500), series_widths_ms=(100,), parts=("pulses", "ramps", "impulse"),
                  impulse_sets=1, impulse_cases=3) if args.small else {}
     cfg = SuiteConfig(controllers=tuple(args.controllers.split(",")), model=args.model, **small)
-    if args.below is not None:
-        searches.STREAM_BELOW = args.below
+    if args.stream_batch is not None:
+        searches.STREAM_BATCH = args.stream_batch
     runs, results = [], {}
     for r in range(args.repeats):
         for mode in ((True, False) if r % 2 == 0 else (False, True)):
@@ -61,7 +61,7 @@ def main(argv: list[str]) -> int:
     med = {m: statistics.median(x["wall_s"] for x in runs if x["mode"] == m) for m in ("stream", "rounds")}
     same = results[True] == results[False]
     doc = {"command": "python experiments/stream_speedup.py " + " ".join(argv), **provenance(),
-           "controllers": cfg.controllers, "parts": cfg.parts, "stream_below": searches.STREAM_BELOW,
+           "controllers": cfg.controllers, "parts": cfg.parts,            "stream_batch": searches.STREAM_BATCH,
            "workers": args.workers, "runs": runs, "median_wall_s": med,
            "speedup": med["rounds"] / med["stream"], "cases": len(results[True]), "same_results": same}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -29,15 +29,15 @@ from bipedbc.sim.limit import reference_limit
 from bipedbc.sim.pushes import Push, format_push, irregular_push, parse_push
 
 STREAM = True
-""":func:`run_group` runs a group of at most STREAM_BELOW searches as one stream (:mod:`bipedbc.rollout.stream`) where
-its controller allows; False: every group in rounds, every search's next episodes in one batch. The same answers
-either way (``experiments/stream_speedup.py`` compares the two)."""
+""":func:`run_group` runs a group's searches as one stream (:mod:`bipedbc.rollout.stream`) where its controller allows;
+False: in rounds, every search's next episodes in one batch. The same answers either way
+(``experiments/stream_speedup.py`` compares the two)."""
 
-STREAM_BELOW = 16
-"""Searches in a group up to which it streams. A few searches leave each round's longest episode running with a
-handful of robots at the batch's whole fixed cost per tick, and a stream of them is faster (1.16x on groups of 9
-searches); many searches fill a round's batch, whose robots cost more each the larger it is, and a stream of them was
-slower (the full single-seed suite streamed throughout, 0.87x): docs/scaling.md, "Continuous batching"."""
+STREAM_BATCH = 48
+"""Robots a stream advances at once at most; the searches beyond wait their turn. A robot-tick costs more the larger
+the batch (each robot's MjData and arrays through the caches), and a full stream has no tail of nearly empty ticks
+to amortise, so a stream is faster held at a few dozen robots than at a round's 78-128 (docs/scaling.md, "Continuous
+batching")."""
 
 SWAY_WINDOW = 1.0
 """The last this many seconds of a ramp's hold, over which the CoM's peak-to-peak sway is measured (s)."""
@@ -230,7 +230,7 @@ def run_group(job: tuple[list[Case], str, str, int]) -> list[tuple[str, dict]]:
             continue
         plan = _plan(c)
         live.append([c, plan, {}, next(plan.search)])  # case, plan, runs so far, amplitudes asked for
-    if STREAM and 0 < len(live) <= STREAM_BELOW and _can_stream(live[0][0].spec, live[0][0].seed):
+    if STREAM and live and _can_stream(live[0][0].spec, live[0][0].seed):
         return results + _stream_group(live, sensing, out, batch, t0, len(cases))
     while live:
         answers: dict[tuple[int, int], dict] = {}
@@ -274,7 +274,7 @@ def _stream_group(live: list, sensing: str, out: Path, batch: int, t0: float, n_
     batch as soon as its last outcome is in, instead of waiting for the round's longest episode. The same searches
     over the same episodes (each computes what it computes alone), so the same answers."""
     store = EpisodeCache(out / "episodes")
-    stream = Stream(sensing, batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+    stream = Stream(sensing, min(batch, STREAM_BATCH), stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
     waiting: dict[int, tuple[list, dict]] = {}  # a search with episodes under way -> (search, outcomes so far)
     results: list[tuple[str, dict]] = []
 
