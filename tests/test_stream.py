@@ -79,7 +79,7 @@ def test_episodes_that_join_a_running_batch_equal_the_episodes_run_alone(control
                 np.testing.assert_array_equal(log[c], ep.log[c])
         assert _same(s, one), (controller, i, {k: (s[k], one[k]) for k in one if k not in TIMING and s[k] != one[k]})
     assert any(s["balance_lost"] for s in got.values()) and not all(s["balance_lost"] for s in got.values())
-    assert stream.run.aligned is False or joined_mid_episode
+    assert joined_mid_episode  # some episode joined a batch whose rows were at other ticks
 
 
 def test_an_episode_the_snapshot_cannot_serve_runs_alone_with_the_same_numbers():

@@ -317,9 +317,11 @@ class Lockstep:
                 raise ValueError("a snapshot of a shared start is taken before any push acts and before its leader "
                                  "ends, at one tick, from simulators with their own data")
             sim.take_state(lead)
-        if self.jerk is None:
+        if self.jerk is None and any(record_jerk):
             self.jerk = [None] * first
         for j, sim, want in zip(rows, sims, record_jerk, strict=True):
+            if self.jerk is None:
+                break
             rec = np.zeros((sim.n_ticks, 4)) if want else None
             if want:
                 lead = res.jerk[int(res.ids[j])] if res.jerk is not None else None
