@@ -1,6 +1,6 @@
 """The suite's searches over cached episodes: one case run episode by episode (:func:`run_case`), or the
-searches of one controller in lockstep with their episodes batched (:func:`run_group`). Both give the same
-answers: the same searches over the same episodes."""
+searches of one controller in lockstep with their episodes batched (:func:`run_group`: streamed, or in rounds). All
+give the same answers: the same searches over the same episodes."""
 
 from __future__ import annotations
 

@@ -80,8 +80,10 @@ one controller and seed (78 cases) fits one batch: measured on 2 workers, the si
 def run_cases(cases: list[Case], cfg: SuiteConfig, out: Path, workers: int = 2, progress: bool = True,
               batch: int = DEFAULT_BATCH, cluster: str | None = None) -> dict:
     """Run every case; returns key -> result. With ``batch`` > 1 the cases of one controller run in lockstep
-    groups: each round, every search of a group asks for its next amplitudes (SUITE_SEARCH_WIDTH each) and the
-    round's episodes run as batches of up to ``batch``; the process pool spreads the groups over ``workers``.
+    groups: each search's next episode joins the group's running batch as soon as its last outcome is in
+    (:func:`~bipedbc.evaluation.searches.run_group`, a stream), or, for a controller that cannot stream, each round
+    every search asks for its next amplitudes (SUITE_SEARCH_WIDTH each) and the round's episodes run as batches of
+    up to ``batch``; the process pool spreads the groups over ``workers``.
     With ``batch`` 1 every case runs alone, episode by episode: the same answers. With ``cluster`` the jobs are
     Ray tasks that write nothing; the driver writes their cases and episodes. Ctrl-C stops cleanly: finished
     episodes and cases stay on disk for the rerun (on a cluster, finished cases)."""
