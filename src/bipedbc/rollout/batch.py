@@ -271,8 +271,7 @@ class Lockstep:
                 lead, mine = self.jerk[int(self.ids[j])], self.jerk[e]
                 if lead is None:  # :func:`_shared_start` makes a recording episode the leader when one is
                     raise ValueError("a shared start's leader must record the jerk samples its copies need")
-                n = min(sim.tick + 1, len(lead), len(mine))
-                mine[:n] = lead[:n]
+                _copy_start(lead, mine, sim.tick)
         src = sel[len(self.sims):]
         # a leader that already lost (or diverged) has its stop tick set: its copies stop with it
         lost = np.array([self.sims[j].unstable is not None for j in src], dtype=bool)
@@ -319,17 +318,15 @@ class Lockstep:
             sim.take_state(lead)
         if self.jerk is None and any(record_jerk):
             self.jerk = [None] * first
-        for j, sim, want in zip(rows, sims, record_jerk, strict=True):
-            if self.jerk is None:
-                break
-            rec = np.zeros((sim.n_ticks, 4)) if want else None
-            if want:
-                lead = res.jerk[int(res.ids[j])] if res.jerk is not None else None
-                if lead is None:
-                    raise ValueError("a snapshot's leader must record the jerk samples its copies need")
-                n = min(sim.tick + 1, len(lead), len(rec))
-                rec[:n] = lead[:n]
-            self.jerk.append(rec)
+        if self.jerk is not None:
+            for j, sim, want in zip(rows, sims, record_jerk, strict=True):
+                rec = np.zeros((sim.n_ticks, 4)) if want else None
+                if want:
+                    lead = res.jerk[int(res.ids[j])] if res.jerk is not None else None
+                    if lead is None:
+                        raise ValueError("a snapshot's leader must record the jerk samples its copies need")
+                    _copy_start(lead, rec, sim.tick)
+                self.jerk.append(rec)
         src = np.asarray(rows, dtype=int)
         empty = not self.sims
         if empty:  # the first rows (or the first since all left): the snapshot's sensors and monitors, those rows
@@ -372,6 +369,12 @@ class Lockstep:
         self.sensors.keep(idx)
         self.monitors.keep(idx)
         self._readings = tuple(r[idx] for r in self._readings)
+
+
+def _copy_start(lead: np.ndarray, mine: np.ndarray, tick: int) -> None:
+    """A copy's jerk samples of ticks 0 .. ``tick`` (its start), from its leader's."""
+    n = min(tick + 1, len(lead), len(mine))
+    mine[:n] = lead[:n]
 
 
 def torques(run: Lockstep, guard: SafetyGuard, ctl, ctls: list | None) -> np.ndarray:

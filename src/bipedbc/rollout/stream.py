@@ -95,9 +95,6 @@ class Stream:
         self._ready: deque = deque()
         self._t0 = time.perf_counter()
         self.finished = 0
-        self.ticks = 0
-        """Ticks the batch advanced (the joined robots' ticks are their own)."""
-        self.robot_ticks = 0
 
     def submit(self, tag: Hashable, make: Callable, key: Hashable, pushes: list, duration: float, seed: int,
                jerk: bool = False, log: bool = False, mismatch: str | None = None) -> None:
@@ -209,8 +206,6 @@ class Stream:
                     k = int(run.ticks[i])
                     rec[k] = k * dt, com[i]
         run.step(tau)
-        self.ticks += 1
-        self.robot_ticks += len(run.sims)
         ended = run.finished()
         if not len(ended):
             return

@@ -35,7 +35,7 @@ import numpy as np
 
 from bipedbc.control.scaling import moment_at_com
 from bipedbc.core.filters import lowpass_gain
-from bipedbc.core.ops import joined, rows_of
+from bipedbc.core.ops import join, joined, rows_of
 from bipedbc.core.params import GRAVITY, HUMAN, SIM, HumanParams
 from bipedbc.teleop.operator import BFIFeedback, OperatorOutput
 
@@ -121,10 +121,7 @@ class SyntheticHumans:
         """Keep operators ``idx`` (the episodes still running)."""
         self.seeds = [self.seeds[i] for i in idx]
         self.rngs = rows_of(self.rngs, idx)
-        names = ("delay", "lean_gain", "_n", "_n_reflex", "_hist", "x", "vx", "z", "vz", "th", "om", "_sway",
-                 "_force_lp", "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_noise",
-                 "_k", "_i")
-        for name in names:
+        for name in self._ROW_STATE + ("_hist",):
             v = getattr(self, name)
             if v is not None:
                 setattr(self, name, v[idx])
@@ -141,10 +138,7 @@ class SyntheticHumans:
         mine, theirs = _relaid(self._hist, self._k, self._L, L), _relaid(other._hist[idx], other._k[idx], other._L, L)
         self.seeds = self.seeds + [other.seeds[i] for i in idx]
         self.rngs = joined(self.rngs, other.rngs, idx)
-        for name in self._ROW_STATE:
-            a, b = getattr(self, name), getattr(other, name)
-            setattr(self, name, np.concatenate([np.broadcast_to(a, (len(self.seeds) - len(idx),) + np.shape(b)[1:]),
-                                                np.broadcast_to(b, (len(other.seeds),) + np.shape(b)[1:])[idx]]))
+        join(self, other, idx, self._ROW_STATE)
         self._hist, self._L = np.concatenate([mine, theirs]), L
         self._rows = np.arange(len(self.seeds))
         self._fresh = int(self._CHUNK - self._i.max())
