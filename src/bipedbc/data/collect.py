@@ -33,8 +33,13 @@ from bipedbc.sim.limit import pendulum_of
 from bipedbc.sim.mismatch import Mismatch, draw_mismatch, parse_mismatch
 from bipedbc.sim.pushes import format_push
 
-BATCH = 32
-"""Demonstration episodes advanced together in one job."""
+BATCH = 50
+"""Demonstration episodes advanced together in one job, at most. A batch's tick has a fixed cost (about 0.9 ms for
+the teleoperated loop on arrays) and about 30 us more per robot, and a batch runs as long as its longest episode, so
+fewer, fuller batches win: 100 demonstrations on 2 workers took 45.3 and 41.9 s as two jobs of 50 against 50.6 and
+50.3 s as four of 25 (``BATCH = 32``), alternated, the same dataset byte for byte (docs/results/collect_batch.json;
+docs/scaling.md, "Collection").
+Kept below the scratch's ``MIN_BATCH`` (64; sim/scratch.py), which was slower on that machine."""
 
 
 def episode_seed(seed: int, index: int) -> int:
@@ -185,7 +190,7 @@ def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed",
     done = writer.done()
     todo = [i for i in range(episodes) if i not in done]
     # batches of up to BATCH episodes, as many per worker (written in index order as they arrive): with 100 episodes on
-    # 2 workers, 4 jobs of 25 rather than 32, 32, 32 and 4 (one worker would run 64 episodes, the other 36)
+    # 2 workers, 2 jobs of 50; with 150, 4 of 38 rather than 50, 50, 50 (one worker would run 100, the other 50)
     per = max(1, workers)
     n_jobs = max(1, math.ceil(math.ceil(len(todo) / (batch or BATCH)) / per) * per)
     size = max(1, math.ceil(len(todo) / n_jobs))
