@@ -24,6 +24,7 @@ import json
 import numpy as np
 
 from bipedbc.control.scaling import scale_factors
+from bipedbc.core.ops import SlotBlocks
 from bipedbc.data.collect import collect_episode
 from bipedbc.teleop import human as human_mod
 
@@ -36,7 +37,7 @@ def _clone(op, sway: bool):
     no sway if not ``sway``): their draws are zeros, so they never touch the real operators' generators."""
     c = copy.copy(op)
     c._hist = op._hist.copy()
-    c._noise = np.zeros((len(op.seeds), op._CHUNK, 2))
+    c._noise = SlotBlocks([np.zeros((len(op.seeds), op._CHUNK, 2))])
     c._i = np.zeros(len(op.seeds), dtype=int)  # every operator at the start of its (zero) chunk
     c._fresh = op._CHUNK
     if not sway:

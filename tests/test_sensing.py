@@ -150,3 +150,36 @@ def test_robots_leaving_a_sensor_array_leave_the_others_noise_as_it_was_past_the
             assert (m.imu_angle[j], m.gyro[j]) == (own.imu_angle, own.gyro)
             np.testing.assert_array_equal(m.q[j], own.q)
             np.testing.assert_array_equal(m.qd[j], own.qd)
+
+
+def test_robots_kept_twice_and_joined_mid_block_read_as_their_own_sensors():
+    """Robots are copied (kept twice, the copy of a shared start) and join from another array at a tick of their
+    own, so their blocks of draws live where the batch has room: every row still reads exactly what its own
+    sensors read alone, through the next blocks of draws of both."""
+    q = np.linspace(-0.3, 0.3, 6)
+
+    def inputs(k, n):
+        return (np.full(n, 0.01 * np.sin(0.002 * k)), np.full(n, 0.02 * np.cos(0.002 * k)), np.tile(q, (n, 1)),
+                np.zeros((n, 6)))
+
+    def alone(seed, ticks):
+        """A robot's sensors alone, advanced ``ticks`` ticks on the same inputs."""
+        s = SensorModel("realistic", seed=seed)
+        for k in range(ticks):
+            s.measure(*(v[0] for v in inputs(k, 1)))
+        return s
+
+    array, other = SensorArray("realistic", seeds=(1, 2)), SensorArray("realistic", seeds=(7, 8, 9))
+    for k in range(3000):
+        other.measure(*inputs(k, 3))
+    for k in range(20):
+        array.measure(*inputs(k, 2))
+    array.keep(np.array([1, 0, 1]))  # robot 2 twice: the copy draws from its own block from here on
+    array.join(other, np.array([2, 0]))  # robots 9 and 7, 2980 ticks further on: their blocks end soon
+    rows = [alone(2, 20), alone(1, 20), alone(2, 20), alone(9, 3000), alone(7, 3000)]
+    for t in range(4200):
+        m = array.measure(*inputs(0, 5))
+        for j, own in enumerate(rows):
+            o = own.measure(*(v[0] for v in inputs(0, 1)))
+            assert (m.imu_angle[j], m.gyro[j]) == (o.imu_angle, o.gyro), (t, j)
+            np.testing.assert_array_equal(m.q[j], o.q)

@@ -123,3 +123,44 @@ def joined(items: list, other: list, idx) -> list:
     """``items`` with deep copies of ``other[i]`` for i in ``idx`` appended (per-robot lists: generators, event
     lists; :func:`join`)."""
     return list(items) + [copy.deepcopy(other[int(i)]) for i in idx]
+
+
+class SlotBlocks:
+    """Large per-robot blocks of a batch (a chunk of pre-drawn noise: 65-260 kB a robot) kept by slot. Robot ``i``'s
+    block is ``blocks[k][slot[i]]``. When robots leave the batch (:meth:`keep`) the others' blocks stay where they
+    are and only ``slot`` changes; a block is copied only when a robot joins (:meth:`join`) or is kept twice. A
+    stream keeps and joins rows on most ticks, and copying every robot's block each time cost milliseconds."""
+
+    def __init__(self, blocks: list[np.ndarray]):
+        self.blocks = list(blocks)
+        self.slot = np.arange(len(self.blocks[0]))
+
+    def keep(self, idx) -> None:
+        """Keep robots ``idx``; one that appears again gets a slot of its own with a copy of its block."""
+        new = self.slot[np.asarray(idx, dtype=int)]
+        _, first = np.unique(new, return_index=True)
+        again = np.setdiff1d(np.arange(len(new)), first)
+        self.slot = new
+        if len(again):
+            dst = self._free(len(again))
+            for b in self.blocks:
+                b[dst] = b[new[again]]
+            self.slot[again] = dst
+
+    def join(self, other: SlotBlocks, idx) -> None:
+        """Append copies of robots ``idx`` of ``other``'s blocks."""
+        src = other.slot[np.asarray(idx, dtype=int)]
+        dst = self._free(len(src))
+        for b, o in zip(self.blocks, other.blocks, strict=True):
+            b[dst] = o[src]
+        self.slot = np.concatenate([self.slot, dst])
+
+    def _free(self, k: int) -> np.ndarray:
+        """``k`` slots no robot uses, the blocks grown if there are fewer."""
+        cap = len(self.blocks[0])
+        free = np.setdiff1d(np.arange(cap), self.slot)
+        if len(free) < k:
+            grow = max(cap, k - len(free))
+            self.blocks = [np.concatenate([b, np.zeros((grow, *b.shape[1:]), b.dtype)]) for b in self.blocks]
+            free = np.concatenate([free, np.arange(cap, cap + grow)])
+        return free[:k]

@@ -18,6 +18,7 @@ it the force acts at the whole-body CoM. Negative amplitudes push towards -x.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -89,13 +90,23 @@ class Push:
 
     @property
     def impulse(self) -> float:
-        """Time integral of the force (N·s), integrated on a fine grid."""
-        t = np.linspace(self.start, self.end, 20001)
-        return float(np.trapezoid(self.force(t), t))
+        """Time integral of the force (N·s), integrated on a fine grid (:func:`_impulse`)."""
+        return _impulse(self, math.copysign(1.0, self.amplitude))
 
 
+@functools.lru_cache(maxsize=4096)
+def _impulse(p: Push, sign: float) -> float:
+    """:attr:`Push.impulse`, kept per push: 20001 samples of an irregular profile cost about a millisecond, and an
+    impulse search names its push (:func:`format_push`) and scales it (:func:`irregular_push`) many times per
+    episode. ``sign`` tells -0 N from 0 N, which compare equal."""
+    t = np.linspace(p.start, p.end, 20001)
+    return float(np.trapezoid(p.force(t), t))
+
+
+@functools.lru_cache(maxsize=4096)
 def irregular_lobes(seed: int) -> tuple[tuple[float, float, float], ...]:
-    """Smooth random hand-like profile: 1-3 overlapping raised-cosine lobes, peak normalised to 1."""
+    """Smooth random hand-like profile: 1-3 overlapping raised-cosine lobes, peak normalised to 1 (a function of
+    ``seed`` alone, kept per seed)."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 4))
     lobes = []

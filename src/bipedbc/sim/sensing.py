@@ -17,7 +17,7 @@ import numpy as np
 
 from bipedbc.core.errors import ConfigError
 from bipedbc.core.filters import lowpass_gain
-from bipedbc.core.ops import join, joined, rows_of, take
+from bipedbc.core.ops import SlotBlocks, join, joined, rows_of, take
 from bipedbc.core.params import ROBOT, SENSING, SIM, SensingParams
 from bipedbc.core.types import Measurement
 
@@ -55,19 +55,20 @@ class SensorArray:
         self.latency = p.latency_ticks if realistic else 0
         self._i = np.full(n, self._CHUNK)  # each robot's next sample in its chunk (robots join at ticks of their own)
         self._fresh = 0  # ticks until some robot's chunk runs out
-        self._rows = np.arange(n)
-        self._offset_noise, self._gyro_noise, self._angle_noise = np.zeros((n, self._CHUNK, 6)), \
-            np.zeros((n, self._CHUNK)), np.zeros((n, self._CHUNK))
+        # per robot: the encoders', gyro's and angle's noise of its chunk
+        c = self._CHUNK
+        self._noise = SlotBlocks([np.zeros((n, c, 6)), np.zeros((n, c)), np.zeros((n, c))])
 
     def _draw(self) -> None:
         """The white noise of the next _CHUNK samples of each robot whose chunk is used up (per robot: encoders,
         gyro, angle)."""
         p, c = self.p, self._CHUNK
         for i in np.flatnonzero(self._i >= c):
-            r = self.rngs[i]
-            self._offset_noise[i] = r.normal(0.0, p.encoder_noise_std, (c, 6)) + self.encoder_offset[i]
-            self._gyro_noise[i] = r.normal(0.0, p.gyro_noise_std, c)
-            self._angle_noise[i] = r.normal(0.0, p.imu_angle_noise_std, c) + self.angle_bias[i]
+            r, k = self.rngs[i], self._noise.slot[i]
+            offset, gyro, angle = self._noise.blocks
+            offset[k] = r.normal(0.0, p.encoder_noise_std, (c, 6)) + self.encoder_offset[i]
+            gyro[k] = r.normal(0.0, p.gyro_noise_std, c)
+            angle[k] = r.normal(0.0, p.imu_angle_noise_std, c) + self.angle_bias[i]
             self._i[i] = 0
         self._fresh = int(c - self._i.max(initial=0))
 
@@ -75,11 +76,10 @@ class SensorArray:
         """Keep robots ``idx`` (the episodes still running)."""
         self.rngs = rows_of(self.rngs, idx)
         take(self, idx, self._ROW_STATE)
+        self._noise.keep(idx)
         self._queue = deque(tuple(a[idx] for a in m) for m in self._queue)
-        self._rows = np.arange(len(self.rngs))
 
-    _ROW_STATE = ("encoder_offset", "angle_bias", "gyro_bias", "_q_prev", "_qd_filt", "_offset_noise", "_gyro_noise",
-                  "_angle_noise", "_i")
+    _ROW_STATE = ("encoder_offset", "angle_bias", "gyro_bias", "_q_prev", "_qd_filt", "_i")
 
     def join(self, other: SensorArray, idx: np.ndarray) -> None:
         """Append copies of robots ``idx`` of ``other`` (sampled under the same condition, at ticks of their own)."""
@@ -87,9 +87,9 @@ class SensorArray:
             raise ValueError("cannot join sensors of another condition, or one that has not started")
         self.rngs = joined(self.rngs, other.rngs, idx)
         join(self, other, idx, self._ROW_STATE)
+        self._noise.join(other._noise, idx)
         self._queue = deque(tuple(np.concatenate([a, b[idx]]) for a, b in zip(m, o, strict=True))
                             for m, o in zip(self._queue, other._queue, strict=True))
-        self._rows = np.arange(len(self.rngs))
         self._fresh = int(self._CHUNK - self._i.max(initial=0))
 
     def _sample(self, angle, rate, q, qd) -> tuple:
@@ -98,12 +98,13 @@ class SensorArray:
                 np.array(qd, dtype=float)
         if self._fresh <= 0:
             self._draw()
-        i, rows = self._i, self._rows
+        i, rows = self._i, self._noise.slot
+        offset, gyro_noise, angle_noise = self._noise.blocks
         self._i = i + 1
         self._fresh -= 1
         dq = self.encoder_quantum
         inv = 1.0 / dq
-        q_meas = np.round((q + self._offset_noise[rows, i]) * inv) * dq
+        q_meas = np.round((q + offset[rows, i]) * inv) * dq
         prev = self._q_prev
         if prev is not None:
             k, al = 1.0 / SIM.control_period, self.alpha
@@ -111,8 +112,8 @@ class SensorArray:
             self._qd_filt = f + al * ((q_meas - prev) * k - f)
         self._q_prev = q_meas
         gq = self.p.gyro_quantum
-        gyro = np.round((rate + self.gyro_bias + self._gyro_noise[rows, i]) / gq) * gq
-        return angle + self._angle_noise[rows, i], gyro, q_meas, self._qd_filt
+        gyro = np.round((rate + self.gyro_bias + gyro_noise[rows, i]) / gq) * gq
+        return angle + angle_noise[rows, i], gyro, q_meas, self._qd_filt
 
     def measure(self, angle, rate, q, qd) -> Measurement:
         """Sample the sensors now; the measurement the controllers get this tick is the one sampled ``latency``

@@ -35,7 +35,7 @@ import numpy as np
 
 from bipedbc.control.scaling import moment_at_com
 from bipedbc.core.filters import lowpass_gain
-from bipedbc.core.ops import join, joined, rows_of
+from bipedbc.core.ops import SlotBlocks, join, joined, rows_of
 from bipedbc.core.params import GRAVITY, HUMAN, SIM, HumanParams
 from bipedbc.teleop.operator import BFIFeedback, OperatorOutput
 
@@ -112,7 +112,7 @@ class SyntheticHumans:
         self._sway = self._force_lp = self._force_lp2 = self._force_fast = self._moment_lp = z
         self.x_ref = self.cop = z
         self.fx, self.fz, self.my = z, z + self.m * GRAVITY, z
-        self._noise = np.zeros((n, self._CHUNK, 2))
+        self._noise = SlotBlocks([np.zeros((n, self._CHUNK, 2))])
         self._i = np.full(n, self._CHUNK)  # each operator's next draw in its chunk
         self._fresh = 0  # ticks until some operator's chunk runs out
         return self.output(z, z)
@@ -125,10 +125,11 @@ class SyntheticHumans:
             v = getattr(self, name)
             if v is not None:
                 setattr(self, name, v[idx])
+        self._noise.keep(idx)
         self._rows = np.arange(len(idx))
 
     _ROW_STATE = ("delay", "lean_gain", "_n", "_n_reflex", "x", "vx", "z", "vz", "th", "om", "_sway", "_force_lp",
-                  "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_noise", "_k", "_i")
+                  "_force_lp2", "_force_fast", "_moment_lp", "x_ref", "cop", "fx", "fz", "my", "_k", "_i")
 
     def join(self, other: SyntheticHumans, idx) -> None:
         """Append copies of operators ``idx`` of ``other`` (at ticks of their own). Their perception histories are
@@ -139,6 +140,7 @@ class SyntheticHumans:
         self.seeds = self.seeds + [other.seeds[i] for i in idx]
         self.rngs = joined(self.rngs, other.rngs, idx)
         join(self, other, idx, self._ROW_STATE)
+        self._noise.join(other._noise, idx)
         self._hist, self._L = np.concatenate([mine, theirs]), L
         self._rows = np.arange(len(self.seeds))
         self._fresh = int(self._CHUNK - self._i.max())
@@ -156,7 +158,7 @@ class SyntheticHumans:
         """Standard normal draws for the next _CHUNK ticks of each operator whose chunk is used up (per tick: sway,
         then CoP noise)."""
         for r in np.flatnonzero(self._i >= self._CHUNK):
-            self._noise[r] = self.rngs[r].standard_normal((self._CHUNK, 2))
+            self._noise.blocks[0][self._noise.slot[r]] = self.rngs[r].standard_normal((self._CHUNK, 2))
             self._i[r] = 0
         self._fresh = int(self._CHUNK - self._i.max())
 
@@ -179,7 +181,7 @@ class SyntheticHumans:
         if self._fresh <= 0:
             self._draw()
         rows = self._rows
-        noise = self._noise[rows, self._i]
+        noise = self._noise.blocks[0][self._noise.slot, self._i]
         self._i = self._i + 1
         self._fresh -= 1
         # delayed perception: own state and the force the arms apply, tau seconds ago (the felt force
