@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from bipedbc.cli.parser import seed_list
+from bipedbc.core.errors import BipedbcError
 from bipedbc.evaluation.threshold import failed, push_outcome
 from bipedbc.rollout.controllers import make_controller
 from bipedbc.sim.pushes import parse_push
@@ -56,7 +57,10 @@ def main(argv: list[str]) -> int:
     doc = {"command": "python experiments/amplitude_scan.py " + " ".join(argv), "controller": args.controller,
            "model": args.model, "push": args.push, "seed": args.seed, "robots": {}}
     for robot in robots:
-        rows = scan(args.controller, args.model, args.push, args.amplitudes, robot, args.seed)
+        try:
+            rows = scan(args.controller, args.model, args.push, args.amplitudes, robot, args.seed)
+        except BipedbcError as e:  # a malformed push or mismatch spec, a missing model
+            sys.exit(f"amplitude_scan: {e}")
         doc["robots"][robot or "nominal"] = rows
         print(f"{robot or 'nominal':20s} {line(rows)}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -61,7 +61,7 @@ def main(argv: list[str]) -> int:
     med = {m: statistics.median(x["wall_s"] for x in runs if x["mode"] == m) for m in ("stream", "rounds")}
     same = results[True] == results[False]
     doc = {"command": "python experiments/stream_speedup.py " + " ".join(argv), **provenance(),
-           "controllers": cfg.controllers, "parts": cfg.parts,            "stream_batch": searches.STREAM_BATCH,
+           "controllers": cfg.controllers, "parts": cfg.parts, "stream_batch": searches.STREAM_BATCH,
            "workers": args.workers, "runs": runs, "median_wall_s": med,
            "speedup": med["rounds"] / med["stream"], "cases": len(results[True]), "same_results": same}
     args.out.parent.mkdir(parents=True, exist_ok=True)

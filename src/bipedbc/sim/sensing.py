@@ -98,13 +98,13 @@ class SensorArray:
                 np.array(qd, dtype=float)
         if self._fresh <= 0:
             self._draw()
-        i, rows = self._i, self._noise.slot
+        i, slots = self._i, self._noise.slot
         offset, gyro_noise, angle_noise = self._noise.blocks
         self._i = i + 1
         self._fresh -= 1
         dq = self.encoder_quantum
         inv = 1.0 / dq
-        q_meas = np.round((q + offset[rows, i]) * inv) * dq
+        q_meas = np.round((q + offset[slots, i]) * inv) * dq
         prev = self._q_prev
         if prev is not None:
             k, al = 1.0 / SIM.control_period, self.alpha
@@ -112,8 +112,8 @@ class SensorArray:
             self._qd_filt = f + al * ((q_meas - prev) * k - f)
         self._q_prev = q_meas
         gq = self.p.gyro_quantum
-        gyro = np.round((rate + self.gyro_bias + gyro_noise[rows, i]) / gq) * gq
-        return angle + angle_noise[rows, i], gyro, q_meas, self._qd_filt
+        gyro = np.round((rate + self.gyro_bias + gyro_noise[slots, i]) / gq) * gq
+        return angle + angle_noise[slots, i], gyro, q_meas, self._qd_filt
 
     def measure(self, angle, rate, q, qd) -> Measurement:
         """Sample the sensors now; the measurement the controllers get this tick is the one sampled ``latency``
