@@ -14,6 +14,7 @@ from bipedbc.rollout.episode import run_episode
 from bipedbc.rollout.jerk import jerk_costs
 from bipedbc.rollout.stream import Stream, streamable
 from bipedbc.sim.pushes import parse_push
+from bipedbc.sim.simulator import Simulator
 
 SPECS = ["square:amp=12,width=0.1,start=0.5", "square:amp=40,width=0.1,start=0.5",
          "ramp:peak=9,rise=0.3,hold=0.4,start=0.5", "square:amp=14,width=0.1,start=0.5,point=0.02:0.05",
@@ -82,18 +83,23 @@ def test_episodes_that_join_a_running_batch_equal_the_episodes_run_alone(control
     assert joined_mid_episode  # some episode joined a batch whose rows were at other ticks
 
 
-def test_an_episode_the_snapshot_cannot_serve_runs_alone_with_the_same_numbers():
+@pytest.mark.parametrize("batch", [1, 4])
+def test_an_episode_pushed_before_its_keys_snapshot_streams_from_an_earlier_one(batch):
     """An episode whose push acts before the tick its key's snapshot was taken at (the key's first episode pushes
-    later) runs alone, with the summary of run_episode; so does the one that joins."""
-    stream = Stream("realistic", batch=4, stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
+    later) streams from a snapshot of its own, taken earlier: with batch 1 it is admitted after the first one ended,
+    with batch 4 beside it. Both end as they do alone, and none runs alone."""
+    stream = Stream("realistic", batch=batch, stop_after_loss=0.0, stop_on=FAILURE_EVENTS)
     late, early = parse_push("square:amp=10,width=0.1,start=0.6"), parse_push("square:amp=10,width=0.1,start=0.3")
     stream.submit("late", lambda: make_controller("frc", seed=1), 1, [late], 1.2, 1)
     stream.submit("early", lambda: make_controller("frc", seed=1), 1, [early], 1.2, 1)
     got = dict(stream.results())
     for tag, p in (("late", late), ("early", early)):
         one = run_episode("frc", [p], 1.2, seed=1, record=False, stop_after_loss=0.0, stop_on=FAILURE_EVENTS).summary
-        assert _same(got[tag], one)
-    assert stream.finished == 2
+        assert _same(got[tag], one), (tag, {k: (got[tag][k], one[k]) for k in one if k not in TIMING
+                                            and got[tag][k] != one[k]})
+    assert stream.finished == 2 and stream.ran_alone == 0
+    first = [Simulator([p], 1.2).first_push_tick() for p in (early, late)]
+    assert sorted(s.tick for s in stream.snapshots[1]) == (first if batch == 1 else first[:1])
 
 
 def test_a_controller_without_a_batched_form_that_takes_rows_does_not_stream():
@@ -112,7 +118,7 @@ def test_a_leader_that_falls_while_standing_leaves_its_episodes_to_run_alone():
     for i, m in enumerate(["trunk_mass=1.2", "trunk_mass=1.2", None]):
         stream.submit(i, lambda: make_controller("bc", model_dir=PRETRAINED, seed=0), m, [p], 3.0, 0, mismatch=m)
     got = dict(stream.results())
-    dead = {k for snap in stream.snapshots.values() for k in snap.dead}
+    dead = {k for snaps in stream.snapshots.values() for snap in snaps for k in snap.dead}
     assert dead == {"trunk_mass=1.2"}
     for i, m in enumerate(["trunk_mass=1.2", "trunk_mass=1.2", None]):
         one = run_episode("bc", [p], 3.0, seed=0, record=False, model_dir=PRETRAINED, mismatch=m, stop_after_loss=0.0,

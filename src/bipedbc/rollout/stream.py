@@ -15,8 +15,9 @@ as a copy of its leader's row: its simulator takes the leader's MuJoCo state, an
 generators), balance monitors, safety guard and controller take copies of the leader's rows
 (:meth:`~bipedbc.rollout.batch.Lockstep.join` and the ``join`` of each of them; a row's ring buffers are laid out on
 the batch's own ring position). So every episode computes what it computes alone, number for number
-(``tests/test_stream.py``). An episode the snapshot cannot serve (its push acts before the snapshot's tick, or its
-leader fell while standing) runs alone through :func:`~bipedbc.rollout.episode.run_episode`.
+(``tests/test_stream.py``). An episode whose push acts before every snapshot of its key gets an earlier snapshot of
+its own. One that no snapshot can serve (its push acts from the first tick, or its leader fell while standing) runs
+alone through :func:`~bipedbc.rollout.episode.run_episode`.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ class Stream:
         self.stop_after_loss, self.stop_on = stop_after_loss, stop_on
         self.threads = default_threads() if threads is None else threads
         self.queue: deque[_Episode] = deque()
-        self.snapshots: dict = {}  # key -> the snapshot holding its leader
+        self.snapshots: dict[Hashable, list[_Snapshot]] = {}  # key -> the snapshots holding a leader of it
+        self._robots: dict = {}  # key -> the compiled robot of its first leader
         self.run = Lockstep([], [], [], sensing, stop_after_loss, stop_on, [], self.threads, [])
         self.ctl = self.guard = None
         self.episodes: dict[int, _Episode] = {}  # the batch's episode id -> episode
@@ -95,6 +97,8 @@ class Stream:
         self._ready: deque = deque()
         self._t0 = time.perf_counter()
         self.finished = 0
+        self.ran_alone = 0
+        """Episodes that no snapshot could serve (each simulated its standing start itself)."""
 
     def submit(self, tag: Hashable, make: Callable, key: Hashable, pushes: list, duration: float, seed: int,
                jerk: bool = False, log: bool = False, mismatch: str | None = None) -> None:
@@ -119,37 +123,50 @@ class Stream:
         if not self.queue or room <= 0:
             return
         new = [self.queue.popleft() for _ in range(min(room, len(self.queue)))]
-        self._snapshot([ep for ep in new if ep.key not in self.snapshots])
-        joining: dict[int, list[tuple[_Episode, Simulator]]] = {}
-        for ep in new:
-            snap = self.snapshots.get(ep.key)
-            sim = None
-            if snap is not None and ep.key not in snap.dead:
-                lead = snap.run.sims[snap.row_of[ep.key]]
-                sim = Simulator(ep.pushes, ep.duration, lead.robot, lead.mismatch)
-            if sim is None or sim.first_push_tick() < snap.tick or sim.n_ticks <= snap.tick:
+        sims = [self._simulator(ep) for ep in new]
+        self._snapshot([(ep, sim) for ep, sim in zip(new, sims, strict=True) if self._serving(ep, sim) is None])
+        joining: dict[int, tuple[_Snapshot, list[tuple[_Episode, Simulator]]]] = {}
+        for ep, sim in zip(new, sims, strict=True):
+            snap = self._serving(ep, sim)
+            if snap is None or ep.key in snap.dead:
                 self._ready.append((ep.tag, self._alone(ep)))
-            else:
-                joining.setdefault(id(snap), []).append((ep, sim))
-        for pairs in joining.values():
-            self._join(self.snapshots[pairs[0][0].key], pairs)
+                continue
+            lead = snap.run.sims[snap.row_of[ep.key]]
+            if sim.robot is not lead.robot:  # a joining row takes its state from a simulator of the same model
+                sim = Simulator(ep.pushes, ep.duration, lead.robot, lead.mismatch)
+            joining.setdefault(id(snap), (snap, []))[1].append((ep, sim))
+        for snap, pairs in joining.values():
+            self._join(snap, pairs)
+
+    def _simulator(self, ep: _Episode) -> Simulator:
+        """The episode's simulator, on the compiled robot of its key's first leader (most episodes join that one)."""
+        return Simulator(ep.pushes, ep.duration, self._robots.get(ep.key), ep.mismatch)
+
+    def _serving(self, ep: _Episode, sim: Simulator) -> _Snapshot | None:
+        """The latest snapshot of the episode's key taken before its first push acts (None: none is)."""
+        fits = [s for s in self.snapshots.get(ep.key, ()) if s.tick <= sim.first_push_tick() and s.tick < sim.n_ticks]
+        return max(fits, key=lambda s: s.tick, default=None)
 
     def _alone(self, ep: _Episode) -> dict:
         s = run_alone(ep.make(), ep.pushes, ep.duration, ep.seed, self.sensing, None, self.stop_after_loss,
                       self.stop_on, ep.jerk, ("t", "true_com_x") if ep.log else (), ep.mismatch)
         self.finished += 1
+        self.ran_alone += 1
         return s
 
-    def _snapshot(self, eps: list[_Episode]) -> None:
-        """Run the leaders of the keys of ``eps`` (one per key, with no push) to the tick before the first push of
-        the key's first episode, in batches of one such tick each."""
+    def _snapshot(self, pairs: list[tuple[_Episode, Simulator]]) -> None:
+        """Run a leader (with no push) for each key of ``pairs`` to the tick before the earliest first push of the
+        key's episodes among them, in batches of one such tick each. A key keeps every snapshot taken of it: an
+        episode admitted later whose push acts earlier (an irregular push's first lobe comes 0-0.12 s after its
+        start) gets an earlier one instead of running alone."""
         firsts: dict = {}
-        for ep in eps:
-            firsts.setdefault(ep.key, ep)
+        for ep, sim in pairs:
+            tick = min(sim.first_push_tick(), sim.n_ticks - 1)
+            if ep.key not in firsts or tick < firsts[ep.key][1]:
+                firsts[ep.key] = (ep, tick)
         by_tick: dict[int, list[_Episode]] = {}
-        for ep in firsts.values():
-            sim = Simulator(ep.pushes, ep.duration, mismatch=ep.mismatch)
-            by_tick.setdefault(min(sim.first_push_tick(), sim.n_ticks - 1), []).append(ep)
+        for ep, tick in firsts.values():
+            by_tick.setdefault(tick, []).append(ep)
         for tick, leaders in by_tick.items():
             if tick < 1:  # a push from the first tick: nothing to share (its episodes run alone)
                 continue
@@ -173,8 +190,9 @@ class Stream:
                     dead.add(leaders[i].key)
             snap = _Snapshot(run, guard, ctl, tick, {ep.key: i for i, ep in enumerate(leaders)},
                              {ep.key: log[i] for i, ep in enumerate(leaders)}, dead)
-            for ep in leaders:
-                self.snapshots[ep.key] = snap
+            for i, ep in enumerate(leaders):
+                self.snapshots.setdefault(ep.key, []).append(snap)
+                self._robots.setdefault(ep.key, run.sims[i].robot)
 
     def _join(self, snap: _Snapshot, pairs: list[tuple[_Episode, Simulator]]) -> None:
         eps = [ep for ep, _ in pairs]
