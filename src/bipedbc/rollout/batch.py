@@ -72,14 +72,15 @@ class Lockstep:
 
     def __init__(self, pushes: list[list], durations: list[float], seeds: list[int], sensing: str,
                  stop_after_loss: float | None, stop_on: tuple[str, ...], record_jerk: list[bool],
-                 threads: int, mismatch: list, scratch: bool = True):
+                 threads: int, mismatch: list, scratch: bool = True, robots: list | None = None):
         n = len(pushes)
         # one robot per episode (the same for all, or one each in a randomised collection); episodes on the same robot
         # share its compiled model (a shared start needs that): the nominal one compiled here, the others cached by
-        # robot_for
+        # robot_for, unless ``robots`` gives an episode's compiled robot (a stream's snapshots share their key's)
         mismatches = [parse_mismatch(m) for m in mismatch]
         nominal = load_model("planar")
-        robots = [nominal if m.nominal else robot_for(m) for m in mismatches]
+        robots = [r if r is not None else nominal if m.nominal else robot_for(m)
+                  for r, m in zip(robots or [None] * n, mismatches, strict=True)]
         self.sims = [Simulator(p, d, r, m) for p, d, r, m in zip(pushes, durations, robots, mismatches, strict=True)]
         # each simulator's own torque-speed line, latency, constant
         self.per_robot_motors = any(not m.nominal for m in mismatches)

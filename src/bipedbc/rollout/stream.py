@@ -89,7 +89,7 @@ class Stream:
         self.threads = default_threads() if threads is None else threads
         self.queue: deque[_Episode] = deque()
         self.snapshots: dict[Hashable, list[_Snapshot]] = {}  # key -> the snapshots holding a leader of it
-        self._robots: dict = {}  # key -> the compiled robot of its first leader
+        self._robots: dict = {}  # key -> its compiled robot (its episodes' and its leaders')
         self.run = Lockstep([], [], [], sensing, stop_after_loss, stop_on, [], self.threads, [])
         self.ctl = self.guard = None
         self.episodes: dict[int, _Episode] = {}  # the batch's episode id -> episode
@@ -131,16 +131,16 @@ class Stream:
             if snap is None or ep.key in snap.dead:
                 self._ready.append((ep.tag, self._alone(ep)))
                 continue
-            lead = snap.run.sims[snap.row_of[ep.key]]
-            if sim.robot is not lead.robot:  # a joining row takes its state from a simulator of the same model
-                sim = Simulator(ep.pushes, ep.duration, lead.robot, lead.mismatch)
             joining.setdefault(id(snap), (snap, []))[1].append((ep, sim))
         for snap, pairs in joining.values():
             self._join(snap, pairs)
 
     def _simulator(self, ep: _Episode) -> Simulator:
-        """The episode's simulator, on the compiled robot of its key's first leader (most episodes join that one)."""
-        return Simulator(ep.pushes, ep.duration, self._robots.get(ep.key), ep.mismatch)
+        """The episode's simulator, on its key's compiled robot (compiled by the key's first episode): a joining row
+        takes its state from its leader's simulator, which must be of the same model."""
+        sim = Simulator(ep.pushes, ep.duration, self._robots.get(ep.key), ep.mismatch)
+        self._robots.setdefault(ep.key, sim.robot)
+        return sim
 
     def _serving(self, ep: _Episode, sim: Simulator) -> _Snapshot | None:
         """The latest snapshot of the episode's key taken before its first push acts (None: none is)."""
@@ -177,7 +177,8 @@ class Stream:
             ctl.reset()
             run = Lockstep([[] for _ in leaders], [ep.duration for ep in leaders], [ep.seed for ep in leaders],
                            self.sensing, self.stop_after_loss, self.stop_on, [True] * len(leaders), 1,
-                           [ep.mismatch for ep in leaders], scratch=False)
+                           [ep.mismatch for ep in leaders], scratch=False,
+                           robots=[self._robots[ep.key] for ep in leaders])
             guard = SafetyGuard(batch=len(leaders))
             log = np.zeros((len(leaders), tick, 2))
             dt = run.sims[0].dt
@@ -190,9 +191,8 @@ class Stream:
                     dead.add(leaders[i].key)
             snap = _Snapshot(run, guard, ctl, tick, {ep.key: i for i, ep in enumerate(leaders)},
                              {ep.key: log[i] for i, ep in enumerate(leaders)}, dead)
-            for i, ep in enumerate(leaders):
+            for ep in leaders:
                 self.snapshots.setdefault(ep.key, []).append(snap)
-                self._robots.setdefault(ep.key, run.sims[i].robot)
 
     def _join(self, snap: _Snapshot, pairs: list[tuple[_Episode, Simulator]]) -> None:
         eps = [ep for ep, _ in pairs]
