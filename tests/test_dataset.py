@@ -501,3 +501,50 @@ def test_open_dataset_names_a_file_another_process_holds_for_writing(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_arrays_encoded_where_they_were_simulated_read_back_bit_for_bit_through_hdf5s_own_filters(tmp_path):
+    """A collection worker compresses an episode's arrays itself (encode_arrays) and the driver copies the chunk bytes
+    into the file: HDF5 reads them back through its shuffle and deflate filters to the very values, an empty array and
+    a raw one beside encoded ones included; an encoded array of the wrong shape is refused by name; the split masks
+    kept in memory equal those read from the episodes' attributes, also after a resume."""
+    from bipedbc.core.errors import DataError
+    from bipedbc.data.dataset import SPLITS, DatasetWriter, EncodedArray, encode_array, encode_arrays
+
+    rng = np.random.default_rng(3)
+    arrays, attrs = _console_episode(n=700)
+    arrays = {k: np.asarray(v, dtype=float) + rng.normal(scale=1e-3, size=np.shape(v))
+              for k, v in arrays.items() if k != "t"} | {"t": arrays["t"]}
+    path = tmp_path / "encoded.h5"
+    w = DatasetWriter(path, {"seed": 4, "sample_period_s": 0.0018})
+    encoded = encode_arrays(arrays)
+    assert isinstance(encoded["W_D"], EncodedArray) and isinstance(encode_array(np.zeros((0, 9))), np.ndarray)
+    w.write_episode(0, encoded, attrs)
+    w.write_episode(1, {**encoded, "W_H": arrays["W_H"]}, attrs)
+    with pytest.raises(DataError) as e:
+        w.write_episode(2, {**encoded, "xi_R": encode_array(arrays["xi_R"][:, :2])}, attrs)
+    assert str(e.value) == "episode ep_000002: array xi_R has shape (700, 2), expected (T, 3)"
+    w.close()
+    w = DatasetWriter(path, {"seed": 4}, resume=True)
+    for i in range(2, 12):
+        w.write_episode(i, encoded, attrs)
+    w.close()
+    assert validate(path) == []
+    with h5py.File(path, "r") as f:
+        for name in ("ep_000000", "ep_000001", "ep_000011"):
+            g = f["data"][name]
+            for key, a in arrays.items():
+                assert g[key].compression == "gzip" and g[key].shuffle and g[key].shape == a.shape
+                np.testing.assert_array_equal(g[key][()], a)
+        names = sorted(f["data"])
+        for split in SPLITS:
+            want = [n for n in names if f["data"][n].attrs["split"] == split]
+            assert [n.decode() for n in f["mask"][split][()]] == want
+        assert sum(len(f["mask"][s]) for s in SPLITS) == 12
+    w = DatasetWriter(path, {"seed": 4}, resume=True)
+    empty, _ = _console_episode(n=0)
+    w.write_episode(12, encode_arrays(empty), attrs)
+    w.close()
+    with h5py.File(path, "r") as f:
+        assert f["data"]["ep_000012"]["robot_features"].shape == (0, 9)
+        assert sum(len(f["mask"][s]) for s in SPLITS) == 13

@@ -23,7 +23,7 @@ from bipedbc.core.errors import ConfigError
 from bipedbc.core.features import FEATURE_NAMES
 from bipedbc.core.params import ROBOT, SIM, human_params
 from bipedbc.data.dagger import DAggerController
-from bipedbc.data.dataset import DatasetWriter
+from bipedbc.data.dataset import DatasetWriter, encode_arrays
 from bipedbc.data.push_limits import PUSH_LIMITS, check_push_limits
 from bipedbc.data.schedule import episode_schedule
 from bipedbc.rollout.batch import run_batch
@@ -84,6 +84,13 @@ def collect_episodes(job: tuple) -> list[tuple[int, dict, dict]]:
                           batch=len(indices), stop_after_loss=0.0, log=LOG, mismatch=robots)
     return [demonstration(i, s, pushes, summary, dagger_model, beta, r)
             for i, s, (pushes, _), summary, r in zip(indices, seeds, schedules, summaries, robots, strict=True)]
+
+
+def collect_encoded(job: tuple) -> list[tuple[int, dict, dict]]:
+    """:func:`collect_episodes`, each episode's arrays already compressed for the file
+    (:func:`~bipedbc.data.dataset.encode_arrays`): the work a collection job does in its own process, so the driver
+    that writes every episode only copies bytes."""
+    return [(i, encode_arrays(arrays), attrs) for i, arrays, attrs in collect_episodes(job)]
 
 
 def collect_episode(job: tuple) -> tuple[int, dict, dict]:
@@ -201,7 +208,7 @@ def collect(out: Path, episodes: int, seed: int = 0, pushes_kind: str = "mixed",
     interrupted = False
     ctrl_c = CtrlC()  # a Ctrl-C while an episode is being written waits for the write: the file stays valid
     try:
-        for episodes_done in run_jobs(collect_episodes, jobs, workers, ordered=True, ctrl_c=ctrl_c, cluster=cluster):
+        for episodes_done in run_jobs(collect_encoded, jobs, workers, ordered=True, ctrl_c=ctrl_c, cluster=cluster):
             for index, arrays, attrs in episodes_done:
                 with ctrl_c.deferred():
                     writer.write_episode(index, arrays, attrs)

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import json
 import time
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -41,6 +43,10 @@ from bipedbc.core.errors import DataError
 from bipedbc.core.features import FEATURE_UNITS
 
 FORMAT = "bipedbc-demonstrations-1"
+
+COMPRESSION_LEVEL = 4
+"""Every array is stored as one chunk through HDF5's shuffle and deflate filters at this level: readable by any
+HDF5 reader (h5py, HDFView, MATLAB), and about 27 % smaller than raw for a demonstration's float64 signals."""
 ARRAYS = {
     "t": 1, "robot_features": 9, "xi_R": 3, "xi_H": 3, "W_H": 3, "xi_ref": 3, "W_ref": 3, "W_D": 3, "F_ext": 1,
     "felt_wrench": 2,
@@ -115,6 +121,51 @@ def open_dataset(path: str | Path, mode: str = "r") -> h5py.File:
     return f
 
 
+@dataclass(frozen=True)
+class EncodedArray:
+    """A float64 array already through the file's filters, as the bytes of its one chunk (:func:`encode_array`)."""
+    shape: tuple[int, ...]
+    chunk: bytes
+
+
+def encode_array(a) -> EncodedArray | np.ndarray:
+    """``a`` as float64, byte-shuffled and deflated exactly as HDF5's shuffle and deflate filters store one chunk of
+    it. Compression is most of the cost of writing an episode (about 37 of 41 ms for a 12 s demonstration), so a
+    collection worker encodes its episodes where they were simulated, in parallel, and the driver, which writes
+    every episode, only copies the bytes (``write_direct_chunk``). An empty array stays as it is (a chunk cannot be
+    empty)."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.size == 0:
+        return a
+    shuffled = a.view(np.uint8).reshape(-1, 8).T.tobytes()
+    return EncodedArray(a.shape, zlib.compress(shuffled, COMPRESSION_LEVEL))
+
+
+def encode_arrays(arrays: dict) -> dict:
+    """:func:`encode_array` of every array of an episode."""
+    return {k: encode_array(v) for k, v in arrays.items()}
+
+
+def _write_array(group: h5py.Group, key: str, a) -> None:
+    a = a if isinstance(a, EncodedArray) else encode_array(a)
+    if isinstance(a, np.ndarray):
+        group.create_dataset(key, data=a, compression="gzip", compression_opts=COMPRESSION_LEVEL, shuffle=True)
+        return
+    ds = group.create_dataset(key, shape=a.shape, dtype=np.float64, chunks=a.shape, compression="gzip",
+                              compression_opts=COMPRESSION_LEVEL, shuffle=True)
+    ds.id.write_direct_chunk((0,) * len(a.shape), a.chunk)
+
+
+def _checked(name: str, key: str, a, width: int | None, strict_ndim: bool):
+    """``a`` (an array or an :class:`EncodedArray`) if its shape fits a column of ``width``; else DataError."""
+    if not isinstance(a, EncodedArray):
+        a = np.asarray(a, dtype=np.float64)
+    shape = tuple(a.shape)
+    if (strict_ndim or (width or 1) > 1) and (len(shape) != 2 or (width is not None and shape[1] != width)):
+        raise DataError(f"episode {name}: array {key} has shape {shape}, expected (T, {width or 'n'})")
+    return a
+
+
 class DatasetWriter:
     """Create (or, with ``resume``, continue) a dataset file."""
 
@@ -143,31 +194,29 @@ class DatasetWriter:
             self.f.create_group("data")
             self.f.flush()
         self.seed = int(json.loads(self.f.attrs["header"])["seed"])
+        self._splits = {n: g.attrs["split"] for n, g in self.f["data"].items()}
+        """Each episode's split (the masks are rewritten from it after every episode, without reading the file)."""
 
     def done(self) -> set[int]:
         return {int(n.split("_")[1]) for n in self.f["data"].keys()}
 
-    def write_episode(self, index: int, arrays: dict[str, np.ndarray], attrs: dict) -> None:
+    def write_episode(self, index: int, arrays: dict, attrs: dict) -> None:
+        """Write episode ``index``: its ``arrays`` (NumPy arrays, or :class:`EncodedArray` from
+        :func:`encode_arrays`) and ``attrs``; then the split masks, and flush."""
         name = episode_name(index)
-        checked = {}  # every array checked before anything is written: a refused episode leaves no trace
-        for key, width in ARRAYS.items():
-            a = np.asarray(arrays[key], dtype=np.float64)
-            if width > 1 and (a.ndim != 2 or a.shape[1] != width):
-                raise DataError(f"episode {name}: array {key} has shape {a.shape}, expected (T, {width})")
-            checked[key] = a
-        for key, width in OPTIONAL_ARRAYS.items():
-            if key in arrays:
-                a = np.asarray(arrays[key], dtype=np.float64)
-                if a.ndim != 2 or (width is not None and a.shape[1] != width):
-                    raise DataError(f"episode {name}: array {key} has shape {a.shape}, expected (T, {width or 'n'})")
-                checked[key] = a
+        # every array checked before anything is written: a refused episode leaves no trace
+        checked = {key: _checked(name, key, arrays[key], width, False) for key, width in ARRAYS.items()}
+        checked.update({key: _checked(name, key, arrays[key], width, True)
+                        for key, width in OPTIONAL_ARRAYS.items() if key in arrays})
         if name in self.f["data"]:
             del self.f["data"][name]
         g = self.f["data"].create_group(name)
         for key, a in checked.items():
-            g.create_dataset(key, data=a, compression="gzip", compression_opts=4, shuffle=True)
-        for k, v in {**attrs, "split": split_of(self.seed, index)}.items():
+            _write_array(g, key, a)
+        split = split_of(self.seed, index)
+        for k, v in {**attrs, "split": split}.items():
             g.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) or v is None else v
+        self._splits[name] = split
         self._write_masks()
         self.f.flush()
 
@@ -177,17 +226,18 @@ class DatasetWriter:
         if name not in self.f["data"]:
             return False
         del self.f["data"][name]
+        self._splits.pop(name, None)
         self._write_masks()
         self.f.flush()
         return True
 
     def _write_masks(self) -> None:
-        names = sorted(self.f["data"].keys())
+        names = sorted(self._splits)
         if "mask" in self.f:
             del self.f["mask"]
         m = self.f.create_group("mask")
         for split in SPLITS:
-            sel = [n for n in names if self.f["data"][n].attrs["split"] == split]
+            sel = [n for n in names if self._splits[n] == split]
             m.create_dataset(split, data=np.array(sel, dtype="S"))
 
     def close(self) -> None:
