@@ -43,17 +43,6 @@ from bipedbc.rollout.pool import kept_workers, run_jobs
 from bipedbc.studies.seed_processes import LOG_FILE, run_side_by_side
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
-SELECTION_PUSHES = (*TUNING_PUSHES, "ramp:peak=1,rise=1.5,hold=2.5,start=0.5,point=0:0.09")
-"""What the model selection scores every candidate on: FRC's tuning pushes, all at the CoM, and a slow ramp-and-hold
-force near the top of the trunk, where a task's forces act. A held force above the CoM is where the rounds of one
-pipeline differ most: on the ensemble study's nine models (three seeds, three rounds) the 1 s ramp at 0:0.1 held
-10.7-15.7 N, and the CoM pushes alone chose in every seed one of the two weakest there (the teacher holds 13); a
-round that fails there leans ever deeper during the hold, its W Net's wrench fading, and falls after the release
-(docs/bc.md, "Choosing the round where a task's forces act"). The hold is long (2.5 s) because that drift takes
-a second to show: the tuning ramp's 1.5 s hold at the same point ranked the rounds alike in one seed of three, the
-2.5 s hold in all three. Its shape and point are not the evaluation's (rises of 0.5, 1 and 2 s; points 0:0.05 and
-0:0.1)."""
-
 
 @dataclass(frozen=True)
 class StudySize:
@@ -75,8 +64,8 @@ class StudySize:
     that copy restores it, and makes the motion rougher. The selection rule sees resistance only, so it
     would always take a filter; the default offers none (the measured trade is in docs/bc.md). Tried
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
-    selection_pushes: tuple[str, ...] = SELECTION_PUSHES
-    """The pushes the model selection scores every candidate on."""
+    selection_pushes: tuple[str, ...] = TUNING_PUSHES
+    """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
     w_lead_s: float = 0.09
     """How far ahead of its window W Net learns the operator's W_ref (s; ``--w-lead``, TrainConfig.target_lead_s):
     the synthetic operator's wrench answers a felt force 60 ms late (its reflex) through a 30 ms low-pass, a
@@ -339,8 +328,7 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble, size.w_lead_s)], size, seed, log, workers,
                       progress)
         step(f"dagger_round{r}", t)
-    log("[4/5] model selection on FRC's tuning pushes and a held force near the top of the trunk (disjoint from the "
-        "evaluation's)")
+    log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
