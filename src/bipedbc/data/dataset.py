@@ -148,20 +148,22 @@ def encode_arrays(arrays: dict) -> dict:
 
 def _write_array(group: h5py.Group, key: str, a) -> None:
     a = a if isinstance(a, EncodedArray) else encode_array(a)
-    if isinstance(a, np.ndarray):
-        group.create_dataset(key, data=a, compression="gzip", compression_opts=COMPRESSION_LEVEL, shuffle=True)
+    filters = {"compression": "gzip", "compression_opts": COMPRESSION_LEVEL, "shuffle": True}
+    if isinstance(a, np.ndarray):  # empty
+        group.create_dataset(key, data=a, **filters)
         return
-    ds = group.create_dataset(key, shape=a.shape, dtype=np.float64, chunks=a.shape, compression="gzip",
-                              compression_opts=COMPRESSION_LEVEL, shuffle=True)
+    ds = group.create_dataset(key, shape=a.shape, dtype=np.float64, chunks=a.shape, **filters)
     ds.id.write_direct_chunk((0,) * len(a.shape), a.chunk)
 
 
-def _checked(name: str, key: str, a, width: int | None, strict_ndim: bool):
-    """``a`` (an array or an :class:`EncodedArray`) if its shape fits a column of ``width``; else DataError."""
+def _checked(name: str, key: str, a, width: int | None, two_d: bool):
+    """``a`` (an array or an :class:`EncodedArray`) if its shape is (T, ``width``) (any width for None); else
+    DataError. Only ``two_d`` arrays and those of several columns are checked: a required one-column array may be
+    (T,)."""
     if not isinstance(a, EncodedArray):
         a = np.asarray(a, dtype=np.float64)
     shape = tuple(a.shape)
-    if (strict_ndim or (width or 1) > 1) and (len(shape) != 2 or (width is not None and shape[1] != width)):
+    if (two_d or width > 1) and (len(shape) != 2 or (width is not None and shape[1] != width)):
         raise DataError(f"episode {name}: array {key} has shape {shape}, expected (T, {width or 'n'})")
     return a
 
