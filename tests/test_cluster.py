@@ -25,8 +25,10 @@ BIN = Path(sys.executable).parent
 RAY = BIN / "ray"
 ENV = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
 """The environment of the cluster's nodes and of every bipedbc run (the cluster fixture sets HOME)."""
-EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses", "--widths", "100",
+EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses", "--widths", "100,300",
         "--eval-seeds", "0"]
+"""Two widths, so that the run the interrupt test stops at its first finished case still has cases to go: with one
+(four cases) the driver had sometimes written all four before it took the SIGINT."""
 
 
 def _free_port() -> int:
