@@ -462,6 +462,28 @@ def test_the_points_over_seeds_script_judges_the_point_goals_over_two_models_and
     assert "| pulse_100ms | 0:0.1 |" in (tmp_path / "points_over_seeds.md").read_text()
 
 
+def test_the_goals_over_models_script_judges_a_student_and_its_teacher_as_a_study_would(tmp_path):
+    """experiments/goals_over_models.py on two stored full-suite evaluations (the student and its teacher, 10
+    evaluation seeds each): the ramp goal both meet stays met; the pulse goal, which the student misses on the 10 ms
+    series (11 N below its teacher), is not met over the two; a points-only evaluation is another suite, refused in
+    one line."""
+    root = Path(__file__).resolve().parents[1]
+    script, res = root / "experiments" / "goals_over_models.py", root / "docs" / "results"
+    pair = f"teacher={res / 'pretrained_full_paper_scale.json'},student={res / 'student_full.json'}"
+    r = subprocess.run([sys.executable, str(script), "--results", pair, "--out", str(tmp_path / "g.json")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    by_id = {g["id"]: g for g in json.loads((tmp_path / "g.json").read_text())["goals"]}
+    assert by_id["ramps"]["verdict"] == "met" and by_id["ramps"]["ci"][0] >= 1.3
+    assert by_id["pulses"]["met"] is False and by_id["pulses"]["verdict"] != "met"
+    assert "over 2 training seeds" in by_id["pulses"]["detail"] and "| bc holds at least 1.3x" in r.stdout
+    other = subprocess.run([sys.executable, str(script), "--results",
+                            pair + f",points={res / 'points_shipped_seed0.json'}", "--out", str(tmp_path / "h.json")],
+                           capture_output=True, text=True, timeout=120)
+    assert other.returncode == 2 and "another suite" in other.stderr and len(other.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "h.json").exists()
+
+
 def test_results_under_keys_the_driver_did_not_ask_for_stop_the_run(tmp_path):
     """A worker names each result by its case's key, which includes the code that measured it; a key the driver did
     not ask for means the workers run other code (bipedbc's source changed during the run): a clear error, not a
