@@ -163,7 +163,7 @@ def _checked(name: str, key: str, a, width: int | None, two_d: bool):
     if not isinstance(a, EncodedArray):
         a = np.asarray(a, dtype=np.float64)
     shape = tuple(a.shape)
-    if (two_d or width > 1) and (len(shape) != 2 or (width is not None and shape[1] != width)):
+    if (two_d or (width or 1) > 1) and (len(shape) != 2 or (width is not None and shape[1] != width)):
         raise DataError(f"episode {name}: array {key} has shape {shape}, expected (T, {width or 'n'})")
     return a
 
