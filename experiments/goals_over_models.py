@@ -16,9 +16,15 @@ import sys
 import time
 from pathlib import Path
 
-from bipedbc.core.errors import ConfigError
+from bipedbc.core.errors import BipedbcError, ConfigError
 from bipedbc.evaluation.goals import goals_over_models
-from bipedbc.evaluation.results_table import STUDY_GOALS_NOTE, estimate_cell, verdict_cell
+from bipedbc.evaluation.results_table import (
+    EVALUATE_SCHEMA,
+    STUDY_GOALS_NOTE,
+    estimate_cell,
+    load_document,
+    verdict_cell,
+)
 
 
 def _results(text: str) -> dict[str, dict]:
@@ -27,10 +33,10 @@ def _results(text: str) -> dict[str, dict]:
         label, eq, path = item.partition("=")
         if not eq or not label or not path:
             raise ConfigError(f"--results: {item!r} is not LABEL=FILE")
-        try:
-            out[label] = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ConfigError(f"--results: {path} is not a readable results.json ({e.__class__.__name__})") from e
+        if label in out:
+            raise ConfigError(f"--results: the label {label!r} is given twice")
+        out[label] = load_document(Path(path), "results", lambda d: d.get("schema") == EVALUATE_SCHEMA,
+                                   f"not a bipedbc evaluate results file (schema {EVALUATE_SCHEMA})")
     first_label, first = next(iter(out.items()))
     for label, res in out.items():
         for key in ("config", "evaluation_seeds"):
@@ -49,7 +55,7 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     try:
         results = _results(args.results)
-    except ConfigError as e:
+    except BipedbcError as e:
         print(f"goals_over_models: {e}", file=sys.stderr)
         return 2
     goals = goals_over_models(list(results.values()))

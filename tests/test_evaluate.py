@@ -482,6 +482,12 @@ def test_the_goals_over_models_script_judges_a_student_and_its_teacher_as_a_stud
                            capture_output=True, text=True, timeout=120)
     assert other.returncode == 2 and "another suite" in other.stderr and len(other.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "h.json").exists()
+    (tmp_path / "empty.json").write_text("{}")
+    for bad in (f"teacher={tmp_path / 'empty.json'}", f"a={res / 'student_full.json'},a={res / 'student_full.json'}"):
+        r = subprocess.run([sys.executable, str(script), "--results", bad, "--out", str(tmp_path / "h.json")],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "h.json").exists()
 
 
 def test_results_under_keys_the_driver_did_not_ask_for_stop_the_run(tmp_path):
