@@ -27,8 +27,11 @@ ENV = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
 """The environment of the cluster's nodes and of every bipedbc run (the cluster fixture sets HOME)."""
 EVAL = ["evaluate", "--quick", "--controllers", "frc,frc_i", "--parts", "pulses", "--widths", "100,300",
         "--eval-seeds", "0"]
-"""Two widths, so that the run the interrupt test stops at its first finished case still has cases to go: with one
-(four cases) the driver had sometimes written all four before it took the SIGINT."""
+"""The suite's pulse searches of the FRC family: six cases, which batch together as one group."""
+ONE_CASE_PER_TASK = ["--workers", "6"]
+"""For the interrupt test: the six cases as six Ray tasks on the two one-CPU nodes, so that when the first finishes
+at least two more have not started. Split in two (the default two workers), both halves could finish within
+the driver's poll and SIGINT, and every case was on disk before the interrupt."""
 
 
 def _free_port() -> int:
@@ -122,7 +125,7 @@ def test_evaluate_on_ray_equals_local_and_survives_a_killed_worker(cluster, loca
 
 def test_an_interrupted_ray_driver_resumes_from_the_finished_cases(cluster, local_eval, tmp_path):
     out = tmp_path / "ray"
-    p = _bipedbc(*EVAL, "--out", str(out), "--cluster", cluster)
+    p = _bipedbc(*EVAL, *ONE_CASE_PER_TASK, "--out", str(out), "--cluster", cluster)
     deadline = time.time() + 300
     while time.time() < deadline and p.poll() is None and not list((out / "cases").glob("*.json")):
         time.sleep(0.2)
@@ -130,7 +133,7 @@ def test_an_interrupted_ray_driver_resumes_from_the_finished_cases(cluster, loca
     assert p.wait(timeout=120) == 130, p.stderr.read()
     finished = {f.name for f in (out / "cases").glob("*.json")}
     assert 0 < len(finished) < local_eval["case_files"]
-    p = _bipedbc(*EVAL, "--out", str(out), "--cluster", cluster)
+    p = _bipedbc(*EVAL, *ONE_CASE_PER_TASK, "--out", str(out), "--cluster", cluster)
     assert p.wait(timeout=600) == 0, p.stderr.read()
     assert _cases(out) == local_eval
     assert finished <= {f.name for f in (out / "cases").glob("*.json")}
