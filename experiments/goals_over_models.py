@@ -16,27 +16,19 @@ import sys
 import time
 from pathlib import Path
 
+from bipedbc.cli.parser import labelled_paths
 from bipedbc.core.errors import BipedbcError, ConfigError
 from bipedbc.evaluation.goals import goals_over_models
 from bipedbc.evaluation.results_table import (
-    EVALUATE_SCHEMA,
     STUDY_GOALS_NOTE,
     estimate_cell,
-    load_document,
+    load_evaluation,
     verdict_cell,
 )
 
 
 def _results(text: str) -> dict[str, dict]:
-    out = {}
-    for item in text.split(","):
-        label, eq, path = item.partition("=")
-        if not eq or not label or not path:
-            raise ConfigError(f"--results: {item!r} is not LABEL=FILE")
-        if label in out:
-            raise ConfigError(f"--results: the label {label!r} is given twice")
-        out[label] = load_document(Path(path), "results", lambda d: d.get("schema") == EVALUATE_SCHEMA,
-                                   f"not a bipedbc evaluate results file (schema {EVALUATE_SCHEMA})")
+    out = {label: load_evaluation(path) for label, path in labelled_paths(text, "--results").items()}
     first_label, first = next(iter(out.items()))
     for label, res in out.items():
         for key in ("config", "evaluation_seeds"):

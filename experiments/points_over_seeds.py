@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bipedbc.cli.parser import seed_list
+from bipedbc.cli.parser import labelled_paths, seed_list
 from bipedbc.core.errors import ConfigError
 from bipedbc.evaluation.goals import goals_over_models, per_seed
 from bipedbc.evaluation.protocol import POINT_PUSHES, POINTS, SuiteConfig
@@ -37,14 +37,10 @@ def _point(p) -> str:
 
 
 def _models(text: str) -> dict[str, Path]:
-    out = {}
-    for item in text.split(","):
-        label, eq, path = item.partition("=")
-        if not eq or not label or not path:
-            raise ConfigError(f"--models: {item!r} is not LABEL=DIR")
-        if not Path(path).is_dir():
+    out = labelled_paths(text, "--models", "DIR")
+    for path in out.values():
+        if not path.is_dir():
             raise ConfigError(f"--models: {path} is not a model directory")
-        out[label] = Path(path)
     return out
 
 

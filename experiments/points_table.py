@@ -11,20 +11,28 @@ survived.
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
+
+from bipedbc.cli.parser import labelled_paths
+from bipedbc.core.errors import BipedbcError
+from bipedbc.evaluation.results_table import load_evaluation
 
 
 def _point(p) -> str:
     return "CoM" if p is None else f"{p[0]:g}:{p[1]:g}"
 
 
-def main(args: list[str]) -> None:
+def main(args: list[str]) -> int:
+    try:
+        runs = {label: load_evaluation(path) for label, path in labelled_paths(args, "argument").items()}
+        missing = [label for label, res in runs.items() if not res.get("points")]
+        if missing:
+            raise BipedbcError(f"{', '.join(missing)}: no points part in the file (bipedbc evaluate --parts points)")
+    except BipedbcError as e:
+        print(f"points_table: {e}", file=sys.stderr)
+        return 2
     columns, cells, rows = [], {}, []
-    for arg in args:
-        label, path = arg.split("=", 1)
-        res = json.loads(Path(path).read_text())
+    for label, res in runs.items():
         for r in res["points"]:
             col = f"{label}:{r['controller']}"
             if col not in columns:
@@ -41,7 +49,8 @@ def main(args: list[str]) -> None:
     print("|---|---|" + "---|" * len(columns))
     for row in rows:
         print(f"| {row[0]} | {row[1]} | " + " | ".join(cells.get((row, c), "") for c in columns) + " |")
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

@@ -9,8 +9,11 @@ come from the files alone (docs/robustness.md, "Training on randomised robots").
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
+import sys
+
+from bipedbc.cli.parser import labelled_paths
+from bipedbc.core.errors import BipedbcError
+from bipedbc.evaluation.robustness import load_robustness
 
 
 def _cell(r: dict | None) -> str:
@@ -26,16 +29,19 @@ def _cell(r: dict | None) -> str:
     return s
 
 
-def main() -> None:
+def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="+", metavar="LABEL=robustness.json")
     ap.add_argument("--controllers", default=None, help="only these controllers (comma-separated)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    try:
+        docs = {label: load_robustness(path) for label, path in labelled_paths(args.files, "argument").items()}
+    except BipedbcError as e:
+        print(f"robustness_side_by_side: {e}", file=sys.stderr)
+        return 2
     wanted = None if args.controllers is None else args.controllers.split(",")
     cols, rows = [], []
-    for item in args.files:
-        label, _, path = item.partition("=")
-        doc = json.loads(Path(path).read_text())
+    for label, doc in docs.items():
         for r in doc["rows"]:
             if wanted is not None and r["controller"] not in wanted:
                 continue
@@ -49,7 +55,8 @@ def main() -> None:
     print("|---|---|" + "---|" * len(cols))
     for variant, measure in rows:
         print(f"| {variant} | {measure} | " + " | ".join(_cell(c[2].get((variant, measure))) for c in cols) + " |")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))

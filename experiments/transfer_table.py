@@ -8,8 +8,11 @@ over the evaluation seeds with its 95 % interval. Prints Markdown; the numbers c
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
+import sys
+
+from bipedbc.cli.parser import labelled_paths
+from bipedbc.core.errors import BipedbcError
+from bipedbc.evaluation.results_table import load_evaluation
 
 
 def _cell(r: dict | None) -> str:
@@ -22,16 +25,16 @@ def _cell(r: dict | None) -> str:
     return f"{c:g}" + (f" [{ci[0]:g}, {ci[1]:g}]" if ci else "")
 
 
-def main() -> None:
+def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="+", metavar="LABEL=RESULTS.json")
     ap.add_argument("--controllers", default=None, help="only these controllers (comma-separated)")
-    args = ap.parse_args()
-    runs = []
-    for item in args.files:
-        label, _, path = item.partition("=")
-        res = json.loads(Path(path).read_text())
-        runs.append((label, res))
+    args = ap.parse_args(argv)
+    try:
+        runs = [(label, load_evaluation(path)) for label, path in labelled_paths(args.files, "argument").items()]
+    except BipedbcError as e:
+        print(f"transfer_table: {e}", file=sys.stderr)
+        return 2
     wanted = None if args.controllers is None else args.controllers.split(",")
     cols = []
     for label, res in runs:
@@ -56,7 +59,8 @@ def main() -> None:
     for label, res in runs:
         print(f"\n{label}: `{res['command']}`, evaluation seeds {res['evaluation_seeds']}, "
               f"mismatch {res['config'].get('mismatch') or 'none'}, commit {res.get('git_commit', '?')[:10]}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))

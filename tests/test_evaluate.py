@@ -490,6 +490,34 @@ def test_the_goals_over_models_script_judges_a_student_and_its_teacher_as_a_stud
     assert not (tmp_path / "h.json").exists()
 
 
+@pytest.mark.parametrize("script, good, other", [
+    ("transfer_table.py", "hardware_reproduce.json", "robustness_rlrp_grid_seed0.json"),
+    ("points_table.py", "points_shipped_seed0.json", "student_full.json"),
+    ("robustness_side_by_side.py", "robustness_rlrp_grid_seed0.json", "student_full.json"),
+])
+def test_the_side_by_side_scripts_tabulate_their_files_and_refuse_others_in_one_line(tmp_path, script, good, other):
+    """The table scripts on a stored file of their kind print a Markdown table with a column for its label; a
+    file of another kind (for points_table: an evaluation without the points part), a missing file, an item without
+    a label and a label given twice are each one line on stderr with exit 2 (the same LABEL=PATH rule,
+    ``cli.parser.labelled_paths``, as goals_over_models and points_over_seeds)."""
+    root = Path(__file__).resolve().parents[1]
+    res = root / "docs" / "results"
+
+    def run(*items):
+        return subprocess.run([sys.executable, str(root / "experiments" / script), *items], capture_output=True,
+                              text=True, timeout=120)
+
+    r = run(f"mine={res / good}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("| ") and "mine:" in lines[0] and lines[1].startswith("|---") and len(lines) > 3
+    for bad in ([f"x={res / other}"], [f"x={tmp_path / 'missing.json'}"], [str(res / good)],
+                [f"x={res / good}", f"x={res / good}"]):
+        r = run(*bad)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, bad
+        assert r.stdout == ""
+
+
 def test_results_under_keys_the_driver_did_not_ask_for_stop_the_run(tmp_path):
     """A worker names each result by its case's key, which includes the code that measured it; a key the driver did
     not ask for means the workers run other code (bipedbc's source changed during the run): a clear error, not a

@@ -152,6 +152,24 @@ def seed_list(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
+def labelled_paths(items: str | list[str], option: str, what: str = "FILE") -> dict[str, Path]:
+    """``LABEL=PATH`` items, in order: one comma-separated string (``--results a=X,b=Y``) or a list of items
+    (positional arguments). One rule for every script that compares runs side by side: an item without a label or
+    a path, or a label given twice (its run would replace the first), is a one-line ConfigError naming ``option``."""
+    parts = items.split(",") if isinstance(items, str) else list(items)
+    out: dict[str, Path] = {}
+    for item in parts:
+        label, eq, path = item.partition("=")
+        if not eq or not label.strip() or not path.strip():
+            raise ConfigError(f"{option}: {item!r} is not LABEL={what}")
+        if label in out:
+            raise ConfigError(f"{option}: the label {label!r} is given twice")
+        out[label] = Path(path)
+    if not out:
+        raise ConfigError(f"{option}: expected at least one LABEL={what}")
+    return out
+
+
 def positive_int(text: str) -> int:
     try:
         n = int(text)

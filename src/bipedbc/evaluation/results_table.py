@@ -50,6 +50,13 @@ def load_results(path: Path) -> dict:
                                                f"or a multi-seed study's with thresholds ({STUDY_SCHEMA})")
 
 
+def load_evaluation(path: Path) -> dict:
+    """One ``bipedbc evaluate`` results.json (a one-line DataError for anything else): what the scripts that put
+    several evaluations side by side read."""
+    return load_document(path, "results", lambda d: d.get("schema") == EVALUATE_SCHEMA,
+                         f"not a bipedbc evaluate results file (schema {EVALUATE_SCHEMA})")
+
+
 def load_bench(path: Path) -> dict:
     return load_document(path, "bench", lambda d: {"ratio_to_physics", "physics_only", "tick_ms"} <= set(d),
                          "not the JSON of bipedbc bench (ratio_to_physics, physics_only, tick_ms expected)")
