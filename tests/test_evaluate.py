@@ -462,6 +462,37 @@ def test_the_points_over_seeds_script_judges_the_point_goals_over_two_models_and
     assert "| pulse_100ms | 0:0.1 |" in (tmp_path / "points_over_seeds.md").read_text()
 
 
+@pytest.mark.slow
+def test_the_hold_margin_script_reruns_the_holds_the_sway_goal_read(tmp_path):
+    """experiments/hold_margin.py after points_over_seeds.py (the shipped model, the 1 s ramp-and-hold 5 cm above the
+    trunk origin, one evaluation seed): each hold at the largest force the search survived, run again, survives
+    and sways as the evaluation stored it; the share of the hold at the QP's preload floor is a fraction; a model
+    directory that is not one is refused in one line before anything runs."""
+    import bipedbc
+
+    root, pkg = Path(__file__).resolve().parents[1], Path(bipedbc.__file__).resolve().parent
+    models = f"a={pkg / 'pretrained'}"
+    r = subprocess.run([sys.executable, str(root / "experiments" / "points_over_seeds.py"), "--models", models,
+                        "--points", "0:0.05", "--shapes", "ramp_1s", "--eval-seeds", "0", "--workers", "1",
+                        "--out", str(tmp_path / "points")], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    script = root / "experiments" / "hold_margin.py"
+    r = subprocess.run([sys.executable, str(script), "--points", str(tmp_path / "points"), "--models", models,
+                        "--controllers", "bc,teleop", "--out", str(tmp_path / "hm.json")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((tmp_path / "hm.json").read_text())
+    assert doc["sway_matches"] == [2, 2] and {h["controller"] for h in doc["holds"]} == {"bc", "teleop"}
+    for h in doc["holds"]:
+        assert h["survived"] and 0.0 <= h["floor_share"] <= 1.0 and h["lighter_foot_median_N"] >= doc["fz_min_N"] - 1e-6
+        assert h["com_x_mean_mm"] < -10  # leaning into a force that pushes towards +x
+    assert "| bc | 1 |" in r.stdout and "| teleop | 1 |" in r.stdout
+    bad = subprocess.run([sys.executable, str(script), "--points", str(tmp_path / "points"), "--models",
+                          f"a={tmp_path}", "--out", str(tmp_path / "bad.json")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.json").exists()
+
+
 def test_the_goals_over_models_script_judges_a_student_and_its_teacher_as_a_study_would(tmp_path):
     """experiments/goals_over_models.py on two stored full-suite evaluations (the student and its teacher, 10
     evaluation seeds each): the ramp goal both meet stays met; the pulse goal, which the student misses on the 10 ms
