@@ -27,9 +27,10 @@ from bipedbc.cli.parser import labelled_paths
 from bipedbc.control.bc.model_dir import ModelDir
 from bipedbc.core.errors import BipedbcError, ConfigError
 from bipedbc.core.params import JOINT_TORQUE
+from bipedbc.evaluation.goals import load_goals
 from bipedbc.evaluation.protocol import episode_duration
 from bipedbc.evaluation.results_table import load_evaluation
-from bipedbc.evaluation.searches import SWAY_WINDOW, hold_sway
+from bipedbc.evaluation.searches import hold_sway, hold_window
 from bipedbc.evaluation.threshold import failed
 from bipedbc.rollout.episode import run_episode
 from bipedbc.sim.pushes import parse_push
@@ -38,14 +39,15 @@ FLOOR_TOLERANCE_N = 1e-3
 """A commanded normal force within this of the preload counts as the QP's bound being active (N)."""
 AT_THE_EDGE = 0.2
 """The share of the last second with the lighter foot at its floor from which a hold counts as pressed to the edge."""
+MAX_SWAY_MM = next(g["max_sway_mm"] for g in load_goals() if g["id"] == "points_sway")
+"""The sway goal's bar (goals.json)."""
 
 
 def _hold(controller: str, spec: str, seed: int, model: str) -> dict:
     push = parse_push(spec)
     ep = run_episode(controller, [push], duration=episode_duration(push), seed=seed, model_dir=model)
     log = ep.log
-    end = push.start + push.width + push.hold
-    sel = (log["t"] >= end - SWAY_WINDOW) & (log["t"] < end)
+    sel = hold_window(push, log["t"])
     cmd = np.minimum(log["grf_cmd_left_z"], log["grf_cmd_right_z"])[sel]
     return {"sway_mm": 1000 * hold_sway(push, log["t"], log["true_com_x"]),
             "floor_share": float(np.mean(cmd <= JOINT_TORQUE.fz_min + FLOOR_TOLERANCE_N)),
@@ -61,8 +63,9 @@ def _summary(rows: list[dict]) -> dict:
         mine = [r for r in rows if r["controller"] == ctl]
         edge = [r for r in mine if r["floor_share"] >= AT_THE_EDGE]
         inside = [r for r in mine if r["floor_share"] < AT_THE_EDGE]
-        out[ctl] = {"holds": len(mine), "sway_5mm_or_more": sum(r["sway_mm"] >= 5 for r in mine),
-                    "at_the_edge": len(edge), "at_the_edge_sway_5mm_or_more": sum(r["sway_mm"] >= 5 for r in edge),
+        out[ctl] = {"holds": len(mine), "sway_5mm_or_more": sum(r["sway_mm"] >= MAX_SWAY_MM for r in mine),
+                    "at_the_edge": len(edge),
+                    "at_the_edge_sway_5mm_or_more": sum(r["sway_mm"] >= MAX_SWAY_MM for r in edge),
                     "inside_max_sway_mm": max((r["sway_mm"] for r in inside), default=None),
                     "touching_the_floor": sum(r["floor_share"] > 0 for r in mine),
                     "com_x_mean_mm_range": [min(r["com_x_mean_mm"] for r in mine),
@@ -130,8 +133,9 @@ def main(argv: list[str]) -> int:
            "summary": _summary(rows), "holds": rows, "wall_s": time.perf_counter() - t0}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
-    print("| controller | holds | sway >= 5 mm | lighter foot at its floor >= 20 % of the last second | of those, "
-          "sway >= 5 mm | largest sway of the others (mm) |\n|---|---|---|---|---|---|")
+    bar, edge = f"{MAX_SWAY_MM:g} mm", f"{100 * AT_THE_EDGE:g} %"
+    print(f"| controller | holds | sway >= {bar} | lighter foot at its floor >= {edge} of the last second | of those, "
+          f"sway >= {bar} | largest sway of the others (mm) |\n|---|---|---|---|---|---|")
     for ctl, s in doc["summary"].items():
         inside = "" if s["inside_max_sway_mm"] is None else f"{s['inside_max_sway_mm']:.1f}"
         print(f"| {ctl} | {s['holds']} | {s['sway_5mm_or_more']} | {s['at_the_edge']} | "

@@ -43,11 +43,16 @@ SWAY_WINDOW = 1.0
 """The last this many seconds of a ramp's hold, over which the CoM's peak-to-peak sway is measured (s)."""
 
 
+def hold_window(push: Push, t: np.ndarray) -> np.ndarray:
+    """The ticks of the last SWAY_WINDOW s of a ramp's hold (a mask over ``t``)."""
+    end = push.start + push.width + push.hold
+    return (t >= end - SWAY_WINDOW) & (t < end)
+
+
 def hold_sway(push: Push, t: np.ndarray, com_x: np.ndarray) -> float:
     """Peak-to-peak of the true CoM x over the last SWAY_WINDOW s of a ramp's hold (m): a robot leaning steadily
     into a held force has none; one that rocks back and forth has its amplitude twice."""
-    end = push.start + push.width + push.hold
-    sel = (t >= end - SWAY_WINDOW) & (t < end)
+    sel = hold_window(push, t)
     return float(np.ptp(com_x[sel])) if sel.any() else 0.0
 
 
