@@ -157,7 +157,8 @@ class Lockstep:
             def pushed(i: int) -> None:
                 push_now[i] = sims[i].push_force_now
 
-            self._unstable += scratch.step(rows, tau, balance, self.keep_pose, record, pushed)
+            recording = None if self.jerk is None else [self.jerk[e] is not None for e in self.ids.tolist()]
+            self._unstable += scratch.step(rows, tau, balance, self.keep_pose, record, pushed, recording)
         else:
             for i in rows:
                 sim = sims[i]

@@ -21,8 +21,10 @@ import sys
 
 import mujoco
 import numpy as np
+from mujoco import batch as mjbatch
 
 from bipedbc.core.errors import ConfigError
+from bipedbc.sim.simulator import LAST_WARNING
 
 SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -58,7 +60,12 @@ scaling.md) on two machines: one gained 1.28x at 64 robots, 1.34x at 128 and 1.4
 class ScratchPhysics:
     """The physics of ``sims`` (simulators of the batched engine, one thread) through one ``MjData`` per compiled
     model. While they belong to it their ``data`` is that scratch: read it only between :meth:`enter` and
-    :meth:`leave` of the same row."""
+    :meth:`leave` of the same row.
+
+    The quiet rows of a tick (no push acts, no jerk samples to record) step in one call of MuJoCo's own batch
+    (``mujoco.batch.Batch``: the same load-step-save loop over the rows' integration states, in C, bit-identical to
+    a loop over one ``MjData`` per row); the others one by one through the scratch, as a push reads and writes the
+    data between substeps."""
 
     def __init__(self, sims: list):
         self._scratch: dict[int, mujoco.MjData] = {}
@@ -71,11 +78,13 @@ class ScratchPhysics:
         self._ctrl = np.arange(ctrl.start, ctrl.stop)[np.asarray(sims[0].robot.actuators)]
         xfrc = _columns(m, mujoco.mjtState.mjSTATE_XFRC_APPLIED).start + 6 * sims[0].robot.trunk_body
         self._trunk_xfrc = slice(xfrc, xfrc + 6)
+        self._trunk, self._balance = sims[0].robot.trunk_body, sims[0].robot.balance_sensors
         self.sims: list = []
         self._rows: list[tuple] = []
         """Per row: its model, its scratch and the scratch's balance sensors (live views)."""
         self.pushing: list[bool] = []
         """Per row: whether a push acts during its next tick (its pose is kept for it)."""
+        self._batch: mjbatch.Batch | None = None
         self.add(sims)
 
     def add(self, sims: list, rows: list[int] | None = None) -> None:
@@ -102,10 +111,32 @@ class ScratchPhysics:
             d, balance = self._scratch[id(sim.model)]
             sim.use_data(d)
             self._rows.append((sim.model, d, balance))
-        self.state = np.concatenate([self.state, state])
         self.pose = np.concatenate([self.pose, pose])
         self.sims = self.sims + list(sims)
         self.pushing = self.pushing + pushing
+        self._rebuild(np.concatenate([self.state, state]))
+
+    def _rebuild(self, state: np.ndarray) -> None:
+        """A MuJoCo batch with one simulation per row (each on its row's model), holding ``state``: from now on
+        :attr:`state` is that batch's live array of integration states."""
+        models = [row[0] for row in self._rows]
+        self._batch = None
+        if models and all(m.nu == models[0].nu and m.nq == models[0].nq for m in models):
+            b = mjbatch.Batch(models[0], len(models), nthread=1)
+            if b.nstate == state.shape[1]:
+                try:
+                    if any(m is not models[0] for m in models):
+                        b.set_models(models)
+                    self._batch = b
+                except ValueError:  # models whose MjData differ in layout: every row steps one by one
+                    self._batch = None
+        if self._batch is None:
+            self.state = state
+            return
+        b = self._batch
+        b.state[:] = state
+        self.state = b.state
+        self._outputs = tuple(b.bind(name) for name in ("sensordata", "subtree_com", "xipos", "xpos", "xmat"))
 
     def qpos(self, rows: slice) -> np.ndarray:
         """The rows' qpos after their last step (from their integration states; qvel alike)."""
@@ -114,24 +145,31 @@ class ScratchPhysics:
     def qvel(self, rows: slice) -> np.ndarray:
         return self.state[rows, self._qvel]
 
-    def step(self, rows: range, tau: np.ndarray, balance: np.ndarray, keep_pose: bool, record, pushed) -> list[int]:
+    def step(self, rows: range, tau: np.ndarray, balance: np.ndarray, keep_pose: bool, record, pushed,
+             recording: list[bool] | None = None) -> list[int]:
         """One tick of ``rows`` with torques ``tau`` (within the actuator limits): each row's balance sensors into
-        ``balance``; ``record(i)`` after each row's step (its jerk samples, or None); ``pushed(i)`` for a row that a
-        push acts on, which steps through :meth:`~bipedbc.sim.simulator.Simulator.advance`. Returns the rows whose
-        physics diverged.
+        ``balance``; ``record(i)`` after the step of each row that ``recording`` marks (its jerk samples; None: no
+        row records); ``pushed(i)`` for a row that a push acts on, which steps through
+        :meth:`~bipedbc.sim.simulator.Simulator.advance`. Returns the rows whose physics diverged.
 
         Why a loop of its own: most rows of most ticks are quiet (no push acts), and for them everything
         ``Simulator.advance`` does besides the step is array-wide here: their controls go into their integration
-        states for all rows at once and their trunk's applied wrench is cleared there (the push of a previous tick
-        is over), so a quiet row costs MuJoCo's two calls and :meth:`leave`."""
+        states for all rows at once, their trunk's applied wrench is cleared there (the push of a previous tick
+        is over), and they step in one call of the MuJoCo batch."""
         cut = slice(rows.start, rows.stop)
         state, pushing, sims, table = self.state, self.pushing, self.sims, self._rows
         state[cut, self._ctrl] = tau[cut]
         quiet = [i for i in rows if not pushing[i]]
         state[quiet, self._trunk_xfrc] = 0.0
-        set_state, step = mujoco.mj_setState, mujoco.mj_step
         unstable = []
-        for i in rows:
+        if self._batch is not None:
+            alone = [i for i in rows if pushing[i] or (recording is not None and recording[i])]
+            together = [i for i in quiet if recording is None or not recording[i]]
+            unstable += self._step_together(together, tau, balance, keep_pose)
+        else:
+            alone = list(rows)
+        set_state, step = mujoco.mj_setState, mujoco.mj_step
+        for i in alone:
             sim = sims[i]
             m, d, sensors = table[i]
             if pushing[i]:
@@ -149,6 +187,33 @@ class ScratchPhysics:
             self.leave(i, keep_pose)
             if sim.unstable is not None:
                 unstable.append(i)
+        return sorted(unstable)
+
+    def _step_together(self, rows: list[int], tau: np.ndarray, balance: np.ndarray, keep_pose: bool) -> list[int]:
+        """Quiet ``rows`` (ascending) in one call of the MuJoCo batch, then their bookkeeping: what they read (the
+        balance sensors, the trunk's pose when the next tick pushes), and the divergence MuJoCo counts per row."""
+        if not rows:
+            return []
+        sims, b = self.sims, self._batch
+        ids = np.asarray(rows, dtype=np.int32)
+        b.step(ids=ids, nstep=sims[rows[0]].substeps)
+        sensordata, subtree_com, xipos, xpos, xmat = self._outputs
+        balance[ids] = sensordata[ids, self._balance]
+        pushing = self.pushing
+        for i in rows:
+            pushing[i] = sims[i].stepped_quietly(tau[i])
+        posed = ids if keep_pose else np.asarray([i for i in rows if pushing[i]], dtype=np.int32)
+        if len(posed):
+            t = self._trunk
+            self.pose[posed] = np.concatenate([subtree_com[posed, t], xipos[posed, t], xpos[posed, t],
+                                               xmat[posed, t]], axis=1)
+        unstable = []
+        if LAST_WARNING:
+            counts = b.warning[ids, :, 1]
+            for i in ids[np.flatnonzero(counts.any(axis=1))].tolist():
+                sims[i].check_warnings(b.warning[i, :, 1])
+                if sims[i].unstable is not None:
+                    unstable.append(i)
         return unstable
 
     def enter(self, i: int) -> None:
@@ -180,4 +245,5 @@ class ScratchPhysics:
         self.sims = [self.sims[i] for i in idx]
         self._rows = [self._rows[i] for i in idx]
         self.pushing = [self.pushing[i] for i in idx]
-        self.state, self.pose = self.state[idx], self.pose[idx]
+        self.pose = self.pose[idx]
+        self._rebuild(self.state[idx])

@@ -264,11 +264,25 @@ class Simulator:
         if LAST_WARNING:
             self._check_warnings()
 
+    def stepped_quietly(self, tau) -> bool:
+        """The bookkeeping of a quiet tick whose physics a MuJoCo batch stepped with torques ``tau``
+        (:mod:`bipedbc.sim.scratch`); returns :meth:`pushes_next_tick`. Its divergence is the batch's to report
+        (:meth:`check_warnings`)."""
+        self.applied_torque = tau
+        self.push_force_now = 0.0
+        self._pushed_last = False
+        tick = self.tick = self.tick + 1
+        return tick < self.n_ticks and self._mode[tick] != 0
+
     def _check_warnings(self) -> None:
-        # MuJoCo resets the state itself on a non-finite or huge qpos/qvel/qacc and counts a warning:
-        # any warning at all is treated as a failed simulation
-        if np.count_nonzero(self._warnings):
-            names = [n for n, i in WARNINGS.items() if self._warnings[i]]
+        self.check_warnings(self._warnings)
+
+    def check_warnings(self, counts: np.ndarray) -> None:
+        """Mark this simulation as failed if MuJoCo counted any warning in ``counts`` (its data's, or the row of a
+        MuJoCo batch that stepped it, :mod:`bipedbc.sim.scratch`). MuJoCo resets the state itself on a non-finite
+        or huge qpos/qvel/qacc and counts a warning: any warning at all is treated as a failed simulation."""
+        if np.count_nonzero(counts):
+            names = [n for n, i in WARNINGS.items() if counts[i]]
             text = LAST_WARNING[0] if LAST_WARNING else "non-finite or huge state"
             self.unstable = f"{', '.join(names)}: {text}"
             self.unstable_time = self.time
