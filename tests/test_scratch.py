@@ -28,7 +28,7 @@ def test_quiet_rows_stepped_together_equal_their_own_data_and_a_diverging_row_is
     for k in range(10):
         tau = np.repeat(TAU * (1.0 + 0.1 * k), n, axis=0)
         if k == 6:  # row 1 blows up during a quiet tick
-            scratch.state[1, scratch._qvel] = 1e12
+            scratch.set_state(1, scratch._qvel, 1e12)
             alone[1].data.qvel[:] = 1e12
         unstable = scratch.step(range(n), tau, balance, False, None, pushed.append)
         for i, sim in enumerate(alone):

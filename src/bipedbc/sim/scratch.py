@@ -69,28 +69,35 @@ class ScratchPhysics:
 
     def __init__(self, sims: list):
         self._scratch: dict[int, mujoco.MjData] = {}
-        self.state = np.empty((0, mujoco.mj_stateSize(sims[0].model, SPEC)))
-        self.pose = np.empty((0, 18))
         m = sims[0].model
+        self._model = m
+        self._nstate = mujoco.mj_stateSize(m, SPEC)
         self._qpos, self._qvel = _columns(m, mujoco.mjtState.mjSTATE_QPOS), _columns(m, mujoco.mjtState.mjSTATE_QVEL)
         # the controls (in the order the simulator writes them) and the trunk's applied wrench, within the state
         ctrl = _columns(m, mujoco.mjtState.mjSTATE_CTRL)
         self._ctrl = np.arange(ctrl.start, ctrl.stop)[np.asarray(sims[0].robot.actuators)]
         xfrc = _columns(m, mujoco.mjtState.mjSTATE_XFRC_APPLIED).start + 6 * sims[0].robot.trunk_body
         self._trunk_xfrc = slice(xfrc, xfrc + 6)
+        self._xfrc_cols = np.arange(xfrc, xfrc + 6)
         self._trunk, self._balance = sims[0].robot.trunk_body, sims[0].robot.balance_sensors
         self.sims: list = []
         self._rows: list[tuple] = []
         """Per row: its model, its scratch and the scratch's balance sensors (live views)."""
         self.pushing: list[bool] = []
         """Per row: whether a push acts during its next tick (its pose is kept for it)."""
+        self.pose = np.empty((0, 18))
+        self._slot = np.empty(0, dtype=np.int32)
+        """Per row: its simulation in the MuJoCo batch, whose ``state`` row is the row's integration state."""
+        self._free: list[int] = []
         self._batch: mjbatch.Batch | None = None
+        self._states = np.empty((0, self._nstate))
+        """The batch's live states (one per slot, used or free)."""
         self.add(sims)
 
     def add(self, sims: list, rows: list[int] | None = None) -> None:
         """Take ``sims`` in, as new rows at the end: from their own data, or (``rows``) as copies of those rows (a
         shared start's copies, whose episode state :meth:`Simulator.take_state` copied)."""
-        state = np.empty((len(sims), self.state.shape[1]))
+        state = np.empty((len(sims), self._nstate))
         pose = np.empty((len(sims), 18))
         pushing = [False] * len(sims)
         for j, sim in enumerate(sims):
@@ -103,7 +110,7 @@ class ScratchPhysics:
                         and np.array_equal(state[j, self._trunk_xfrc], sim.data.xfrc_applied[sim.robot.trunk_body])):
                     raise RuntimeError("mjSTATE_INTEGRATION is not laid out as MuJoCo's mjtState: update sim.scratch")
             else:
-                state[j], pose[j] = self.state[rows[j]], self.pose[rows[j]]
+                state[j], pose[j] = self._states[self._slot[rows[j]]], self.pose[rows[j]]
             pushing[j] = sim.pushes_next_tick()
             if id(sim.model) not in self._scratch:
                 d = mujoco.MjData(sim.model)
@@ -114,36 +121,52 @@ class ScratchPhysics:
         self.pose = np.concatenate([self.pose, pose])
         self.sims = self.sims + list(sims)
         self.pushing = self.pushing + pushing
-        self._rebuild(np.concatenate([self.state, state]))
+        if self._batch is not None and any(sim.model is not self._model for sim in sims):
+            self._batch, self._states = None, np.array(self._states)  # another model: every row one by one
+        if len(self._free) < len(sims):
+            self._grow(len(self._slot) + len(sims))
+        slots = [self._free.pop() for _ in sims]
+        self._states[slots] = state
+        if self._batch is not None:
+            self._batch.warning[slots] = 0  # a slot's counters are its last occupant's
+        self._slot = np.concatenate([self._slot, np.asarray(slots, dtype=np.int32)])
 
-    def _rebuild(self, state: np.ndarray) -> None:
-        """A MuJoCo batch with one simulation per row (each on its row's model), holding ``state``: from now on
-        :attr:`state` is that batch's live array of integration states."""
-        models = [row[0] for row in self._rows]
+    def _grow(self, need: int) -> None:
+        """Room for ``need`` rows: a MuJoCo batch of twice as many simulations (or ``need``), holding the states of
+        the rows so far in the same slots. The batch steps only rows on the first simulator's compiled model: with
+        others among them (or a model whose state MuJoCo lays out otherwise) every row steps one by one."""
+        size = max(need, 2 * len(self._states))
+        old = self._states
         self._batch = None
-        if models and all(m.nu == models[0].nu and m.nq == models[0].nq for m in models):
-            b = mjbatch.Batch(models[0], len(models), nthread=1)
-            if b.nstate == state.shape[1]:
-                try:
-                    if any(m is not models[0] for m in models):
-                        b.set_models(models)
-                    self._batch = b
-                except ValueError:  # models whose MjData differ in layout: every row steps one by one
-                    self._batch = None
+        if all(row[0] is self._model for row in self._rows):
+            b = mjbatch.Batch(self._model, size, nthread=1)
+            if b.nstate == self._nstate:
+                self._batch = b
         if self._batch is None:
-            self.state = state
-            return
-        b = self._batch
-        b.state[:] = state
-        self.state = b.state
-        self._outputs = tuple(b.bind(name) for name in ("sensordata", "subtree_com", "xipos", "xpos", "xmat"))
+            states = np.zeros((size, self._nstate))
+        else:
+            states = self._batch.state
+            self._outputs = tuple(self._batch.bind(name) for name in ("sensordata", "subtree_com", "xipos", "xpos",
+                                                                      "xmat"))
+        states[:len(old)] = old
+        self._free = list(range(size - 1, len(old) - 1, -1)) + self._free
+        self._states = states
+
+    @property
+    def state(self) -> np.ndarray:
+        """The rows' integration states (a copy: the live ones are the batch's, by slot)."""
+        return self._states[self._slot]
 
     def qpos(self, rows: slice) -> np.ndarray:
         """The rows' qpos after their last step (from their integration states; qvel alike)."""
-        return self.state[rows, self._qpos]
+        return self._states[self._slot[rows], self._qpos]
 
     def qvel(self, rows: slice) -> np.ndarray:
-        return self.state[rows, self._qvel]
+        return self._states[self._slot[rows], self._qvel]
+
+    def set_state(self, i: int, columns, value) -> None:
+        """Write ``value`` into ``columns`` of row ``i``'s integration state."""
+        self._states[self._slot[i], columns] = value
 
     def step(self, rows: range, tau: np.ndarray, balance: np.ndarray, keep_pose: bool, record, pushed,
              recording: list[bool] | None = None) -> list[int]:
@@ -157,10 +180,10 @@ class ScratchPhysics:
         states for all rows at once, their trunk's applied wrench is cleared there (the push of a previous tick
         is over), and they step in one call of the MuJoCo batch."""
         cut = slice(rows.start, rows.stop)
-        state, pushing, sims, table = self.state, self.pushing, self.sims, self._rows
-        state[cut, self._ctrl] = tau[cut]
+        states, slot, pushing, sims, table = self._states, self._slot, self.pushing, self.sims, self._rows
+        states[np.ix_(slot[cut], self._ctrl)] = tau[cut]
         quiet = [i for i in rows if not pushing[i]]
-        state[quiet, self._trunk_xfrc] = 0.0
+        states[np.ix_(slot[quiet], self._xfrc_cols)] = 0.0
         unstable = []
         if self._batch is not None:
             alone = [i for i in rows if pushing[i] or (recording is not None and recording[i])]
@@ -177,7 +200,7 @@ class ScratchPhysics:
                 sim.advance(tau[i])
                 pushed(i)
             else:
-                set_state(m, d, state[i], SPEC)
+                set_state(m, d, states[slot[i]], SPEC)
                 step(m, d, sim.substeps)
                 sim.applied_torque = tau[i]
                 sim.quiet_tick_stepped()
@@ -190,36 +213,35 @@ class ScratchPhysics:
         return sorted(unstable)
 
     def _step_together(self, rows: list[int], tau: np.ndarray, balance: np.ndarray, keep_pose: bool) -> list[int]:
-        """Quiet ``rows`` (ascending) in one call of the MuJoCo batch, then their bookkeeping: what they read (the
-        balance sensors, the trunk's pose when the next tick pushes), and the divergence MuJoCo counts per row."""
+        """Quiet ``rows`` in one call of the MuJoCo batch, then their bookkeeping: what they read (the balance
+        sensors, the trunk's pose when the next tick pushes), and the divergence MuJoCo counts per row."""
         if not rows:
             return []
         sims, b = self.sims, self._batch
-        ids = np.asarray(rows, dtype=np.int32)
-        b.step(ids=ids, nstep=sims[rows[0]].substeps)
+        slots = self._slot[rows]
+        b.step(ids=np.sort(slots), nstep=sims[rows[0]].substeps)
         sensordata, subtree_com, xipos, xpos, xmat = self._outputs
-        balance[ids] = sensordata[ids, self._balance]
+        balance[rows] = sensordata[slots, self._balance]
         pushing = self.pushing
         for i in rows:
             pushing[i] = sims[i].stepped_quietly(tau[i])
-        posed = ids if keep_pose else np.asarray([i for i in rows if pushing[i]], dtype=np.int32)
+        posed = np.asarray(rows if keep_pose else [i for i in rows if pushing[i]], dtype=int)
         if len(posed):
-            t = self._trunk
-            self.pose[posed] = np.concatenate([subtree_com[posed, t], xipos[posed, t], xpos[posed, t],
-                                               xmat[posed, t]], axis=1)
+            t, at = self._trunk, self._slot[posed]
+            self.pose[posed] = np.concatenate([subtree_com[at, t], xipos[at, t], xpos[at, t], xmat[at, t]], axis=1)
         unstable = []
         if LAST_WARNING:
-            counts = b.warning[ids, :, 1]
-            for i in ids[np.flatnonzero(counts.any(axis=1))].tolist():
-                sims[i].check_warnings(b.warning[i, :, 1])
-                if sims[i].unstable is not None:
-                    unstable.append(i)
+            counts = b.warning[slots, :, 1]
+            for j in np.flatnonzero(counts.any(axis=1)).tolist():
+                sims[rows[j]].check_warnings(counts[j])
+                if sims[rows[j]].unstable is not None:
+                    unstable.append(rows[j])
         return unstable
 
     def enter(self, i: int) -> None:
         """Row ``i``'s state into its scratch, before its step."""
         sim = self.sims[i]
-        mujoco.mj_setState(sim.model, sim.data, self.state[i], SPEC)
+        mujoco.mj_setState(sim.model, sim.data, self._states[self._slot[i]], SPEC)
         if self.pushing[i]:
             sim.set_push_pose(self.pose[i])
 
@@ -227,7 +249,7 @@ class ScratchPhysics:
         """Row ``i``'s state back from its scratch, after its step (and its trunk's pose when the next tick pushes it,
         or always with ``keep_pose``)."""
         sim = self.sims[i]
-        mujoco.mj_getState(sim.model, sim.data, self.state[i], SPEC)
+        mujoco.mj_getState(sim.model, sim.data, self._states[self._slot[i]], SPEC)
         pushing = self.pushing[i] = sim.pushes_next_tick()
         if keep_pose or pushing:
             self.pose[i] = sim.push_pose()
@@ -235,15 +257,19 @@ class ScratchPhysics:
             sim.data.warning.number[:] = 0
 
     def keep(self, idx) -> None:
-        """Keep only rows ``idx``; the others step through their own data again, which takes their last state."""
+        """Keep only rows ``idx``; the others step through their own data again, which takes their last state, and
+        leave their slots to later rows."""
         kept = {int(i) for i in idx}
+        if len(kept) != len(idx):
+            raise ValueError("a row is kept once: its slot holds one state")
         for i, sim in enumerate(self.sims):
             if i not in kept:
                 sim.use_data(None)
-                mujoco.mj_setState(sim.model, sim.data, self.state[i], SPEC)
+                mujoco.mj_setState(sim.model, sim.data, self._states[self._slot[i]], SPEC)
                 mujoco.mj_forward(sim.model, sim.data)
+                self._free.append(int(self._slot[i]))
         self.sims = [self.sims[i] for i in idx]
         self._rows = [self._rows[i] for i in idx]
         self.pushing = [self.pushing[i] for i in idx]
         self.pose = self.pose[idx]
-        self._rebuild(self.state[idx])
+        self._slot = self._slot[idx]
