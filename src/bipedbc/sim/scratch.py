@@ -6,6 +6,13 @@ starts from cold memory; measured on the 2-core machine of docs/scaling.md, a st
 more than a step of 32 of them. Stepped instead through one scratch ``MjData`` that takes each episode's integration
 state before its step and gives it back after, 256 episodes cost what a few do.
 
+How: the integration states live in a ``mujoco.batch.Batch`` (MuJoCo's own loop of load, step and save over such
+states, in C, bit-identical to one ``MjData`` per simulation), one slot per episode. A tick's quiet rows (no push
+acts, no jerk samples to record) step in one call of it, with their sensors and the trunk's pose copied out by the
+batch; the rest step one by one through a scratch ``MjData`` of the model, as a push reads the data between
+substeps. (The same loop in Python, ``mj_setState``, ``mj_step`` and ``mj_getState`` per row, took 20-45 % longer
+than the batch's call for 256 standing robots: docs/scaling.md.)
+
 Exactness: ``mjSTATE_INTEGRATION`` (time, qpos, qvel, controls, applied forces, the solver's warm start) is
 everything ``mj_step`` reads from the past, so the scratch computes the numbers the episode's own ``MjData`` would.
 What a step leaves behind besides that state (positions and sensors of its last forward pass) is read right after
