@@ -31,7 +31,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from bipedbc.core.errors import ConfigError
-from bipedbc.sim.simulator import LAST_WARNING
+from bipedbc.sim.simulator import LAST_WARNING, POSE_FIELDS
 
 SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -153,8 +153,8 @@ class ScratchPhysics:
             states = np.zeros((size, self._nstate))
         else:
             states = self._batch.state
-            self._outputs = tuple(self._batch.bind(name) for name in ("sensordata", "subtree_com", "xipos", "xpos",
-                                                                      "xmat"))
+            self._sensordata = self._batch.bind("sensordata")
+            self._pose_fields = [self._batch.bind(name) for name in POSE_FIELDS]
         states[:len(old)] = old
         self._free = list(range(size - 1, len(old) - 1, -1)) + self._free
         self._states = states
@@ -227,15 +227,14 @@ class ScratchPhysics:
         sims, b = self.sims, self._batch
         slots = self._slot[rows]
         b.step(ids=np.sort(slots), nstep=sims[rows[0]].substeps)
-        sensordata, subtree_com, xipos, xpos, xmat = self._outputs
-        balance[rows] = sensordata[slots, self._balance]
+        balance[rows] = self._sensordata[slots, self._balance]
         pushing = self.pushing
         for i in rows:
             pushing[i] = sims[i].stepped_quietly(tau[i])
         posed = np.asarray(rows if keep_pose else [i for i in rows if pushing[i]], dtype=int)
         if len(posed):
             t, at = self._trunk, self._slot[posed]
-            self.pose[posed] = np.concatenate([subtree_com[at, t], xipos[at, t], xpos[at, t], xmat[at, t]], axis=1)
+            self.pose[posed] = np.concatenate([field[at, t] for field in self._pose_fields], axis=1)
         unstable = []
         if LAST_WARNING:
             counts = b.warning[slots, :, 1]

@@ -21,6 +21,9 @@ from bipedbc.sim.pushes import Push
 WARNINGS = {n: int(getattr(mujoco.mjtWarning, n)) for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")}
 
 
+POSE_FIELDS = ("subtree_com", "xipos", "xpos", "xmat")
+"""The ``MjData`` fields of the trunk's pose a push reads (:meth:`Simulator.push_pose`), in its order."""
+
 LAST_WARNING: list[str] = []
 """The text of MuJoCo's last warning in this process; empty while there was none. MuJoCo calls the handler the first
 time a data meets each kind of warning (``mj_warning``), so until a warning has been seen no data's counters can be
@@ -160,7 +163,7 @@ class Simulator:
         """What a push reads of the data before it steps (:meth:`_apply_push`): the trunk's subtree CoM, CoM, origin
         and rotation from the last forward pass, as 18 numbers."""
         d, b = self.data, self.robot.trunk_body
-        return np.concatenate([d.subtree_com[b], d.xipos[b], d.xpos[b], d.xmat[b]])
+        return np.concatenate([getattr(d, name)[b] for name in POSE_FIELDS])
 
     def set_push_pose(self, pose: np.ndarray) -> None:
         """Put back what :meth:`push_pose` read (into a scratch data holding this simulator's state)."""
