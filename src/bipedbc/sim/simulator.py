@@ -258,24 +258,23 @@ class Simulator:
         if LAST_WARNING:
             self._check_warnings()
 
-    def quiet_tick_stepped(self) -> None:
+    def quiet_tick_stepped(self, own_counters: bool = True) -> None:
         """The bookkeeping of a tick no push acts on, once its physics has stepped (here, or through a scratch that
-        cleared the trunk's applied wrench itself, :mod:`bipedbc.sim.scratch`)."""
+        cleared the trunk's applied wrench itself, :mod:`bipedbc.sim.scratch`). ``own_counters``: whether this
+        simulator's data holds the step's warning counters (not when a MuJoCo batch stepped it: the batch's row
+        does, :meth:`check_warnings`)."""
         self.push_force_now = 0.0
         self._pushed_last = False
         self.tick += 1
-        if LAST_WARNING:
+        if own_counters and LAST_WARNING:
             self._check_warnings()
 
     def stepped_quietly(self, tau) -> bool:
         """The bookkeeping of a quiet tick whose physics a MuJoCo batch stepped with torques ``tau``
-        (:mod:`bipedbc.sim.scratch`); returns :meth:`pushes_next_tick`. Its divergence is the batch's to report
-        (:meth:`check_warnings`)."""
+        (:mod:`bipedbc.sim.scratch`); returns :meth:`pushes_next_tick`."""
         self.applied_torque = tau
-        self.push_force_now = 0.0
-        self._pushed_last = False
-        tick = self.tick = self.tick + 1
-        return tick < self.n_ticks and self._mode[tick] != 0
+        self.quiet_tick_stepped(own_counters=False)
+        return self.pushes_next_tick()
 
     def _check_warnings(self) -> None:
         self.check_warnings(self._warnings)
