@@ -10,8 +10,8 @@ How: the integration states live in a ``mujoco.batch.Batch`` (MuJoCo's own loop 
 states, in C, bit-identical to one ``MjData`` per simulation), one slot per episode. A tick's quiet rows (no push
 acts, no jerk samples to record) step in one call of it, with their sensors and the trunk's pose copied out by the
 batch; the rest step one by one through a scratch ``MjData`` of the model, as a push reads the data between
-substeps. (The same loop in Python, ``mj_setState``, ``mj_step`` and ``mj_getState`` per row, took 24-39 % longer
-than the batch's call for 256 standing robots: docs/scaling.md.)
+substeps. (The loop in Python, three MuJoCo calls per row, cost more than the batch's call: measured in
+docs/scaling.md with ``experiments/scratch_speedup.py`` and ``bipedbc bench``.)
 
 Exactness: ``mjSTATE_INTEGRATION`` (time, qpos, qvel, controls, applied forces, the solver's warm start) is
 everything ``mj_step`` reads from the past, so the scratch computes the numbers the episode's own ``MjData`` would.
