@@ -564,3 +564,26 @@ def test_results_under_keys_the_driver_did_not_ask_for_stop_the_run(tmp_path):
     other = Case("jerk", "jerk", controller_spec("frc"), "square:amp=6,width=0.1,start=0.3")
     with pytest.raises(BipedbcError, match="source changed"):
         _check_keys(done, {other.key})
+
+
+def test_a_randomised_selection_scores_each_candidate_on_every_robot_and_averages(tmp_path):
+    """The selection's robots are real robots: the shipped model holds less of a 70 ms pulse on motors delivering
+    half their torque than on the nominal robot, and the candidate's score is the mean over the robots. The
+    randomised study's robots come from their own random stream, never a demonstration's robot."""
+    from bipedbc.data.collect import episode_seed
+    from bipedbc.sim.mismatch import draw_mismatch
+    from bipedbc.studies.reproduce import select_model, selection_robots
+
+    model = resolve_model("pretrained")
+    push = ("square:amp=1,width=0.07,start=0.5",)
+    sel = select_model([model], tmp_path / "sel", "realistic", 0, 1, False, pushes=push, robots=("torque_scale=0.5",))
+    (row,) = sel["candidates"]
+    nominal, weak = row["robot_scores"]["nominal"], row["robot_scores"]["torque_scale=0.5"]
+    assert weak < nominal and sel["robots"] == ["", "torque_scale=0.5"] and "1 randomised robots" in sel["rule"]
+    assert row["score"] == pytest.approx((nominal + weak) / 2)
+    plain = select_model([model], tmp_path / "sel", "realistic", 0, 1, False, pushes=push)
+    assert plain["candidates"][0]["score"] == pytest.approx(nominal) and "robots" not in plain
+    robots = selection_robots(4)
+    assert robots == selection_robots(4) and len(set(robots)) == 4
+    collected = {draw_mismatch(episode_seed(s, i)).spec() for s in range(3) for i in range(300)}
+    assert not collected & set(robots)

@@ -171,12 +171,19 @@ def robot_mismatch(robot: str, mismatch: str | Mismatch | None = None) -> Mismat
     return Mismatch(tuple((k, base[k]) for k in KEYS if k in base))
 
 
-def draw_mismatch(seed: int) -> Mismatch:
+COLLECTION_STREAM = 17
+"""Random stream of the robots ``collect --randomise`` draws (one per episode seed)."""
+SELECTION_STREAM = 18
+"""Random stream of the robots a randomised study's model selection scores its candidates on: never a robot the
+demonstrations were collected on, whatever the seeds."""
+
+
+def draw_mismatch(seed: int, stream: int = COLLECTION_STREAM) -> Mismatch:
     """A robot drawn from the grid's ranges (``collect --randomise``): every key uniform between its grid's low and
-    high value (an integer key: a whole number in that range), independently, from ``seed`` alone."""
+    high value (an integer key: a whole number in that range), independently, from ``seed`` and ``stream`` alone."""
     import numpy as np
 
-    rng = np.random.default_rng([seed, 17])
+    rng = np.random.default_rng([seed, stream])
     spec = []
     for k, key in KEYS.items():
         lo, hi = key.grid

@@ -40,6 +40,7 @@ from bipedbc.evaluation.study_table import THRESHOLDS_NOTE, thresholds_over_mode
 from bipedbc.evaluation.suite import evaluate, run_cases
 from bipedbc.learning.config import check_lead_ms
 from bipedbc.rollout.pool import kept_workers, run_jobs
+from bipedbc.sim.mismatch import SELECTION_STREAM, draw_mismatch
 from bipedbc.studies.seed_processes import LOG_FILE, run_side_by_side
 from bipedbc.studies.tune_frc import TUNING_PUSHES
 
@@ -66,6 +67,11 @@ class StudySize:
     from most to least filtering, so that a tie goes to the least filtering (then the later round)."""
     selection_pushes: tuple[str, ...] = TUNING_PUSHES
     """The tuning pushes the model selection scores every candidate on (a subset of FRC's)."""
+    selection_robots: int = 4
+    """With ``--randomise``: robots drawn from the randomisation ranges (:data:`~bipedbc.sim.mismatch.SELECTION_STREAM`,
+    the same for every training seed) that the selection scores every candidate on besides the nominal robot. A
+    model trained for a range of robots is chosen on that range: candidates that tie on the nominal robot differ
+    by 2-3 N on the grid's heavier trunk and weaker motors (docs/robustness.md, "Choosing on the range")."""
     w_lead_s: float = 0.09
     """How far ahead of its window W Net learns the operator's W_ref (s; ``--w-lead``, TrainConfig.target_lead_s):
     the synthetic operator's wrench answers a felt force 60 ms late (its reflex) through a 30 ms low-pass, a
@@ -88,7 +94,8 @@ class StudySize:
 
 SIZES = {
     "tiny": StudySize(demos=6, epochs=1, train_windows=4000, dagger_rounds=((4, 0.5),), evaluation="tiny",
-                      evaluation_seeds=1, xi_ref_filters=(8.0, 0.0), selection_pushes=TUNING_PUSHES[1::4]),
+                      evaluation_seeds=1, xi_ref_filters=(8.0, 0.0), selection_pushes=TUNING_PUSHES[1::4],
+                      selection_robots=1),
     "default": StudySize(demos=100, epochs=8, train_windows=100_000,
                          dagger_rounds=((60, 0.5), (60, 0.3)),
                          randomised_dagger_rounds=((60, 0.5), (60, 0.3), (60, 0.2)), evaluation="quick"),
@@ -200,30 +207,45 @@ def filtered_candidate(model: Path, out: Path, xi_ref_filter_hz: float) -> Path:
     return dest
 
 
+def selection_robots(k: int) -> tuple[str, ...]:
+    """The ``k`` robots a randomised study's selection scores on besides the nominal one (mismatch specs)."""
+    return tuple(draw_mismatch(j, SELECTION_STREAM).spec() for j in range(k))
+
+
 def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool,
                  cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES, mismatch: str = "",
-                 evaluation_seed: int = 0) -> dict:
+                 evaluation_seed: int = 0, robots: tuple[str, ...] = ()) -> dict:
     """Pick the model to evaluate as FRC's gains were picked: the highest mean fraction of the reference
     limit survived on ``pushes`` (default ``tune_frc.TUNING_PUSHES``: widths and a rise time the evaluation
     never uses), so the choice cannot be fitted to the evaluation. Ties go to the later candidate in the list.
-    ``mismatch``: the robot the candidates are scored on (the one they were trained for). The searches run on
-    ``evaluation_seed``'s sensor noise (every pipeline selects on seed 0; ``seed`` names the run only)."""
-    rows = []
-    cases_by_model = {str(m): [Case("select", "threshold", controller_spec("bc", str(m), mismatch), p,
-                                    seed=evaluation_seed) for p in pushes]
+    ``mismatch``: the robot the candidates are scored on (the one they were trained for); ``robots``: more robots
+    (mismatch specs; a randomised study's :func:`selection_robots`), the score then the mean over all of them.
+    The searches run on ``evaluation_seed``'s sensor noise (every pipeline selects on seed 0; ``seed`` names the
+    run only)."""
+    on = (mismatch, *robots)
+    cases_by_model = {str(m): [[Case("select", "threshold", controller_spec("bc", str(m), robot), p,
+                                     seed=evaluation_seed) for p in pushes] for robot in on]
                       for m in candidates}
-    all_cases = [c for cs in cases_by_model.values() for c in cs]
+    all_cases = [c for per_robot in cases_by_model.values() for cs in per_robot for c in cs]
     results = run_cases(all_cases, SuiteConfig(sensing=sensing, seed=seed), out, workers, progress, cluster=cluster)
-    for m, cs in cases_by_model.items():
-        fr = []
-        for c in cs:
-            r = results[c.key]
-            first = r["contact_loss_N"] if r["contact_loss_N"] is not None else 4 * r["reference_limit_N"]
-            fr.append((first - 1) / r["reference_limit_N"])
-        rows.append({"model": m, "score": sum(fr) / len(fr), "fractions": dict(zip(pushes, fr, strict=True))})
+
+    def fraction(r: dict) -> float:
+        first = r["contact_loss_N"] if r["contact_loss_N"] is not None else 4 * r["reference_limit_N"]
+        return (first - 1) / r["reference_limit_N"]
+
+    rows = []
+    for m, per_robot in cases_by_model.items():
+        fr = [[fraction(results[c.key]) for c in cs] for cs in per_robot]
+        by_push = [sum(col) / len(col) for col in zip(*fr, strict=True)]
+        row = {"model": m, "score": sum(by_push) / len(by_push), "fractions": dict(zip(pushes, by_push, strict=True))}
+        if robots:
+            row["robot_scores"] = {robot or "nominal": sum(f) / len(f) for robot, f in zip(on, fr, strict=True)}
+        rows.append(row)
     best = max(reversed(rows), key=lambda r: r["score"])
-    return {"rule": "max mean fraction of the limit survived on the tuning pushes", "pushes": list(pushes),
-            "candidates": rows,
+    rule = "max mean fraction of the limit survived on the tuning pushes"
+    if robots:
+        rule += f", over {'the nominal robot' if not mismatch else mismatch} and {len(robots)} randomised robots"
+    return {"rule": rule, "pushes": list(pushes), **({"robots": list(on)} if robots else {}), "candidates": rows,
             "chosen": best["model"]}
 
 
@@ -328,12 +350,14 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
         _train_rounds(data, [(models / f"round{r}", inputs, size.ensemble, size.w_lead_s)], size, seed, log, workers,
                       progress)
         step(f"dagger_round{r}", t)
-    log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)")
+    log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)"
+        + (f", on the nominal robot and {size.selection_robots} randomised ones" if randomise else ""))
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
     selection = select_model(candidates, out / "selection", sensing, seed, workers, progress, cluster,
-                             size.selection_pushes, mismatch)
+                             size.selection_pushes, mismatch,
+                             robots=selection_robots(size.selection_robots) if randomise else ())
     final = Path(selection["chosen"])
     for c in selection["candidates"]:
         log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
@@ -438,6 +462,13 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
         mark = " (chosen)" if c["model"] == sel["chosen"] else ""
         L.append(f"| {Path(c['model']).name}{mark} | {c['score']:.3f} | "
                  + " | ".join(f"{v:.2f}" for v in c["fractions"].values()) + " |")
+    if sel.get("robots"):
+        L += ["", "Fractions are means over the robots " + ", ".join(f"`{r or 'nominal'}`" for r in sel["robots"])
+              + "; the score on each robot:", "",
+              "| model | " + " | ".join(f"robot {i}" for i in range(len(sel["robots"]))) + " |",
+              "|---|" + "---|" * len(sel["robots"])]
+        L += [f"| {Path(c['model']).name} | " + " | ".join(f"{v:.3f}" for v in c["robot_scores"].values()) + " |"
+              for c in sel["candidates"]]
     L += ["", ev.split("\n", 1)[1]]
     (out / "report.md").write_text("\n".join(L) + "\n")
 
@@ -563,9 +594,10 @@ def choose_from_study(out: Path, study: dict, sensing: str, workers: int, progre
     if not finals:
         raise BipedbcError("no training seed of the study finished: there is no model to ship")
     scores: dict[int, list[float]] = {k: [] for k in finals}
+    robots = selection_robots(SIZES[study["size"]].selection_robots) if study.get("randomise") else ()
     for s in seeds:
         sel = select_model(list(finals.values()), out / "ship_selection", sensing, s, workers, progress, cluster,
-                           pushes, study["mismatch"], evaluation_seed=s)
+                           pushes, study["mismatch"], evaluation_seed=s, robots=robots)
         for k, m in finals.items():
             scores[k].append(next(c["score"] for c in sel["candidates"] if c["model"] == str(m)))
     mean = {k: sum(v) / len(v) for k, v in scores.items()}
