@@ -381,6 +381,19 @@ def test_position_augmentation_shifts_com_x_and_dcm_x_of_a_window_together_by_a_
     assert metres[:, 0].std() == pytest.approx(0.01, rel=0.03) and abs(metres[:, 0].mean()) < 5e-4
 
 
+def test_height_augmentation_shifts_com_z_and_dcm_z_of_a_window_together_and_a_negative_one_is_refused(dataset,
+                                                                                                        tmp_path):
+    """Each window's CoM z and DCM z (columns 1 and 7) move by one offset of the given spread (m); nothing else."""
+    run = TrainingRun(dataset, "w", TINY, _with(FROZEN, height_augmentation=0.005), tmp_path)
+    off = run._height_offsets(20000)
+    metres = off * run.norm.x_std
+    np.testing.assert_allclose(metres[:, 1], metres[:, 7], rtol=1e-5)
+    assert np.all(off[:, [0, 2, 3, 4, 5, 6, 8]] == 0.0)
+    assert metres[:, 1].std() == pytest.approx(0.005, rel=0.03) and abs(metres[:, 1].mean()) < 2.5e-4
+    with pytest.raises(ConfigError, match="height_augmentation must be a number >= 0"):
+        TrainConfig.from_dict({"height_augmentation": -0.01})
+
+
 def test_the_three_losses_are_the_named_ones():
     """mse; Huber with delta 1 (quadratic within 1, linear beyond); log-cosh, restated as log(cosh(e))."""
     from bipedbc.learning.train import loss_fn
@@ -488,11 +501,12 @@ def test_augmentation_shifts_each_window_by_its_own_constant_and_without_it_noth
     x, _ = plain.train_set.batch(np.arange(64))
     state = plain.rng.bit_generator.state
     assert plain.augment(x) is x and plain.rng.bit_generator.state == state
-    for kw in ({"bias_augmentation": 0.5}, {"position_augmentation": 0.005}):
+    for kw, column in (({"bias_augmentation": 0.5}, 0), ({"position_augmentation": 0.005}, 0),
+                       ({"height_augmentation": 0.005}, 1)):
         run = TrainingRun(dataset, "w", TINY, _with(FROZEN, **kw), tmp_path / next(iter(kw)))
         shift = run.augment(x) - x
         np.testing.assert_allclose(shift, np.repeat(shift[:, :1], x.shape[1], axis=1), atol=1e-6)  # per window
-        assert len({round(float(v), 6) for v in shift[:, 0, 0]}) == 64  # each window its own draw
+        assert len({round(float(v), 6) for v in shift[:, 0, column]}) == 64  # each window its own draw
     variance = TrainingRun(dataset, "w", TINY, _with(FROZEN, axis_weighting="variance"), tmp_path / "var")
     assert variance.train_epoch() == pytest.approx(
         _mse_over(variance, variance.train_set, np.arange(len(variance.train_set))), rel=1e-5)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -150,6 +151,12 @@ class TrainConfig:
     teleoperation data they still correlate with it (the robot follows the operator's lean), and a net
     that reads the lean off the robot's position copies the robot instead of leading it. The offsets
     break that shortcut (docs/bc.md)."""
+    height_augmentation: float = 0.0
+    """Standard deviation (m) of a constant vertical offset added to a training window's CoM z and DCM z inputs
+    (0 = off), its targets unchanged. How high a robot stands depends on what the controllers do not know (a 20 %
+    heavier trunk reads 5.7 mm low, 15 % weaker motors sag 5.5 mm), while the operator's xi_ref and W_ref do not
+    depend on it; the offsets keep a net from reading a lean off the height. Tried on one net: it cost 2 N of the
+    nominal 100 ms pulse and did not remove the standing lean (docs/robustness.md, "Choosing on the range")."""
     axis_weighting: str = "range"
     """How the loss weighs the three target axes. ``range``: equally in the net's output units (each
     target scaled to +-0.9 of its training range so a tanh can reach it), the paper's setting; an axis
@@ -190,6 +197,10 @@ class TrainConfig:
         if not (isinstance(self.target_lead_s, (int, float)) and 0.0 <= self.target_lead_s <= MAX_LEAD_MS / 1e3):
             raise ConfigError(f"target_lead_s must be a time from 0 to {MAX_LEAD_MS / 1e3:g} s, not "
                               f"{self.target_lead_s!r}")
+        for name in ("bias_augmentation", "position_augmentation", "height_augmentation"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a number >= 0 (0 = off), not {v!r}")
         if not (self.lr > 0 and self.decay >= 0 and self.batch_size >= 1 and self.epochs >= 1):
             raise ConfigError("lr > 0, decay >= 0, batch_size >= 1 and epochs >= 1 are required")
 

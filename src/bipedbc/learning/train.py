@@ -22,7 +22,7 @@ from tqdm import tqdm
 from bipedbc.control.bc.model_dir import WEIGHTS_FILE
 from bipedbc.control.scaling import scale_factors
 from bipedbc.core.errors import ConfigError, DataError, ModelError
-from bipedbc.core.features import FELT_NAMES, FELT_UNITS, INPUT_SETS
+from bipedbc.core.features import FEATURE_NAMES, FELT_NAMES, FELT_UNITS, INPUT_SETS
 from bipedbc.core.params import DCM_TIME_CONSTANT
 from bipedbc.data.dataset import open_dataset
 from bipedbc.learning.artifact import write_meta
@@ -163,22 +163,34 @@ class TrainingRun:
         return total / n
 
     def augment(self, xb: np.ndarray) -> np.ndarray:
-        """Training windows (B, window, F) with the augmentations of the config: one sensor-bias and one position
-        offset per window, constant over its rows; without augmentation the windows as they are, and no draw from
-        the run's generator (so the shuffles of a run do not depend on augmentations it does not use)."""
+        """Training windows (B, window, F) with the augmentations of the config: one sensor-bias, one position and one
+        height offset per window, constant over its rows; without augmentation the windows as they are, and no draw
+        from the run's generator (so the shuffles of a run do not depend on augmentations it does not use)."""
         cfg = self.cfg
         if cfg.bias_augmentation > 0:
             xb = xb + self._bias_offsets(len(xb))[:, None, :]
         if cfg.position_augmentation > 0:
             xb = xb + self._position_offsets(len(xb))[:, None, :]
+        if cfg.height_augmentation > 0:
+            xb = xb + self._height_offsets(len(xb))[:, None, :]
         return xb
 
     def _position_offsets(self, n: int) -> np.ndarray:
         """Constant per-window lateral offsets of CoM x and DCM x (normalised units), see TrainConfig."""
+        return self._offsets(n, self.cfg.position_augmentation, FEATURE_NAMES.index("com_x"),
+                             FEATURE_NAMES.index("dcm_x"))
+
+    def _height_offsets(self, n: int) -> np.ndarray:
+        """Constant per-window vertical offsets of CoM z and DCM z (normalised units), see TrainConfig."""
+        return self._offsets(n, self.cfg.height_augmentation, FEATURE_NAMES.index("com_z"),
+                             FEATURE_NAMES.index("dcm_z"))
+
+    def _offsets(self, n: int, std: float, *columns: int) -> np.ndarray:
+        """One offset of ``std`` (m) per window, on each of ``columns`` alike (normalised units)."""
         raw = np.zeros((n, len(self.norm.x_std)))
-        d = self.cfg.position_augmentation * self.rng.normal(size=n)
-        raw[:, 0] = d  # com_x
-        raw[:, 6] = d  # dcm_x
+        d = std * self.rng.normal(size=n)
+        for c in columns:
+            raw[:, c] = d
         return (raw / self.norm.x_std).astype(np.float32)
 
     def _bias_offsets(self, n: int) -> np.ndarray:
