@@ -579,7 +579,7 @@ def test_a_randomised_selection_scores_each_candidate_on_every_robot_and_average
     sel = select_model([model], tmp_path / "sel", "realistic", 0, 1, False, pushes=push, robots=("torque_scale=0.5",))
     (row,) = sel["candidates"]
     nominal, weak = row["robot_scores"]["nominal"], row["robot_scores"]["torque_scale=0.5"]
-    assert weak < nominal and sel["robots"] == ["", "torque_scale=0.5"] and "1 randomised robots" in sel["rule"]
+    assert weak < nominal and sel["robots"] == ["", "torque_scale=0.5"] and "1 randomised robot" in sel["rule"]
     assert row["score"] == pytest.approx((nominal + weak) / 2)
     plain = select_model([model], tmp_path / "sel", "realistic", 0, 1, False, pushes=push)
     assert plain["candidates"][0]["score"] == pytest.approx(nominal) and "robots" not in plain

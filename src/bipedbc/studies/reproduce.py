@@ -244,7 +244,8 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
     best = max(reversed(rows), key=lambda r: r["score"])
     rule = "max mean fraction of the limit survived on the tuning pushes"
     if robots:
-        rule += f", over {'the nominal robot' if not mismatch else mismatch} and {len(robots)} randomised robots"
+        rule += (f", over {'the nominal robot' if not mismatch else mismatch} and {len(robots)} randomised "
+                 f"robot{'s' if len(robots) > 1 else ''}")
     return {"rule": rule, "pushes": list(pushes), **({"robots": list(on)} if robots else {}), "candidates": rows,
             "chosen": best["model"]}
 
@@ -351,7 +352,8 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                       progress)
         step(f"dagger_round{r}", t)
     log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)"
-        + (f", on the nominal robot and {size.selection_robots} randomised ones" if randomise else ""))
+        + (f", on the nominal robot and {size.selection_robots} randomised "
+           f"robot{'s' if size.selection_robots > 1 else ''}" if randomise else ""))
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
@@ -463,9 +465,11 @@ def _write_report(out: Path, summary: dict, res: dict, res0: dict) -> None:
         L.append(f"| {Path(c['model']).name}{mark} | {c['score']:.3f} | "
                  + " | ".join(f"{v:.2f}" for v in c["fractions"].values()) + " |")
     if sel.get("robots"):
-        L += ["", "Fractions are means over the robots " + ", ".join(f"`{r or 'nominal'}`" for r in sel["robots"])
+        L += ["", "Fractions are means over the robots " + ", ".join(
+                  f"{'' if i == 0 else f'robot {i} '}`{r or 'nominal'}`" for i, r in enumerate(sel["robots"]))
               + "; the score on each robot:", "",
-              "| model | " + " | ".join(f"robot {i}" for i in range(len(sel["robots"]))) + " |",
+              "| model | " + " | ".join(r or "nominal" if i == 0 else f"robot {i}" for i, r in enumerate(sel["robots"]))
+              + " |",
               "|---|" + "---|" * len(sel["robots"])]
         L += [f"| {Path(c['model']).name} | " + " | ".join(f"{v:.3f}" for v in c["robot_scores"].values()) + " |"
               for c in sel["candidates"]]
