@@ -70,8 +70,9 @@ class StudySize:
     selection_robots: int = 4
     """With ``--randomise``: robots drawn from the randomisation ranges (:data:`~bipedbc.sim.mismatch.SELECTION_STREAM`,
     the same for every training seed) that the selection scores every candidate on besides the nominal robot. A
-    model trained for a range of robots is chosen on that range: candidates that tie on the nominal robot differ
-    by 2-3 N on the grid's heavier trunk and weaker motors (docs/robustness.md, "Choosing on the range")."""
+    model trained for a range of robots is chosen on that range: candidates within 0.024 of each other on the nominal
+    robot differ by 3-4 N on the grid's heavier trunk and weaker motors (docs/robustness.md, "Choosing on the
+    range")."""
     w_lead_s: float = 0.09
     """How far ahead of its window W Net learns the operator's W_ref (s; ``--w-lead``, TrainConfig.target_lead_s):
     the synthetic operator's wrench answers a felt force 60 ms late (its reflex) through a 30 ms low-pass, a
@@ -212,6 +213,16 @@ def selection_robots(k: int) -> tuple[str, ...]:
     return tuple(draw_mismatch(j, SELECTION_STREAM).spec() for j in range(k))
 
 
+def _study_selection_robots(size: StudySize, randomise: bool) -> tuple[str, ...]:
+    """The extra robots the selection of a study of ``size`` scores on: ``size.selection_robots`` when it trained on
+    randomised robots, none otherwise."""
+    return selection_robots(size.selection_robots) if randomise else ()
+
+
+def _randomised_robots(n: int) -> str:
+    return f"{n} randomised robot{'s' if n > 1 else ''}"
+
+
 def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, workers: int, progress: bool,
                  cluster: str | None = None, pushes: tuple[str, ...] = TUNING_PUSHES, mismatch: str = "",
                  evaluation_seed: int = 0, robots: tuple[str, ...] = ()) -> dict:
@@ -244,8 +255,7 @@ def select_model(candidates: list[Path], out: Path, sensing: str, seed: int, wor
     best = max(reversed(rows), key=lambda r: r["score"])
     rule = "max mean fraction of the limit survived on the tuning pushes"
     if robots:
-        rule += (f", over {'the nominal robot' if not mismatch else mismatch} and {len(robots)} randomised "
-                 f"robot{'s' if len(robots) > 1 else ''}")
+        rule += f", over {'the nominal robot' if not mismatch else mismatch} and {_randomised_robots(len(robots))}"
     return {"rule": rule, "pushes": list(pushes), **({"robots": list(on)} if robots else {}), "candidates": rows,
             "chosen": best["model"]}
 
@@ -352,14 +362,13 @@ def reproduce(out: Path, size_name: str = "default", seed: int = 0, workers: int
                       progress)
         step(f"dagger_round{r}", t)
     log("[4/5] model selection on the FRC tuning pushes (disjoint from the evaluation's)"
-        + (f", on the nominal robot and {size.selection_robots} randomised "
-           f"robot{'s' if size.selection_robots > 1 else ''}" if randomise else ""))
+        + (f", on the nominal robot and {_randomised_robots(size.selection_robots)}" if randomise else ""))
     t = time.perf_counter()
     candidates = [filtered_candidate(models / f"round{r}", out / "candidates", hz)
                   for r in range(len(size.dagger_rounds) + 1) for hz in size.xi_ref_filters]
     selection = select_model(candidates, out / "selection", sensing, seed, workers, progress, cluster,
                              size.selection_pushes, mismatch,
-                             robots=selection_robots(size.selection_robots) if randomise else ())
+                             robots=_study_selection_robots(size, randomise))
     final = Path(selection["chosen"])
     for c in selection["candidates"]:
         log(f"  {Path(c['model']).name}: mean fraction of the limit {c['score']:.3f}")
@@ -598,7 +607,7 @@ def choose_from_study(out: Path, study: dict, sensing: str, workers: int, progre
     if not finals:
         raise BipedbcError("no training seed of the study finished: there is no model to ship")
     scores: dict[int, list[float]] = {k: [] for k in finals}
-    robots = selection_robots(SIZES[study["size"]].selection_robots) if study.get("randomise") else ()
+    robots = _study_selection_robots(SIZES[study["size"]], bool(study.get("randomise")))
     for s in seeds:
         sel = select_model(list(finals.values()), out / "ship_selection", sensing, s, workers, progress, cluster,
                            pushes, study["mismatch"], evaluation_seed=s, robots=robots)
